@@ -1,0 +1,19 @@
+//! # jpp-core: joint pick-and-place planning
+//!
+//! The planner of jpp: it maximises log P(grasp succeeds) + log P(placement
+//! succeeds) over the grasp arm configuration, the hand preshape and the
+//! place arm configuration, subject to kinematic, footprint and collision
+//! constraints (see DESIGN.md §1 and ARCHITECTURE.md).
+//!
+//! It knows nothing of transport, files or Python: those live in
+//! `jpp-server` and `jpp-py`. What is here so far:
+//!
+//! - [`sdf`]: the signed distance fields that every collision constraint
+//!   queries (the `jpp-sdf` crate, re-exported so planner code and users
+//!   name one crate).
+//!
+//! The robot model, solver, grasp model, costs, constraints and planners
+//! follow, each as a module of this crate.
+#![warn(missing_docs)]
+
+pub use jpp_sdf as sdf;

@@ -1,0 +1,31 @@
+//! The `jpp` command line.
+
+use clap::{Parser, Subcommand};
+
+use crate::sdf_cmd::SdfArgs;
+
+/// jpp: joint pick-and-place planning.
+#[derive(Debug, Parser)]
+#[command(name = "jpp", version, about, long_about = None)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Build a signed distance field from a point cloud file and save it as .npy (+ .json, optional .png).
+    Sdf(SdfArgs),
+}
+
+/// Runs a parsed command line; returns the line to print on success.
+pub fn run(cli: &Cli) -> anyhow::Result<String> {
+    match &cli.command {
+        Command::Sdf(args) => {
+            let report = crate::sdf_cmd::run(args)?;
+            Ok(crate::sdf_cmd::summary(args, &report))
+        }
+    }
+}

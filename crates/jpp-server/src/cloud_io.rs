@@ -1,0 +1,173 @@
+//! Point-cloud files: PLY (ascii, binary little- or big-endian; float or
+//! double `x y z` in a `vertex` element) and NPY (`N × 3`, float32 or
+//! float64, C or Fortran order). Parsing is done by `ply-rs-bw` and `npyz`.
+
+use std::fs::File;
+use std::io::{BufReader, BufWriter};
+use std::path::Path;
+
+use anyhow::{Context, Result, anyhow, bail};
+use nalgebra::Point3;
+use npyz::WriterBuilder;
+use ply_rs_bw::parser::{Parser, Reader};
+use ply_rs_bw::ply::{
+    Addable, DefaultElement, ElementDef, Encoding, Ply, Property, PropertyAccess, PropertyAccessResult, PropertyDef,
+    PropertyType, ScalarType,
+};
+
+/// Reads a cloud, choosing the format by extension (`.ply` or `.npy`).
+/// Points are returned as they are in the file, NaNs included.
+pub fn read_cloud(path: &Path) -> Result<Vec<Point3<f64>>> {
+    match extension(path).as_deref() {
+        Some("ply") => read_ply(path),
+        Some("npy") => read_npy(path),
+        _ => bail!("{}: unsupported cloud format; use .ply or .npy", path.display()),
+    }
+}
+
+fn extension(path: &Path) -> Option<String> {
+    path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase)
+}
+
+/// One vertex; which of x, y, z were set, to reject files that lack one.
+#[derive(Default)]
+struct Xyz {
+    p: [f64; 3],
+}
+
+impl PropertyAccess for Xyz {
+    fn new() -> Self {
+        Self::default()
+    }
+
+    fn set_property(&mut self, key: &str, property: Property) -> PropertyAccessResult {
+        let axis = match key {
+            "x" => 0,
+            "y" => 1,
+            "z" => 2,
+            _ => return PropertyAccessResult::Ignored,
+        };
+        self.p[axis] = match property {
+            Property::Float(v) => v.into(),
+            Property::Double(v) => v,
+            _ => return PropertyAccessResult::UnsupportedType,
+        };
+        PropertyAccessResult::Set
+    }
+}
+
+fn read_ply(path: &Path) -> Result<Vec<Point3<f64>>> {
+    let file = File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
+    let mut reader = Reader::new(BufReader::new(file));
+    let vertex_parser = Parser::<Xyz>::new();
+    let header =
+        vertex_parser.read_header(&mut reader).map_err(|e| anyhow!("{}: malformed PLY header: {e}", path.display()))?;
+    let skip_parser = Parser::<DefaultElement>::new();
+    for (_, element) in &header.elements {
+        if element.name != "vertex" {
+            // Elements are stored in header order: read past any before the vertices.
+            skip_parser
+                .read_payload_for_element(&mut reader, element, &header)
+                .map_err(|e| anyhow!("{}: malformed PLY element '{}': {e}", path.display(), element.name))?;
+            continue;
+        }
+        for axis in ["x", "y", "z"] {
+            match element.properties.get(axis).map(|p| &p.data_type) {
+                Some(PropertyType::Scalar(ScalarType::Float | ScalarType::Double)) => {}
+                Some(other) => {
+                    bail!("{}: PLY vertex property '{axis}' is {other:?}; expected float or double", path.display())
+                }
+                None => bail!("{}: PLY vertex element has no property '{axis}'", path.display()),
+            }
+        }
+        let vertices = vertex_parser
+            .read_payload_for_element(&mut reader, element, &header)
+            .map_err(|e| anyhow!("{}: malformed PLY vertex data: {e}", path.display()))?;
+        return Ok(vertices.into_iter().map(|v| Point3::from(v.p)).collect());
+    }
+    bail!("{}: PLY file has no 'vertex' element", path.display())
+}
+
+fn read_npy(path: &Path) -> Result<Vec<Point3<f64>>> {
+    let file = File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
+    let npy =
+        npyz::NpyFile::new(BufReader::new(file)).map_err(|e| anyhow!("{}: malformed NPY file: {e}", path.display()))?;
+    let shape = npy.shape().to_vec();
+    if shape.len() != 2 || shape[1] != 3 {
+        bail!("{}: NPY array has shape {shape:?}; expected (N, 3)", path.display());
+    }
+    let n = shape[0] as usize;
+    let order = npy.order();
+    let values: Vec<f64> = match npy.dtype() {
+        npyz::DType::Plain(t) if t.type_char() == npyz::TypeChar::Float && t.size_field() == 4 => {
+            npy.into_vec::<f32>().map(|v| v.into_iter().map(f64::from).collect())
+        }
+        npyz::DType::Plain(t) if t.type_char() == npyz::TypeChar::Float && t.size_field() == 8 => npy.into_vec::<f64>(),
+        other => bail!("{}: NPY dtype {} is not float32 or float64", path.display(), other.descr()),
+    }
+    .map_err(|e| anyhow!("{}: cannot read NPY data: {e}", path.display()))?;
+    if values.len() != 3 * n {
+        bail!("{}: NPY data holds {} values; the header promises {}", path.display(), values.len(), 3 * n);
+    }
+    Ok(match order {
+        npyz::Order::C => values.chunks_exact(3).map(|c| Point3::new(c[0], c[1], c[2])).collect(),
+        npyz::Order::Fortran => (0..n).map(|i| Point3::new(values[i], values[n + i], values[2 * n + i])).collect(),
+    })
+}
+
+/// Writes a cloud as binary little-endian PLY with float `x y z`.
+pub fn write_ply(path: &Path, points: &[Point3<f64>]) -> Result<()> {
+    let mut ply = Ply::<DefaultElement>::new();
+    ply.header.encoding = Encoding::BinaryLittleEndian;
+    let mut vertex = ElementDef::new("vertex".to_string());
+    for axis in ["x", "y", "z"] {
+        vertex.properties.add(PropertyDef::new(axis.to_string(), PropertyType::Scalar(ScalarType::Float)));
+    }
+    ply.header.elements.add(vertex);
+    let rows = points
+        .iter()
+        .map(|p| {
+            let mut e = DefaultElement::new();
+            for (axis, v) in ["x", "y", "z"].into_iter().zip(p.iter()) {
+                e.insert(axis.to_string(), Property::Float(*v as f32));
+            }
+            e
+        })
+        .collect();
+    ply.payload.insert("vertex".to_string(), rows);
+    let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    ply_rs_bw::writer::Writer::new()
+        .write_ply(&mut BufWriter::new(file), &mut ply)
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
+}
+
+/// Writes a float32 array of the given shape, C order.
+pub fn write_npy_f32(path: &Path, shape: &[u64], values: &[f32]) -> Result<()> {
+    let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    let mut w = npyz::WriteOptions::new().default_dtype().shape(shape).writer(BufWriter::new(file)).begin_nd()?;
+    w.extend(values.iter().copied())?;
+    w.finish().with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ply_round_trip_and_errors() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("c.ply");
+        let pts = vec![Point3::new(0.5, -1.25, 2.0), Point3::new(f64::NAN, 0.0, 1.0)];
+        write_ply(&path, &pts).unwrap();
+        let back = read_cloud(&path).unwrap();
+        assert_eq!(back[0], pts[0]);
+        assert!(back[1].x.is_nan());
+        let bad = dir.path().join("bad.ply");
+        std::fs::write(&bad, "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nend_header\n1\n").unwrap();
+        let err = read_cloud(&bad).unwrap_err().to_string();
+        assert!(err.contains("no property 'y'"), "{err}");
+        assert!(read_cloud(&dir.path().join("c.xyz")).is_err());
+    }
+}

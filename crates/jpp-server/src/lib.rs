@@ -1,0 +1,16 @@
+//! # jpp-server: the `jpp` binary's library
+//!
+//! Subcommands live here as functions taking parsed arguments, so that the
+//! binary, tests and other tools drive the same code:
+//!
+//! - `jpp sdf`: build a signed distance field from a cloud file
+//!   ([`sdf_cmd`]).
+//!
+//! The planning daemon (`serve`), one-shot `plan`, `demo`, `replay` and
+//! `bench` arrive with the planner; see ARCHITECTURE.md.
+#![warn(missing_docs)]
+
+pub mod cli;
+pub mod cloud_io;
+pub mod sdf_cmd;
+mod slice_png;

@@ -1,0 +1,140 @@
+//! The `jpp` binary as a user runs it: exit codes and one-line errors.
+#![allow(clippy::unwrap_used)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn jpp(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_jpp")).args(args).output().unwrap()
+}
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn sdf_args<'a>(cloud: &'a str, out: &'a str) -> Vec<&'a str> {
+    vec![
+        "sdf",
+        "--cloud",
+        cloud,
+        "--voxel-size",
+        "0.01",
+        "--min",
+        "0,-0.3,-0.05",
+        "--max",
+        "0.8,0.3,0.35",
+        "--out",
+        out,
+    ]
+}
+
+/// A failed run: status 1, nothing on stdout, exactly one line on stderr containing `needle`.
+fn assert_fails(out: &Output, needle: &str) {
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "stderr: {stderr}");
+    assert!(out.stdout.is_empty());
+    assert_eq!(stderr.trim_end().lines().count(), 1, "one line expected: {stderr}");
+    assert!(stderr.contains(needle), "'{needle}' not in: {stderr}");
+}
+
+#[test]
+fn the_bundled_scene_builds_and_writes_npy_json_and_png() {
+    let dir = tempfile::tempdir().unwrap();
+    let cloud = repo().join("assets/scenes/tabletop/cloud.ply");
+    let out = dir.path().join("f.npy");
+    let png = dir.path().join("f.png");
+    let (cloud, out_s, png_s) = (cloud.to_str().unwrap(), out.to_str().unwrap(), png.to_str().unwrap());
+    let mut args = sdf_args(cloud, out_s);
+    args.extend(["--fill", "occlusion", "--camera", "-0.2,0.05,0.8", "--png", png_s]);
+    let run = jpp(&args);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    assert!(String::from_utf8_lossy(&run.stdout).contains("[80, 60, 40]"));
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("f.json")).unwrap()).unwrap();
+    assert_eq!(meta["dims"], serde_json::json!([80, 60, 40]));
+    assert_eq!(meta["fill"], "occlusion");
+    assert_eq!(
+        meta["points"].as_u64().unwrap(),
+        meta["points_used"].as_u64().unwrap() + meta["dropped_outside"].as_u64().unwrap()
+    );
+    let npy = npyz::NpyFile::new(std::fs::File::open(&out).unwrap()).unwrap();
+    assert_eq!(npy.shape(), &[80, 60, 40]);
+    assert_eq!(npy.order(), npyz::Order::C);
+    let values: Vec<f32> = npy.into_vec().unwrap();
+    assert!(values.iter().any(|&v| v < 0.0) && values.iter().any(|&v| v > 0.0));
+    assert!(values.iter().all(|v| v.abs() <= 0.1));
+    let png_bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&png_bytes[..8], b"\x89PNG\r\n\x1a\n");
+}
+
+#[test]
+fn bad_input_exits_non_zero_with_a_one_line_reason() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("o.npy");
+    let out = out.to_str().unwrap();
+    let d = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+
+    // Missing file.
+    let missing = d("missing.ply");
+    assert_fails(&jpp(&sdf_args(&missing, out)), "missing.ply");
+
+    // Malformed PLY.
+    let bad = d("bad.ply");
+    std::fs::write(&bad, "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\nproperty float z\nend_header\n0 0 zero\n").unwrap();
+    assert_fails(&jpp(&sdf_args(&bad, out)), "bad.ply");
+    std::fs::write(&bad, "not a ply file at all\n").unwrap();
+    assert_fails(&jpp(&sdf_args(&bad, out)), "malformed PLY");
+
+    // NaN-only clouds (depth cameras write NaN for missing pixels), binary PLY and NPY.
+    let nan = d("nan.ply");
+    let nans = [nalgebra::Point3::new(f64::NAN, 0.0, 0.0), nalgebra::Point3::new(0.0, f64::INFINITY, 0.0)];
+    jpp_server::cloud_io::write_ply(Path::new(&nan), &nans).unwrap();
+    assert_fails(&jpp(&sdf_args(&nan, out)), "NaN");
+    let nan = d("nan.npy");
+    jpp_server::cloud_io::write_npy_f32(Path::new(&nan), &[2, 3], &[f32::NAN; 6]).unwrap();
+    assert_fails(&jpp(&sdf_args(&nan, out)), "NaN");
+
+    // Empty cloud.
+    let empty = d("empty.ply");
+    std::fs::write(
+        &empty,
+        "ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\nend_header\n",
+    )
+    .unwrap();
+    assert_fails(&jpp(&sdf_args(&empty, out)), "no points");
+
+    // min >= max.
+    let good = repo().join("assets/scenes/tabletop/cloud.ply");
+    let good = good.to_str().unwrap();
+    let mut args = sdf_args(good, out);
+    args[6] = "0.8,-0.3,-0.05";
+    assert_fails(&jpp(&args), "min < max");
+
+    // Over the voxel budget.
+    let mut args = sdf_args(good, out);
+    args.extend(["--max-voxels", "1000"]);
+    assert_fails(&jpp(&args), "budget");
+
+    // Fill without its parameter.
+    let mut args = sdf_args(good, out);
+    args.extend(["--fill", "occlusion"]);
+    assert_fails(&jpp(&args), "--camera");
+
+    // A wrong shape of NPY.
+    let npy = d("flat.npy");
+    jpp_server::cloud_io::write_npy_f32(Path::new(&npy), &[6], &[0.0; 6]).unwrap();
+    assert_fails(&jpp(&sdf_args(&npy, out)), "expected (N, 3)");
+
+    // Nothing was written by any of these.
+    assert!(!Path::new(out).exists());
+}
+
+#[test]
+fn usage_errors_come_from_clap_with_status_2() {
+    let run = jpp(&["sdf", "--cloud", "x.ply"]);
+    assert_eq!(run.status.code(), Some(2));
+    let run =
+        jpp(&["sdf", "--cloud", "x.ply", "--voxel-size", "0.01", "--min", "0,0", "--max", "1,1,1", "--out", "o.npy"]);
+    assert_eq!(run.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&run.stderr).contains("expected X,Y,Z"));
+}

@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# The whole test suite, exactly as CI runs it (.ci/run calls this):
+# formatting, lints, unit + integration + end-to-end tests, doc tests, and
+# the README's demo as a smoke test. Needs only the Rust toolchain.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+step() { printf '\n==> %s\n' "$*"; }
+need() {
+    if ! cargo "$1" --version >/dev/null 2>&1; then
+        echo "error: 'cargo $1' is missing; install it with: rustup component add $2" >&2
+        exit 1
+    fi
+}
+need fmt rustfmt
+need clippy clippy
+
+step "cargo fmt --check"
+cargo fmt --all -- --check
+
+step "cargo clippy (warnings are errors)"
+cargo clippy --locked --workspace --all-targets -- -D warnings
+
+step "tests"
+if cargo nextest --version >/dev/null 2>&1; then
+    cargo nextest run --locked --no-fail-fast
+else
+    echo "(cargo-nextest not found; using cargo test)"
+    cargo test --locked --lib --bins --tests --no-fail-fast
+fi
+
+step "doc tests"
+cargo test --locked --doc
+
+step "demo (README quickstart)"
+bash scripts/demo.sh
