@@ -9,7 +9,12 @@ fn main() {
     let t = std::time::Instant::now();
     let n = 40;
     for _ in 0..n {
-        std::hint::black_box(Sdf::from_points(grid.clone(), 0.1, &scene.points, &Fill::Surface).unwrap());
+        let fill = if std::env::args().any(|a| a == "occlusion") {
+            Fill::Occlusion { camera: scene.camera, thickness: 0.03 }
+        } else {
+            Fill::Surface
+        };
+        std::hint::black_box(Sdf::from_points(grid.clone(), 0.1, &scene.points, &fill).unwrap());
     }
     println!("{:.2} ms per build", t.elapsed().as_secs_f64() * 1e3 / n as f64);
 }

@@ -46,9 +46,32 @@ impl Truncation {
     }
 }
 
+/// Buffers of the separable passes, kept between updates so that an
+/// incremental update does not pay for fresh pages.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Scratch {
+    b1: Vec<[u16; 2]>,
+}
+
+/// Per-thread buffers of passes 2 and 3.
+struct Slab {
+    env: Envelope,
+    lines: Vec<i64>,
+    b2: Vec<[i32; 2]>,
+    line: Vec<i64>,
+    outside: Vec<i64>,
+}
+
 /// Recomputes the signed distance (metres) of every voxel in `out` from the
 /// occupancy `counts` (occupied when > 0), writing into `dist`.
-pub(crate) fn recompute(grid: &Grid, trunc: Truncation, counts: &[u32], dist: &mut [f32], out: VoxelBox) {
+pub(crate) fn recompute(
+    grid: &Grid,
+    trunc: Truncation,
+    counts: &[u32],
+    dist: &mut [f32],
+    out: VoxelBox,
+    scratch: &mut Scratch,
+) {
     if out.is_empty() {
         return;
     }
@@ -61,12 +84,15 @@ pub(crate) fn recompute(grid: &Grid, trunc: Truncation, counts: &[u32], dist: &m
     let t = trunc.metres;
     debug_assert_eq!(counts.len(), nx * ny * nz);
 
-    // Pass 1, along x: b1[y'][x''][z'] = (d_occupied², d_free²) along x only,
+    // Pass 1, along x: b1[y'][x''][z'] = (d_occupied, d_free) along x only,
     // for y' and z' in the input box and x'' in the output box.
     // 1D distances saturate at reach + 1: no feature within reach.
-    let run_cap = (trunc.reach as i64 + 1).min(i32::MAX as i64) as i32;
-    let mut b1 = vec![[0i32; 2]; iy * ox * iz];
-    b1.par_chunks_mut(ox * iz).enumerate().for_each(|(yy, slab)| {
+    // reach <= MAX_AXIS, so run lengths fit in u16.
+    let run_cap = (trunc.reach + 1).min(u16::MAX as usize) as u16;
+    // A run of run_cap means "no feature within reach": beyond truncation.
+    let squared = |d: u16| if d >= run_cap { cap } else { (d as i64 * d as i64).min(cap) };
+    reuse(&mut scratch.b1, iy * ox * iz);
+    scratch.b1.par_chunks_mut(ox * iz).enumerate().for_each(|(yy, slab)| {
         let y = inp.lo[1] + yy;
         let mut run = vec![[run_cap; 2]; iz];
         // Forward sweep, over the input box so features before the output box count.
@@ -92,27 +118,33 @@ pub(crate) fn recompute(grid: &Grid, trunc: Truncation, counts: &[u32], dist: &m
             if x < out.hi[0] {
                 let dst = &mut slab[(x - out.lo[0]) * iz..][..iz];
                 for (d, r) in dst.iter_mut().zip(&run) {
-                    for ch in 0..2 {
-                        // run_cap means "no feature within reach": beyond truncation.
-                        let v = d[ch].min(r[ch]) as i64;
-                        d[ch] = if v >= run_cap as i64 { cap } else { (v * v).min(cap) } as i32;
-                    }
+                    *d = [d[0].min(r[0]), d[1].min(r[1])];
                 }
             }
         }
     });
 
-    // Pass 2, along y: b2[x''][y''][z'] for x'', y'' in the output box.
-    let mut b2 = vec![[0i32; 2]; ox * oy * iz];
-    b2.par_chunks_mut(oy * iz).enumerate().for_each_init(
-        || (Envelope::default(), vec![0i64; 2 * iz * iy]),
-        |(env, lines), (xx, slab)| {
+    // Passes 2 (along y) and 3 (along z), one x-slab at a time: the slab
+    // between them, b2[y''][z'], stays in cache and the result goes
+    // straight into the output voxels.
+    let b1 = &scratch.b1;
+    let slab_len = ny * nz;
+    dist[out.lo[0] * slab_len..out.hi[0] * slab_len].par_chunks_mut(slab_len).enumerate().for_each_init(
+        || Slab {
+            env: Envelope::default(),
+            lines: vec![0; 2 * iz * iy],
+            b2: vec![[0; 2]; oy * iz],
+            line: vec![0; iz],
+            outside: vec![0; oz],
+        },
+        |Slab { env, lines, b2, line, outside }, (xx, dslab)| {
+            let x = out.lo[0] + xx;
             // Gather the y-lines of this x into [channel][z'][y'].
             for yy in 0..iy {
                 let row = &b1[(yy * ox + xx) * iz..][..iz];
                 for (z, v) in row.iter().enumerate() {
-                    lines[z * iy + yy] = v[0] as i64;
-                    lines[(iz + z) * iy + yy] = v[1] as i64;
+                    lines[z * iy + yy] = squared(v[0]);
+                    lines[(iz + z) * iy + yy] = squared(v[1]);
                 }
             }
             let (lo, hi) = (out.lo[1] - inp.lo[1], out.hi[1] - inp.lo[1]);
@@ -121,23 +153,14 @@ pub(crate) fn recompute(grid: &Grid, trunc: Truncation, counts: &[u32], dist: &m
                     let g = &lines[(ch * iz + z) * iy..][..iy];
                     env.solve(g, lo, hi, cap);
                     for (yo, &v) in env.result.iter().enumerate() {
-                        slab[yo * iz + z][ch] = v as i32;
+                        b2[yo * iz + z][ch] = v as i32;
                     }
                 }
             }
-        },
-    );
-
-    // Pass 3, along z, straight into the output voxels.
-    let slab_len = ny * nz;
-    dist[out.lo[0] * slab_len..out.hi[0] * slab_len].par_chunks_mut(slab_len).enumerate().for_each_init(
-        || (Envelope::default(), vec![0i64; iz], vec![0i64; oz]),
-        |(env, line, outside), (xx, dslab)| {
-            let x = out.lo[0] + xx;
             let (lo, hi) = (out.lo[2] - inp.lo[2], out.hi[2] - inp.lo[2]);
             for yy in 0..oy {
                 let y = out.lo[1] + yy;
-                let row = &b2[(xx * oy + yy) * iz..][..iz];
+                let row = &b2[yy * iz..][..iz];
                 let base = y * nz + out.lo[2];
                 let crow = &counts[x * slab_len + base..][..oz];
                 // The outside channel matters for free voxels, the inside one for occupied ones.
@@ -162,6 +185,17 @@ pub(crate) fn recompute(grid: &Grid, trunc: Truncation, counts: &[u32], dist: &m
             }
         },
     );
+}
+
+/// Makes `v` hold `n` elements, reusing its memory when it is big enough
+/// (a fresh zeroed allocation is cheaper than clearing a small one).
+fn reuse(v: &mut Vec<[u16; 2]>, n: usize) {
+    if v.capacity() >= n {
+        v.clear();
+        v.resize(n, [0; 2]);
+    } else {
+        *v = vec![[0; 2]; n];
+    }
 }
 
 /// `√g·h` clamped to the truncation; `g ≥ cap` means "beyond truncation".
@@ -205,45 +239,42 @@ impl Envelope {
             let (i2, u2) = ((i * i) as i64, (u * u) as i64);
             (u2 - i2 + g[u] - g[i]).div_euclid(2 * (u - i) as i64) + 1
         };
-        self.s.clear();
-        self.t.clear();
-        self.s.push(0);
-        self.t.push(0);
+        self.s.resize(m, 0);
+        self.t.resize(m, 0);
+        let (s, t) = (&mut self.s[..m], &mut self.t[..m]);
+        // The stack of parabolas on the envelope is s[..len], t[..len].
+        s[0] = 0;
+        t[0] = 0;
+        let mut len = 1;
         for (u, &gu) in g.iter().enumerate().skip(1) {
             // A parabola whose apex is capped can never be strictly lowest
             // below the cap: skip it, which also keeps the stack short.
             if gu >= cap {
                 continue;
             }
-            while let (Some(&sq), Some(&tq)) = (self.s.last(), self.t.last()) {
-                if f(tq, sq) > f(tq, u) {
-                    self.s.pop();
-                    self.t.pop();
-                } else {
-                    break;
-                }
+            while len > 0 && f(t[len - 1], s[len - 1]) > f(t[len - 1], u) {
+                len -= 1;
             }
-            match self.s.last() {
-                None => {
-                    self.s.push(u);
-                    self.t.push(0);
-                }
-                Some(&sq) => {
-                    let w = sep(sq, u);
-                    if w < m as i64 {
-                        self.s.push(u);
-                        self.t.push(w as usize);
-                    }
+            if len == 0 {
+                s[0] = u;
+                t[0] = 0;
+                len = 1;
+            } else {
+                let w = sep(s[len - 1], u);
+                if w < m as i64 {
+                    s[len] = u;
+                    t[len] = w as usize;
+                    len += 1;
                 }
             }
         }
         self.result.resize(hi - lo, 0);
-        let mut q = self.s.len() - 1;
+        let mut q = len - 1;
         for u in (lo..hi).rev() {
-            while self.t[q] > u {
+            while t[q] > u {
                 q -= 1;
             }
-            self.result[u - lo] = f(u, self.s[q]).min(cap);
+            self.result[u - lo] = f(u, s[q]).min(cap);
         }
     }
 }

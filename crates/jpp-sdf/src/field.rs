@@ -73,6 +73,12 @@ impl DistanceField {
         Self { cells: vec![[truncation as f32, 0.0, 0.0, 0.0]; grid.len()], grid, truncation }
     }
 
+    /// Zeroed cells, to be filled by [`update`](Self::update) over the whole
+    /// grid (zeroed memory is handed out lazily, so nothing is written twice).
+    pub(crate) fn zeroed(grid: Grid, truncation: f64) -> Self {
+        Self { cells: vec![[0.0; 4]; grid.len()], grid, truncation }
+    }
+
     /// The grid.
     pub fn grid(&self) -> &Grid {
         &self.grid
@@ -121,9 +127,15 @@ impl DistanceField {
                 let (y0, y1, wy) = span(y, ny);
                 let (d, dx0, dx1, dy0, dy1) = (row(x, y), row(x0, y), row(x1, y), row(x, y0), row(x, y1));
                 let out = &mut cells[y * nz..][..nz];
-                for z in z_lo..z_hi {
+                let cell = |z: usize, dz: f32| [d[z], (dx1[z] - dx0[z]) * wx, (dy1[z] - dy0[z]) * wy, dz];
+                // Interior z: central differences, in a loop the compiler vectorises.
+                let (zi_lo, zi_hi) = (z_lo.max(1), z_hi.min(nz.saturating_sub(1)));
+                for z in zi_lo..zi_hi {
+                    out[z] = cell(z, (d[z + 1] - d[z - 1]) * (0.5 * inv_h));
+                }
+                for z in (z_lo..z_hi).filter(|&z| z < zi_lo || z >= zi_hi) {
                     let (z0, z1, wz) = span(z, nz);
-                    out[z] = [d[z], (dx1[z] - dx0[z]) * wx, (dy1[z] - dy0[z]) * wy, (d[z1] - d[z0]) * wz];
+                    out[z] = cell(z, (d[z1] - d[z0]) * wz);
                 }
             }
         });

@@ -76,32 +76,52 @@ pub struct Sdf {
     trunc: Truncation,
     counts: Vec<u32>,
     dist: Vec<f32>,
+    scratch: edt::Scratch,
 }
 
 impl Sdf {
     /// An empty field (`+truncation` everywhere); `truncation` in metres.
     pub fn new(grid: Grid, truncation: f64) -> Result<Self> {
-        if !(truncation.is_finite() && truncation > 0.0) {
-            return Err(Error::InvalidTruncation(truncation));
-        }
-        if let Some(axis) = (0..3).find(|&a| grid.dims()[a] > MAX_AXIS) {
-            return Err(Error::AxisTooLong { axis, len: grid.dims()[axis], max: MAX_AXIS });
-        }
+        Self::check(&grid, truncation)?;
         let n = grid.len();
         Ok(Self {
             trunc: Truncation::new(&grid, truncation),
             counts: vec![0; n],
             dist: vec![truncation as f32; n],
             field: DistanceField::free(grid, truncation),
+            scratch: edt::Scratch::default(),
         })
     }
 
-    /// A field built from one cloud: [`new`](Self::new) then
-    /// [`add_points`](Self::add_points).
+    /// A field built from one cloud: the same as [`new`](Self::new) then
+    /// [`add_points`](Self::add_points), computed over the whole grid at once.
+    /// The update reports the whole grid as recomputed.
     pub fn from_points<P: ToPoint3>(grid: Grid, truncation: f64, points: &[P], fill: &Fill) -> Result<(Self, Update)> {
-        let mut sdf = Self::new(grid, truncation)?;
-        let update = sdf.add_points(points, fill)?;
-        Ok((sdf, update))
+        Self::check(&grid, truncation)?;
+        let n = grid.len();
+        let all = grid.full_box();
+        let mut sdf = Self {
+            trunc: Truncation::new(&grid, truncation),
+            counts: vec![0; n],
+            dist: vec![0.0; n],
+            field: DistanceField::zeroed(grid, truncation),
+            scratch: edt::Scratch::default(),
+        };
+        let (contrib, points) = sdf.contributions(points, fill)?;
+        let (flipped, _) = sdf.apply(&contrib, true)?;
+        edt::recompute(sdf.field.grid(), sdf.trunc, &sdf.counts, &mut sdf.dist, all, &mut sdf.scratch);
+        sdf.field.update(&sdf.dist, all);
+        Ok((sdf, Update { points, flipped, recomputed: Some(all) }))
+    }
+
+    fn check(grid: &Grid, truncation: f64) -> Result<()> {
+        if !(truncation.is_finite() && truncation > 0.0) {
+            return Err(Error::InvalidTruncation(truncation));
+        }
+        if let Some(axis) = (0..3).find(|&a| grid.dims()[a] > MAX_AXIS) {
+            return Err(Error::AxisTooLong { axis, len: grid.dims()[axis], max: MAX_AXIS });
+        }
+        Ok(())
     }
 
     /// The queryable field.
@@ -261,7 +281,7 @@ impl Sdf {
         let recomputed = bbox.map(|b| {
             let dims = self.grid().dims();
             let out = b.dilate(self.trunc.reach, dims);
-            edt::recompute(self.field.grid(), self.trunc, &self.counts, &mut self.dist, out);
+            edt::recompute(self.field.grid(), self.trunc, &self.counts, &mut self.dist, out, &mut self.scratch);
             self.field.update(&self.dist, out);
             out
         });

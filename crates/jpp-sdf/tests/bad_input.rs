@@ -12,6 +12,10 @@ fn grid() -> Grid {
 fn an_empty_cloud_is_free_space_at_the_truncation() {
     let (sdf, up) = Sdf::from_points(grid(), 0.05, &Vec::<[f32; 3]>::new(), &Fill::Surface).unwrap();
     assert!(sdf.distances().iter().all(|&d| d == 0.05));
+    assert_eq!((up.flipped, up.recomputed), (0, Some(grid().full_box())));
+    // Adding nothing to a field flips nothing and recomputes nothing.
+    let mut sdf = sdf;
+    let up = sdf.add_points(&Vec::<[f32; 3]>::new(), &Fill::Surface).unwrap();
     assert_eq!((up.flipped, up.recomputed), (0, None));
     let s = sdf.field().sample(&Point3::new(0.05, 0.04, 0.03));
     assert_eq!(s.distance, 0.05f32 as f64, "stored as f32");

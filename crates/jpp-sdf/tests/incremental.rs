@@ -63,6 +63,16 @@ proptest! {
     }
 
     #[test]
+    fn from_points_equals_new_then_add_points(grid in grid(), fr in fractions(40), kind in fill_strategy(), t in 0.5f64..6.0) {
+        let (pts, fill) = (place(&grid, &fr), make_fill(kind, &grid));
+        let (built, up) = Sdf::from_points(grid.clone(), t * grid.voxel_size(), &pts, &fill).unwrap();
+        let mut added = Sdf::new(grid.clone(), t * grid.voxel_size()).unwrap();
+        let up2 = added.add_points(&pts, &fill).unwrap();
+        assert_same_field(&built, &added);
+        prop_assert_eq!((up.points, up.flipped), (up2.points, up2.flipped));
+    }
+
+    #[test]
     fn a_failed_removal_changes_nothing(grid in grid(), a in fractions(20), b in fractions(20)) {
         let (pa, pb) = (place(&grid, &a), place(&grid, &b));
         let (mut sdf, _) = Sdf::from_points(grid.clone(), 3.0 * grid.voxel_size(), &pa, &Fill::Surface).unwrap();
