@@ -11,9 +11,15 @@
 //! - [`sdf`]: the signed distance fields that every collision constraint
 //!   queries (the `jpp-sdf` crate, re-exported so planner code and users
 //!   name one crate).
+//! - [`solver`]: the generic constrained optimiser (augmented Lagrangian
+//!   around projected BFGS, multi-start) the planner's problem is solved with.
 //!
-//! The robot model, solver, grasp model, costs, constraints and planners
-//! follow, each as a module of this crate.
+//! The robot model, grasp model, costs, constraints and planners follow,
+//! each as a module of this crate.
 #![warn(missing_docs)]
 
+mod error;
+pub mod solver;
+
+pub use error::{Error, Result};
 pub use jpp_sdf as sdf;
