@@ -255,22 +255,41 @@ struct Evaluator<'a> {
     jac: Mat<f64>,
     dpsi: Vec<f64>,
     count: usize,
+    last_x: Vec<f64>,
+    last_f: f64,
 }
 
 impl<'a> Evaluator<'a> {
     fn new(problem: &'a Problem) -> Self {
         let (n, m) = (problem.num_vars(), problem.num_constraint_rows());
-        Self { problem, grad: vec![0.0; n], c: vec![0.0; m], jac: Mat::zeros(m, n), dpsi: vec![0.0; m], count: 0 }
+        Self {
+            problem,
+            grad: vec![0.0; n],
+            c: vec![0.0; m],
+            jac: Mat::zeros(m, n),
+            dpsi: vec![0.0; m],
+            count: 0,
+            last_x: Vec::new(),
+            last_f: f64::NAN,
+        }
     }
 
     /// f(x) into self.grad and the constraints into self.c / self.jac.
+    /// Evaluating the point evaluated last is free: the solver asks for the
+    /// constraints at the subproblem's solution, which its search evaluated.
     fn eval(&mut self, x: &[f64]) -> f64 {
+        if self.last_x == x {
+            return self.last_f;
+        }
         self.count += 1;
         // Sizes are right by construction; an error here is a bug, reported as NaN.
-        let f = self.problem.eval_cost(x, &mut self.grad).unwrap_or(f64::NAN);
+        let mut f = self.problem.eval_cost(x, &mut self.grad).unwrap_or(f64::NAN);
         if !self.c.is_empty() && self.problem.eval_constraints(x, &mut self.c, &mut self.jac).is_err() {
-            return f64::NAN;
+            f = f64::NAN;
         }
+        self.last_x.clear();
+        self.last_x.extend_from_slice(x);
+        self.last_f = f;
         f
     }
 
