@@ -9,8 +9,9 @@
 //!
 //! - [`Problem`]: variables with box bounds, [`Cost`]s and [`Constraint`]s
 //!   bound to subsets of them.
-//! - [`minimize_box`]: projected BFGS for the box-constrained subproblems
-//!   (usable alone for bound-only problems).
+//! - [`minimize_box`]: projected BFGS (generalized Cauchy point and subspace
+//!   step, as L-BFGS-B) for the box-constrained subproblems (usable alone for
+//!   bound-only problems).
 //! - [`solve`]: the augmented Lagrangian outer loop; [`SolveResult`] says
 //!   how it ended ([`Status`]), with multipliers, violation, counts, time.
 //! - [`solve_multistart`], [`random_starts`]: many starts in parallel.

@@ -1,21 +1,23 @@
-//! Minimising a smooth function over a box by projected BFGS.
+//! Minimising a smooth function over a box by a projected quasi-Newton
+//! method in the manner of L-BFGS-B (Byrd, Lu, Nocedal & Zhu, "A limited
+//! memory algorithm for bound constrained optimization", SIAM J. Sci.
+//! Comput. 16, 1995), with a dense BFGS Hessian approximation `B` (the
+//! problems here have tens of variables and costly evaluations, so the
+//! O(n³) linear algebra per iteration is free by comparison):
 //!
-//! The method is Bertsekas' projected quasi-Newton method ("Projected Newton
-//! methods for optimization problems with simple constraints", SIAM J.
-//! Control Optim. 20, 1982) with the reduced BFGS update of Kelley
-//! ("Iterative Methods for Optimization", SIAM 1999, §5.5.3):
-//!
-//! 1. The ε-active set `A` holds the variables within ε of a bound whose
-//!    gradient pushes them against it, with ε = min(ε₀, ‖x − P(x − ∇f)‖∞).
-//!    The rest are free (`F`).
-//! 2. The direction is `d_F = −H_FF ∇f_F` (H the BFGS inverse-Hessian
-//!    approximation) and `d_A = −∇f_A`; if `d_F` is not a descent
-//!    direction H is reset to the identity.
-//! 3. A backtracking search along the projection arc `x(α) = P(x + α d)`
-//!    accepts the first α with the Armijo condition
-//!    `f(x(α)) ≤ f(x) + c₁ ∇f·(x(α) − x)`.
-//! 4. H is updated with the free parts of `s = x⁺ − x`, `y = ∇f⁺ − ∇f`,
-//!    skipped when `yᵀs ≤ 10⁻¹⁰ ‖s‖ ‖y‖` (no curvature to learn from).
+//! 1. **Generalized Cauchy point** `x_c`: the first minimiser of the
+//!    quadratic model `m(z) = ∇fᵀz + ½ zᵀBz` along the projected
+//!    steepest-descent path `P(x − t∇f)`, passing the breakpoints where
+//!    variables reach their bounds. Variables at a bound at `x_c` are fixed.
+//! 2. **Subspace minimisation**: the Newton step of the model over the free
+//!    variables from `x_c` (a Cholesky solve of `B_FF`), cut back to stay in
+//!    the box, gives `x̄`.
+//! 3. **Line search** along `d = x̄ − x` (feasible for steps up to 1):
+//!    backtracking by safeguarded quadratic interpolation until the Armijo
+//!    condition `f(x + αd) ≤ f(x) + 10⁻⁴ α ∇fᵀd` holds.
+//! 4. **BFGS update** of `B` with `s = αd`, `y = ∇f⁺ − ∇f`, scaled on the
+//!    first update to `yᵀy/sᵀy · I` (Nocedal & Wright eq. 6.20), skipped
+//!    when `sᵀy ≤ 2.2·10⁻¹⁶ yᵀy`, reset when the model yields no descent.
 //!
 //! It stops when the projected gradient's infinity norm is at most `gtol`,
 //! when the relative decrease `(f − f⁺)/max(|f|, |f⁺|, 1)` is at most
@@ -23,6 +25,7 @@
 //! 10⁻¹⁵ relative), or at the iteration limit.
 
 use faer::Mat;
+use faer::linalg::solvers::Solve;
 
 /// Relative size of f's rounding error that a predicted decrease must exceed.
 const ROUNDING: f64 = 1e-15;
@@ -111,10 +114,7 @@ pub fn minimize_box(
     opts: &BoxOptions,
 ) -> BoxResult {
     let n = x0.len();
-    let project =
-        |v: &mut [f64]| v.iter_mut().zip(lower.iter().zip(upper)).for_each(|(x, (&l, &u))| *x = x.clamp(l, u));
-    let mut x = x0.to_vec();
-    project(&mut x);
+    let mut x: Vec<f64> = x0.iter().zip(lower.iter().zip(upper)).map(|(x, (&l, &u))| x.clamp(l, u)).collect();
     let mut g = vec![0.0; n];
     let mut fx = f(&x, &mut g);
     let mut evaluations = 1;
@@ -125,94 +125,70 @@ pub fn minimize_box(
     if !finite(fx, &g) {
         return result(x, fx, g, 0, evaluations, BoxStatus::NumericalError);
     }
-    let mut h = Mat::<f64>::identity(n, n);
-    let mut h_is_identity = true;
-    let mut scaled = false;
-    let (mut d, mut x_new, mut g_new) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-    let mut free = vec![false; n];
+    let mut model = Model::new(n);
+    let (mut x_new, mut g_new) = (vec![0.0; n], vec![0.0; n]);
 
     for it in 0..opts.max_iterations {
-        let pg = projected_gradient_norm(&x, &g, lower, upper);
-        if pg <= opts.gtol {
+        if projected_gradient_norm(&x, &g, lower, upper) <= opts.gtol {
             return result(x, fx, g, it, evaluations, BoxStatus::ProjectedGradient);
         }
-        // ε-active set.
-        let eps = pg.min(1e-3);
-        for i in 0..n {
-            let at_lower = x[i] - lower[i] <= eps && g[i] > 0.0;
-            let at_upper = upper[i] - x[i] <= eps && g[i] < 0.0;
-            free[i] = !(at_lower || at_upper);
+        let mut d = model.direction(&x, &g, lower, upper);
+        let mut slope: f64 = g.iter().zip(&d).map(|(a, b)| a * b).sum();
+        if slope >= 0.0 && !model.is_identity() {
+            // The model lost its way: restart it from the identity.
+            model = Model::new(n);
+            d = model.direction(&x, &g, lower, upper);
+            slope = g.iter().zip(&d).map(|(a, b)| a * b).sum();
         }
+        if slope >= 0.0 || -slope <= ROUNDING * fx.abs().max(1.0) {
+            // Even the full step promises less than f's rounding error.
+            return result(x, fx, g, it, evaluations, BoxStatus::RelativeChange);
+        }
+        // Before the model has curvature, start with a step of at most 1 in any variable.
+        let dmax = d.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let mut alpha = if model.is_identity() && dmax > 1.0 { 1.0 / dmax } else { 1.0 };
         let mut accepted = false;
         // Whether any trial point had a finite value: if none did, the
         // failure is numerical, not a failure to decrease.
         let mut saw_finite = false;
-        for attempt in 0..2 {
-            if attempt == 1 {
-                if h_is_identity {
-                    break;
-                }
-                h = Mat::identity(n, n);
-                h_is_identity = true;
-                scaled = false;
+        for _ in 0..opts.max_line_search {
+            for i in 0..n {
+                // d keeps x + αd in the box for α ≤ 1; clamp away rounding.
+                x_new[i] = (x[i] + alpha * d[i]).clamp(lower[i], upper[i]);
             }
-            direction(&h, &g, &free, &mut d);
-            let slope: f64 = (0..n).filter(|&i| free[i]).map(|i| g[i] * d[i]).sum();
-            if slope >= 0.0 && !h_is_identity {
-                // Not a descent direction on the free variables: restart from steepest descent.
-                h = Mat::identity(n, n);
-                h_is_identity = true;
-                scaled = false;
-                direction(&h, &g, &free, &mut d);
-            }
-            // The first steepest-descent step is scaled to move at most 1 in any variable.
-            let dmax = d.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            let mut alpha = if h_is_identity && !scaled && dmax > 1.0 { 1.0 / dmax } else { 1.0 };
-            for _ in 0..opts.max_line_search {
-                for i in 0..n {
-                    x_new[i] = x[i] + alpha * d[i];
-                }
-                project(&mut x_new);
-                let decrease: f64 = (0..n).map(|i| g[i] * (x_new[i] - x[i])).sum();
-                if -decrease <= ROUNDING * fx.abs().max(1.0) && alpha == 1.0 {
-                    // Even the full step promises less than f's rounding error:
-                    // no decrease can be measured any more.
-                    return result(x, fx, g, it, evaluations, BoxStatus::RelativeChange);
-                }
-                if x_new == x {
-                    saw_finite = true; // the step vanished in rounding: not a numerical failure
-                    break;
-                }
-                let f_new = f(&x_new, &mut g_new);
-                evaluations += 1;
-                if !finite(f_new, &g_new) {
-                    alpha *= 0.1;
-                    continue;
-                }
-                saw_finite = true;
-                if f_new <= fx + 1e-4 * decrease {
-                    accepted = true;
-                    // Relative-change test, then the reduced BFGS update.
-                    let rel = (fx - f_new) / fx.abs().max(f_new.abs()).max(1.0);
-                    update_bfgs(&mut h, &x, &x_new, &g, &g_new, &free, &mut scaled, &mut h_is_identity);
-                    x.copy_from_slice(&x_new);
-                    g.copy_from_slice(&g_new);
-                    fx = f_new;
-                    if rel <= opts.ftol {
-                        return result(x, fx, g, it + 1, evaluations, BoxStatus::RelativeChange);
-                    }
-                    break;
-                }
-                // Backtrack by safeguarded quadratic interpolation of φ(α) = f(x(α)).
-                let dphi = decrease / alpha;
-                let a_q = -dphi * alpha * alpha / (2.0 * (f_new - fx - dphi * alpha));
-                alpha = if a_q.is_finite() { a_q.clamp(0.1 * alpha, 0.5 * alpha) } else { 0.5 * alpha };
-            }
-            if accepted {
+            if x_new == x {
+                saw_finite = true; // the step vanished in rounding: not a numerical failure
                 break;
             }
+            let f_new = f(&x_new, &mut g_new);
+            evaluations += 1;
+            if !finite(f_new, &g_new) {
+                alpha *= 0.1;
+                continue;
+            }
+            saw_finite = true;
+            if f_new <= fx + 1e-4 * alpha * slope {
+                accepted = true;
+                let rel = (fx - f_new) / fx.abs().max(f_new.abs()).max(1.0);
+                model.update(&x, &x_new, &g, &g_new);
+                x.copy_from_slice(&x_new);
+                g.copy_from_slice(&g_new);
+                fx = f_new;
+                if rel <= opts.ftol {
+                    return result(x, fx, g, it + 1, evaluations, BoxStatus::RelativeChange);
+                }
+                break;
+            }
+            // Backtrack by safeguarded quadratic interpolation of φ(α) = f(x + αd).
+            let a_q = -slope * alpha * alpha / (2.0 * (f_new - fx - slope * alpha));
+            alpha = if a_q.is_finite() { a_q.clamp(0.1 * alpha, 0.5 * alpha) } else { 0.5 * alpha };
         }
         if !accepted {
+            if !model.is_identity() {
+                // One more chance from steepest descent before giving up.
+                model = Model::new(n);
+                continue;
+            }
             let status = if saw_finite { BoxStatus::LineSearchFailed } else { BoxStatus::NumericalError };
             return result(x, fx, g, it, evaluations, status);
         }
@@ -220,50 +196,144 @@ pub fn minimize_box(
     result(x, fx, g, opts.max_iterations, evaluations, BoxStatus::IterationLimit)
 }
 
-/// `d_F = −H_FF g_F`, `d_A = −g_A`.
-fn direction(h: &Mat<f64>, g: &[f64], free: &[bool], d: &mut [f64]) {
-    let n = g.len();
-    for i in 0..n {
-        d[i] = if free[i] { -(0..n).filter(|&j| free[j]).map(|j| h[(i, j)] * g[j]).sum::<f64>() } else { -g[i] };
-    }
+/// The quadratic model `m(z) = ∇fᵀz + ½ zᵀBz` with its BFGS matrix.
+struct Model {
+    b: Mat<f64>,
+    /// Whether B is still the unscaled identity it started as.
+    identity: bool,
 }
 
-/// BFGS update of the inverse Hessian with the free parts of s and y:
-/// `H ← (I − ρ s yᵀ) H (I − ρ y sᵀ) + ρ s sᵀ`, `ρ = 1/yᵀs` (Nocedal &
-/// Wright eq. 6.17), after scaling H to `yᵀs/yᵀy · I` on the first update
-/// (eq. 6.20).
-#[allow(clippy::too_many_arguments)]
-fn update_bfgs(
-    h: &mut Mat<f64>,
-    x: &[f64],
-    x_new: &[f64],
-    g: &[f64],
-    g_new: &[f64],
-    free: &[bool],
-    scaled: &mut bool,
-    h_is_identity: &mut bool,
-) {
-    let n = x.len();
-    let s: Vec<f64> = (0..n).map(|i| if free[i] { x_new[i] - x[i] } else { 0.0 }).collect();
-    let y: Vec<f64> = (0..n).map(|i| if free[i] { g_new[i] - g[i] } else { 0.0 }).collect();
-    let sy: f64 = s.iter().zip(&y).map(|(a, b)| a * b).sum();
-    let (ss, yy) = (s.iter().map(|v| v * v).sum::<f64>(), y.iter().map(|v| v * v).sum::<f64>());
-    if sy.is_nan() || sy <= 1e-10 * (ss * yy).sqrt() {
-        return;
+impl Model {
+    fn new(n: usize) -> Self {
+        Self { b: Mat::identity(n, n), identity: true }
     }
-    if !*scaled {
-        let gamma = sy / yy;
-        *h = Mat::from_fn(n, n, |i, j| if i == j { gamma } else { 0.0 });
-        *scaled = true;
+
+    fn is_identity(&self) -> bool {
+        self.identity
     }
-    let rho = 1.0 / sy;
-    let hy: Vec<f64> = (0..n).map(|i| (0..n).map(|j| h[(i, j)] * y[j]).sum()).collect();
-    let yhy: f64 = y.iter().zip(&hy).map(|(a, b)| a * b).sum();
-    let c = rho * rho * yhy + rho;
-    for i in 0..n {
-        for j in 0..n {
-            h[(i, j)] += c * s[i] * s[j] - rho * (s[i] * hy[j] + hy[i] * s[j]);
+
+    fn bv(&self, v: &[f64], out: &mut [f64]) {
+        let n = v.len();
+        for (i, o) in out.iter_mut().enumerate() {
+            *o = (0..n).map(|j| self.b[(i, j)] * v[j]).sum();
         }
     }
-    *h_is_identity = false;
+
+    /// `x̄ − x`: the Cauchy point, then the subspace Newton step from it.
+    fn direction(&self, x: &[f64], g: &[f64], lower: &[f64], upper: &[f64]) -> Vec<f64> {
+        let n = x.len();
+        let z = self.cauchy_step(x, g, lower, upper);
+        let xc: Vec<f64> = (0..n).map(|i| (x[i] + z[i]).clamp(lower[i], upper[i])).collect();
+        let free: Vec<usize> = (0..n).filter(|&i| xc[i] > lower[i] && xc[i] < upper[i]).collect();
+        let mut d: Vec<f64> = (0..n).map(|i| xc[i] - x[i]).collect();
+        if free.is_empty() {
+            return d;
+        }
+        // r = ∇m at x_c = g + B z; solve B_FF w = −r_F.
+        let mut r = vec![0.0; n];
+        self.bv(&d, &mut r);
+        let b_ff = Mat::from_fn(free.len(), free.len(), |a, c| self.b[(free[a], free[c])]);
+        let rhs = Mat::from_fn(free.len(), 1, |a, _| -(g[free[a]] + r[free[a]]));
+        let Ok(llt) = b_ff.llt(faer::Side::Lower) else { return d };
+        let w = llt.solve(&rhs);
+        // Cut the step back to stay in the box.
+        let mut t: f64 = 1.0;
+        for (a, &i) in free.iter().enumerate() {
+            let wi = w[(a, 0)];
+            if wi > 0.0 && upper[i].is_finite() {
+                t = t.min((upper[i] - xc[i]) / wi);
+            } else if wi < 0.0 && lower[i].is_finite() {
+                t = t.min((lower[i] - xc[i]) / wi);
+            }
+        }
+        let t = t.max(0.0);
+        for (a, &i) in free.iter().enumerate() {
+            d[i] += t * w[(a, 0)];
+        }
+        d
+    }
+
+    /// `x_c − x`: the first minimiser of the model along `P(x − t g)`.
+    fn cauchy_step(&self, x: &[f64], g: &[f64], lower: &[f64], upper: &[f64]) -> Vec<f64> {
+        let n = x.len();
+        // Breakpoints: where each variable reaches its bound along −g.
+        let bp: Vec<f64> = (0..n)
+            .map(|i| {
+                if g[i] < 0.0 && upper[i].is_finite() {
+                    (x[i] - upper[i]) / g[i]
+                } else if g[i] > 0.0 && lower[i].is_finite() {
+                    (x[i] - lower[i]) / g[i]
+                } else {
+                    f64::INFINITY
+                }
+            })
+            .collect();
+        let mut d: Vec<f64> = (0..n).map(|i| if bp[i] > 0.0 { -g[i] } else { 0.0 }).collect();
+        let mut order: Vec<usize> = (0..n).filter(|&i| bp[i] > 0.0 && bp[i].is_finite()).collect();
+        order.sort_by(|&a, &b| bp[a].total_cmp(&bp[b]));
+        let mut z = vec![0.0; n];
+        let (mut bz, mut bd) = (vec![0.0; n], vec![0.0; n]);
+        let mut t_old = 0.0;
+        let mut k = 0;
+        loop {
+            self.bv(&z, &mut bz);
+            self.bv(&d, &mut bd);
+            let f1: f64 = (0..n).map(|i| (g[i] + bz[i]) * d[i]).sum();
+            let f2: f64 = (0..n).map(|i| d[i] * bd[i]).sum();
+            if f1 >= 0.0 || d.iter().all(|&v| v == 0.0) {
+                return z;
+            }
+            let dt_min = if f2 > 0.0 { -f1 / f2 } else { f64::INFINITY };
+            let t_next = order.get(k).map_or(f64::INFINITY, |&i| bp[i]);
+            if dt_min < t_next - t_old {
+                for i in 0..n {
+                    z[i] += dt_min * d[i];
+                }
+                return z;
+            }
+            if !t_next.is_finite() {
+                return z; // unbounded model along d: cannot happen with B positive definite
+            }
+            let dt = t_next - t_old;
+            for i in 0..n {
+                z[i] += dt * d[i];
+            }
+            // Variables reaching their bound here stop moving.
+            while k < order.len() && bp[order[k]] <= t_next {
+                let i = order[k];
+                z[i] = if g[i] < 0.0 { upper[i] - x[i] } else { lower[i] - x[i] };
+                d[i] = 0.0;
+                k += 1;
+            }
+            t_old = t_next;
+        }
+    }
+
+    /// BFGS update of B: `B ← B − B s sᵀB / sᵀBs + y yᵀ / yᵀs`.
+    fn update(&mut self, x: &[f64], x_new: &[f64], g: &[f64], g_new: &[f64]) {
+        let n = x.len();
+        let s: Vec<f64> = (0..n).map(|i| x_new[i] - x[i]).collect();
+        let y: Vec<f64> = (0..n).map(|i| g_new[i] - g[i]).collect();
+        let sy: f64 = s.iter().zip(&y).map(|(a, b)| a * b).sum();
+        let yy: f64 = y.iter().map(|v| v * v).sum();
+        if sy.is_nan() || sy <= 2.2e-16 * yy {
+            return;
+        }
+        if self.identity {
+            let theta = yy / sy;
+            self.b = Mat::from_fn(n, n, |i, j| if i == j { theta } else { 0.0 });
+            self.identity = false;
+        }
+        let mut bs = vec![0.0; n];
+        self.bv(&s, &mut bs);
+        let sbs: f64 = s.iter().zip(&bs).map(|(a, b)| a * b).sum();
+        if sbs <= 0.0 {
+            return;
+        }
+        for i in 0..n {
+            for j in 0..n {
+                self.b[(i, j)] += y[i] * y[j] / sy - bs[i] * bs[j] / sbs;
+            }
+        }
+    }
 }
