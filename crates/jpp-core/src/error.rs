@@ -37,6 +37,32 @@ pub enum Error {
         /// Variables in the problem.
         num_vars: usize,
     },
+    /// A URDF could not be read or used.
+    #[error("{file}: {element}: {reason}")]
+    Urdf {
+        /// The file (or `<string>`).
+        file: String,
+        /// The element at fault, e.g. `joint 'elbow'` or `link 'palm' mesh 'palm.stl'`.
+        element: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// No link or joint of that name.
+    #[error("the robot has no {kind} named '{name}'")]
+    UnknownName {
+        /// `link` or `joint`.
+        kind: &'static str,
+        /// The name asked for.
+        name: String,
+    },
+    /// The base link is not an ancestor of the tip link.
+    #[error("'{base}' is not an ancestor of '{tip}': no serial chain between them")]
+    NotAChain {
+        /// Base link.
+        base: String,
+        /// Tip link.
+        tip: String,
+    },
     /// A solver option is out of range.
     #[error("solver option {name} = {value} is out of range")]
     InvalidOption {
@@ -45,6 +71,12 @@ pub enum Error {
         /// Its value.
         value: f64,
     },
+}
+
+impl Error {
+    pub(crate) fn urdf(source: &str, element: &str, reason: impl std::fmt::Display) -> Self {
+        Error::Urdf { file: source.to_string(), element: element.to_string(), reason: reason.to_string() }
+    }
 }
 
 /// `Result` with this crate's [`Error`].

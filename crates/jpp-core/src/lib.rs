@@ -14,11 +14,15 @@
 //! - [`solver`]: the generic constrained optimiser (augmented Lagrangian
 //!   around projected BFGS, multi-start) the planner's problem is solved with.
 //!
-//! The robot model, grasp model, costs, constraints and planners follow,
-//! each as a module of this crate.
+//! - [`robot`]: URDF kinematic trees, serial chains (forward kinematics,
+//!   Jacobians) and inverse kinematics, with the bundled iiwa 7 + ReFlex-like hand.
+//!
+//! The grasp model, costs, constraints and planners follow, each as a
+//! module of this crate.
 #![warn(missing_docs)]
 
 mod error;
+pub mod robot;
 pub mod solver;
 
 pub use error::{Error, Result};

@@ -1,0 +1,245 @@
+//! Robot model: the bundled iiwa against its DH parameters, Jacobians
+//! against central differences, IK round trips, URDF features and errors.
+#![allow(clippy::unwrap_used)]
+
+use std::f64::consts::FRAC_PI_2;
+use std::path::Path;
+
+use jpp_core::Error;
+use jpp_core::robot::{Chain, IkOptions, IkStatus, IkTarget, RobotModel, solve_ik};
+use nalgebra::{Isometry3, Matrix4, Point3, Vector3};
+
+fn bundled() -> RobotModel {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/robots/iiwa7_reflex/iiwa7_reflex.urdf");
+    RobotModel::from_urdf_file(&path, &[]).unwrap()
+}
+
+/// Deterministic uniform numbers in [0, 1).
+struct Lcg(u64);
+impl Lcg {
+    fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn within(&mut self, chain: &Chain) -> Vec<f64> {
+        (0..chain.dof())
+            .map(|i| {
+                let (l, h) = (chain.lower()[i].max(-3.0), chain.upper()[i].min(3.0));
+                l + (h - l) * self.next()
+            })
+            .collect()
+    }
+}
+
+/// Classic DH of the iiwa 7 R800, written out independently of the URDF:
+/// `T = Πᵢ Rz(qᵢ) Tz(dᵢ) Tx(aᵢ) Rx(αᵢ)` with `a = 0`.
+fn iiwa_dh(q: &[f64]) -> Matrix4<f64> {
+    let d = [0.34, 0.0, 0.40, 0.0, 0.40, 0.0, 0.126];
+    let alpha = [-FRAC_PI_2, FRAC_PI_2, FRAC_PI_2, -FRAC_PI_2, -FRAC_PI_2, FRAC_PI_2, 0.0];
+    let mut t = Matrix4::identity();
+    for i in 0..7 {
+        let (st, ct) = q[i].sin_cos();
+        let (sa, ca) = alpha[i].sin_cos();
+        #[rustfmt::skip]
+        let a = Matrix4::new(
+            ct, -st * ca,  st * sa, 0.0,
+            st,  ct * ca, -ct * sa, 0.0,
+            0.0,      sa,       ca, d[i],
+            0.0,     0.0,      0.0, 1.0,
+        );
+        t *= a;
+    }
+    t
+}
+
+#[test]
+fn bundled_iiwa_fk_matches_its_dh_parameters() {
+    let model = bundled();
+    let chain = Chain::new(&model, "iiwa_link_0", "iiwa_link_ee").unwrap();
+    assert_eq!(chain.dof(), 7);
+    let limits: Vec<f64> =
+        [170.0f64, 120.0, 170.0, 120.0, 170.0, 120.0, 175.0].iter().map(|d| d.to_radians()).collect();
+    for (i, lim) in limits.iter().enumerate() {
+        assert!((chain.upper()[i] - lim).abs() < 1e-12 && (chain.lower()[i] + lim).abs() < 1e-12);
+    }
+    let mut rng = Lcg(1);
+    for _ in 0..500 {
+        let q = rng.within(&chain);
+        let x = chain.tip_pose(&q).unwrap().to_homogeneous();
+        let want = iiwa_dh(&q);
+        let err = (x - want).abs().max();
+        assert!(err < 1e-9, "q = {q:?}: max |ΔT| = {err:e}");
+    }
+    // The zero configuration stands straight up: flange at 0.34 + 0.4 + 0.4 + 0.126.
+    let top = chain.tip_pose(&[0.0; 7]).unwrap();
+    assert!((top.translation.vector - Vector3::new(0.0, 0.0, 1.266)).norm() < 1e-12);
+}
+
+/// ∂p/∂q and the angular Jacobian of a point on `link` against central differences.
+fn check_jacobian(model: &RobotModel, base: &str, link: &str, seed: u64) {
+    let chain = Chain::new(model, base, link).unwrap();
+    let n = chain.dof();
+    let mut rng = Lcg(seed);
+    let k = chain.len() - 1;
+    let mut frames = vec![Isometry3::identity(); chain.len()];
+    for _ in 0..50 {
+        let q = rng.within(&chain);
+        let p_l = Point3::new(rng.next() - 0.5, rng.next() - 0.5, rng.next() - 0.5) * 0.2;
+        chain.fk(&q, &mut frames).unwrap();
+        let p_b = frames[k] * p_l;
+        let (mut lin, mut ang) = (vec![0.0; 3 * n], vec![0.0; 3 * n]);
+        chain.jacobian(&frames, k, &p_b, &mut lin, &mut ang);
+        let h = 1e-6;
+        for j in 0..n {
+            let (mut qp, mut qm) = (q.clone(), q.clone());
+            qp[j] += h;
+            qm[j] -= h;
+            let (xp, xm) = (chain.tip_pose(&qp).unwrap(), chain.tip_pose(&qm).unwrap());
+            let dp = ((xp * p_l) - (xm * p_l)) / (2.0 * h);
+            let dw = (xp.rotation * xm.rotation.inverse()).scaled_axis() / (2.0 * h);
+            for r in 0..3 {
+                assert!((lin[r * n + j] - dp[r]).abs() < 1e-6, "{link}: ∂p{r}/∂q{j} {} vs {}", lin[r * n + j], dp[r]);
+                assert!((ang[r * n + j] - dw[r]).abs() < 1e-6, "{link}: ∂ω{r}/∂q{j} {} vs {}", ang[r * n + j], dw[r]);
+            }
+        }
+    }
+}
+
+#[test]
+fn jacobians_match_central_differences() {
+    let model = bundled();
+    check_jacobian(&model, "iiwa_link_0", "iiwa_link_ee", 2);
+    check_jacobian(&model, "iiwa_link_0", "iiwa_link_4", 3);
+    // Through the hand: preshape, flexion and the mimicking distal joint.
+    check_jacobian(&model, "iiwa_link_0", "reflex_distal_1", 4);
+    check_jacobian(&model, "iiwa_link_0", "reflex_distal_2", 5);
+    let features = features();
+    check_jacobian(&features, "base", "finger_b", 6);
+}
+
+#[test]
+fn hand_joints_follow_the_reflex_layout() {
+    let model = bundled();
+    let f1 = Chain::new(&model, "reflex_palm", "reflex_distal_1").unwrap();
+    let f2 = Chain::new(&model, "reflex_palm", "reflex_distal_2").unwrap();
+    let f3 = Chain::new(&model, "reflex_palm", "reflex_distal_3").unwrap();
+    assert_eq!(f1.joint_names(), ["reflex_preshape", "reflex_flex_1"]);
+    // Finger 2's swivel mimics finger 1's preshape joint, off its chain:
+    // the preshape becomes finger 2's first variable, and turns it the other way.
+    assert_eq!(f2.joint_names(), ["reflex_preshape", "reflex_flex_2"]);
+    let (a, b) = (f1.tip_pose(&[0.5, 0.0]).unwrap(), f2.tip_pose(&[0.5, 0.0]).unwrap());
+    let (a0, b0) = (f1.tip_pose(&[0.0, 0.0]).unwrap(), f2.tip_pose(&[0.0, 0.0]).unwrap());
+    let swivel = |x: Isometry3<f64>, x0: Isometry3<f64>| (x.rotation * x0.rotation.inverse()).scaled_axis();
+    assert!((swivel(a, a0) - Vector3::x() * 0.5).norm() < 1e-12);
+    assert!((swivel(b, b0) + Vector3::x() * 0.5).norm() < 1e-12);
+    assert_eq!(f3.joint_names(), ["reflex_flex_3"]);
+    // The distal link turns 0.6 × the proximal flexion: at flexion 1 rad the
+    // distal link's x axis is 1.6 rad from the palm's (about the finger's −y).
+    let x = f1.tip_pose(&[0.0, 1.0]).unwrap();
+    let angle = x.rotation.angle();
+    assert!((angle - 1.6).abs() < 1e-12, "{angle}");
+    // The approach axis: the palm's +x is the flange's +z.
+    let arm = Chain::new(&model, "iiwa_link_0", "reflex_tcp").unwrap();
+    let tcp = arm.tip_pose(&[0.0; 7]).unwrap();
+    assert!((tcp.rotation * Vector3::x() - Vector3::z()).norm() < 1e-12);
+    assert!((tcp.translation.vector - Vector3::new(0.0, 0.0, 1.266 + 0.12)).norm() < 1e-12);
+}
+
+#[test]
+fn ik_round_trips_random_configurations() {
+    let model = bundled();
+    let chain = Chain::new(&model, "iiwa_link_0", "iiwa_link_ee").unwrap();
+    let mut rng = Lcg(7);
+    let opts = IkOptions::default();
+    let (mut ok, mut converged, trials) = (0, 0, 1000);
+    for t in 0..trials {
+        let q = rng.within(&chain);
+        let target = chain.tip_pose(&q).unwrap();
+        let seed = rng.within(&chain);
+        let r = solve_ik(&chain, &IkTarget::pose(&target), &seed, &IkOptions { seed: t, ..opts }).unwrap();
+        let reached = chain.tip_pose(&r.q).unwrap();
+        let pe = (reached.translation.vector - target.translation.vector).norm();
+        let oe = (reached.rotation * target.rotation.inverse()).angle();
+        assert!(r.q.iter().zip(chain.lower().iter().zip(chain.upper())).all(|(q, (l, u))| q >= l && q <= u));
+        assert!((pe - r.position_error).abs() < 1e-9 && (oe - r.orientation_error).abs() < 1e-6);
+        if pe <= 1e-3 && oe <= 0.01 {
+            ok += 1;
+        }
+        // Converged means within the (tighter) solver tolerances.
+        if r.status == IkStatus::Converged {
+            converged += 1;
+            assert!(pe <= opts.position_tolerance && oe <= opts.orientation_tolerance * 1.0001);
+        }
+    }
+    println!("IK: {ok}/{trials} reached within 1 mm and 0.01 rad, {converged} converged");
+    assert!(ok * 100 >= trials * 99, "{ok}/{trials}");
+}
+
+#[test]
+fn unreachable_targets_are_reported_not_panicked() {
+    let model = bundled();
+    let chain = Chain::new(&model, "iiwa_link_0", "iiwa_link_ee").unwrap();
+    let far = IkTarget::position(Point3::new(3.0, 0.0, 0.5));
+    let r = solve_ik(&chain, &far, &[0.0; 7], &IkOptions { restarts: 3, ..IkOptions::default() }).unwrap();
+    assert_eq!(r.status, IkStatus::NotConverged);
+    assert!(r.position_error > 1.5, "{}", r.position_error);
+    assert!(matches!(solve_ik(&chain, &far, &[0.0; 3], &IkOptions::default()), Err(Error::SizeMismatch { .. })));
+}
+
+fn features() -> RobotModel {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    RobotModel::from_urdf_file(&dir.join("features.urdf"), &[dir.join("pkgs")]).unwrap()
+}
+
+#[test]
+fn urdf_features_load_and_move_as_written() {
+    let m = features();
+    let chain = Chain::new(&m, "base", "finger_b").unwrap();
+    assert_eq!(chain.joint_names(), ["spin", "lift", "grip"]);
+    assert_eq!(chain.lower()[0], f64::NEG_INFINITY);
+    let turntable = &m.links[m.link("turntable").unwrap()];
+    match &turntable.collision[0].1 {
+        jpp_core::robot::Geometry::Mesh { path, scale } => {
+            assert!(path.ends_with("demo_pkg/meshes/link.stl"));
+            assert_eq!(*scale, Vector3::new(1.0, 1.0, 2.0));
+        }
+        g => panic!("expected a mesh, got {g:?}"),
+    }
+    // grip_mirror = −2·grip + 0.1 about y, after grip about x.
+    let (spin, lift, grip) = (0.7, 0.3, 0.4);
+    let x = chain.tip_pose(&[spin, lift, grip]).unwrap();
+    let iso = |xyz: [f64; 3], rpy: [f64; 3]| {
+        Isometry3::from_parts(
+            nalgebra::Translation3::new(xyz[0], xyz[1], xyz[2]),
+            nalgebra::UnitQuaternion::from_euler_angles(rpy[0], rpy[1], rpy[2]),
+        )
+    };
+    let rot = |axis: Vector3<f64>, a: f64| Isometry3::rotation(axis * a);
+    let want = iso([0.0, 0.0, 0.1], [0.0, 0.0, 0.3])
+        * rot(Vector3::z(), spin)
+        * iso([0.2, 0.0, 0.0], [0.1, 0.2, 0.3])
+        * Isometry3::translation(0.0, 0.0, lift)
+        * iso([0.0, 0.02, 0.0], [0.0; 3])
+        * rot(Vector3::x(), grip)
+        * iso([0.0, 0.05, 0.0], [0.0; 3])
+        * rot(Vector3::y(), -2.0 * grip + 0.1);
+    assert!((x.to_homogeneous() - want.to_homogeneous()).abs().max() < 1e-12);
+}
+
+#[test]
+fn urdf_errors_name_the_file_and_element() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    // Without the package directory, the package:// mesh is missing.
+    let err = RobotModel::from_urdf_file(&dir.join("features.urdf"), &[]).unwrap_err();
+    let msg = err.to_string();
+    assert!(msg.contains("features.urdf") && msg.contains("link 'turntable'") && msg.contains("link.stl"), "{msg}");
+    // Malformed XML and unknown links.
+    let bad = RobotModel::from_urdf_str("<robot name='x'><link name='a'></robot>", None, &[]).unwrap_err();
+    assert!(matches!(bad, Error::Urdf { .. }), "{bad}");
+    let dangling = "<robot name='x'><link name='a'/><joint name='j' type='fixed'><parent link='a'/><child link='b'/></joint></robot>";
+    let err = RobotModel::from_urdf_str(dangling, None, &[]).unwrap_err().to_string();
+    assert!(err.contains("joint 'j'") && err.contains("no link named 'b'"), "{err}");
+    let m = bundled();
+    assert!(matches!(Chain::new(&m, "reflex_palm", "iiwa_link_0"), Err(Error::NotAChain { .. })));
+    assert!(matches!(Chain::new(&m, "nope", "iiwa_link_0"), Err(Error::UnknownName { kind: "link", .. })));
+}
