@@ -9,13 +9,31 @@ use std::hint::black_box;
 use std::path::Path;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use jpp_core::robot::{Chain, IkOptions, IkStatus, IkTarget, RobotModel, solve_ik};
+use jpp_core::robot::{Chain, IkOptions, IkStatus, IkTarget, RobotModel, SphereSet, solve_ik};
 use nalgebra::{Isometry3, Point3};
 
-fn chain() -> Chain {
+fn model() -> RobotModel {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/robots/iiwa7_reflex/iiwa7_reflex.urdf");
-    let model = RobotModel::from_urdf_file(&path, &[]).unwrap();
-    Chain::new(&model, "iiwa_link_0", "iiwa_link_ee").unwrap()
+    RobotModel::from_urdf_file(&path, &[]).unwrap()
+}
+
+fn chain() -> Chain {
+    Chain::new(&model(), "iiwa_link_0", "iiwa_link_ee").unwrap()
+}
+
+fn spheres(c: &mut Criterion) {
+    let model = model();
+    let tips = ["reflex_palm", "reflex_distal_1", "reflex_distal_2", "reflex_distal_3"];
+    let set = SphereSet::new(&model, "iiwa_link_0", &tips, &Default::default()).unwrap();
+    let n = set.centers.joint_names().len();
+    eprintln!("{} spheres over {} variables", set.radii.len(), n);
+    let q: Vec<f64> = (0..n).map(|i| 0.5 * (set.centers.lower()[i] + set.centers.upper()[i]) + 0.1).collect();
+    let (mut p, mut j) = (vec![Point3::origin(); set.centers.len()], vec![0.0; set.centers.len() * 3 * n]);
+    let mut g = c.benchmark_group("spheres_arm_and_hand");
+    g.bench_function("jpp_all_centres_with_jacobians", |b| {
+        b.iter(|| set.centers.eval(black_box(&q), &mut p, &mut j).unwrap())
+    });
+    g.finish();
 }
 
 fn configs(chain: &Chain, n: usize, mut state: u64) -> Vec<Vec<f64>> {
@@ -75,7 +93,9 @@ fn ik(c: &mut Criterion) {
     let converged = targets
         .iter()
         .zip(&seeds)
-        .filter(|(t, s)| solve_ik(&chain, &IkTarget::pose(t), s, &IkOptions::default()).unwrap().status == IkStatus::Converged)
+        .filter(|(t, s)| {
+            solve_ik(&chain, &IkTarget::pose(t), s, &IkOptions::default()).unwrap().status == IkStatus::Converged
+        })
         .count();
     eprintln!("IK converged on {converged}/{} targets", targets.len());
     let mut g = c.benchmark_group("ik_7dof_full_pose");
@@ -97,5 +117,5 @@ fn ik(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, fk, ik);
+criterion_group!(benches, fk, ik, spheres);
 criterion_main!(benches);

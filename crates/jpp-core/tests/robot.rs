@@ -243,3 +243,105 @@ fn urdf_errors_name_the_file_and_element() {
     assert!(matches!(Chain::new(&m, "reflex_palm", "iiwa_link_0"), Err(Error::NotAChain { .. })));
     assert!(matches!(Chain::new(&m, "nope", "iiwa_link_0"), Err(Error::UnknownName { kind: "link", .. })));
 }
+
+const HAND_TIPS: [&str; 3] = ["reflex_distal_1", "reflex_distal_2", "reflex_distal_3"];
+
+#[test]
+fn spheres_cover_every_primitive_of_the_bundled_robot() {
+    use jpp_core::robot::{Geometry, cover};
+    let model = bundled();
+    let mut rng = Lcg(11);
+    let mut checked = 0;
+    for link in &model.links {
+        let spheres = cover(&link.collision, &link.name).unwrap();
+        for (x, g) in &link.collision {
+            for _ in 0..2000 {
+                let (u, v, w) = (rng.next(), rng.next(), rng.next());
+                // A uniform point inside the primitive, in its own frame.
+                let p = match *g {
+                    Geometry::Box { half_extents: h } => {
+                        Point3::new((2.0 * u - 1.0) * h.x, (2.0 * v - 1.0) * h.y, (2.0 * w - 1.0) * h.z)
+                    }
+                    Geometry::Cylinder { radius, length } => {
+                        let (r, t) = (radius * u.sqrt(), std::f64::consts::TAU * v);
+                        Point3::new(r * t.cos(), r * t.sin(), (w - 0.5) * length)
+                    }
+                    Geometry::Sphere { radius } => {
+                        let d = Vector3::new(2.0 * u - 1.0, 2.0 * v - 1.0, 2.0 * w - 1.0);
+                        if d.norm() > 1.0 {
+                            continue;
+                        }
+                        Point3::from(d * radius)
+                    }
+                    _ => unreachable!("the bundled robot has primitives only"),
+                };
+                let p_l = x * p;
+                assert!(
+                    spheres.iter().any(|(c, r)| (p_l - c).norm() <= r + 1e-12),
+                    "{}: point {p_l} of {g:?} is in no sphere",
+                    link.name
+                );
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 20_000, "{checked}");
+}
+
+#[test]
+fn sphere_and_hand_point_jacobians_match_central_differences() {
+    use jpp_core::robot::{SphereSet, TreePoints, surface_points};
+    let model = bundled();
+    let mut tips = vec!["reflex_palm"];
+    tips.extend(HAND_TIPS);
+    let spheres = SphereSet::new(&model, "iiwa_link_0", &tips, &Default::default()).unwrap();
+    let hand = TreePoints::new(&model, "iiwa_link_0", &HAND_TIPS, |l| Ok(surface_points(&l.collision, 0.01))).unwrap();
+    // One variable vector: 7 arm joints, the preshape, three flexions.
+    assert_eq!(spheres.centers.joint_names().len(), 11);
+    assert_eq!(&hand.joint_names()[7..], ["reflex_preshape", "reflex_flex_1", "reflex_flex_2", "reflex_flex_3"]);
+    assert_eq!(spheres.radii.len(), spheres.centers.len());
+    assert!(hand.len() > 200, "{} hand points", hand.len());
+    let mut rng = Lcg(12);
+    for set in [&spheres.centers, &hand] {
+        let n = set.joint_names().len();
+        for _ in 0..10 {
+            let q: Vec<f64> = (0..n).map(|i| set.lower()[i] + (set.upper()[i] - set.lower()[i]) * rng.next()).collect();
+            let (mut p, mut j) = (vec![Point3::origin(); set.len()], vec![0.0; set.len() * 3 * n]);
+            set.eval(&q, &mut p, &mut j).unwrap();
+            let h = 1e-6;
+            let (mut pp, mut pm, mut jj) = (p.clone(), p.clone(), j.clone());
+            for v in 0..n {
+                let (mut qp, mut qm) = (q.clone(), q.clone());
+                qp[v] += h;
+                qm[v] -= h;
+                set.eval(&qp, &mut pp, &mut jj).unwrap();
+                set.eval(&qm, &mut pm, &mut jj).unwrap();
+                for i in 0..set.len() {
+                    let fd = (pp[i] - pm[i]) / (2.0 * h);
+                    for r in 0..3 {
+                        let a = j[i * 3 * n + r * n + v];
+                        assert!(
+                            (a - fd[r]).abs() < 1e-6,
+                            "point {i}, ∂{r}/∂{}: {a} vs {}",
+                            set.joint_names()[v],
+                            fd[r]
+                        );
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn mesh_links_need_given_spheres() {
+    use jpp_core::robot::SphereSet;
+    let m = features();
+    let err = SphereSet::new(&m, "base", &["finger_b"], &Default::default()).unwrap_err().to_string();
+    assert!(err.contains("link 'turntable'") && err.contains("sidecar"), "{err}");
+    let mut given = std::collections::HashMap::new();
+    given.insert("turntable".to_string(), vec![[0.0, 0.0, 0.05, 0.1]]);
+    given.insert("slider".to_string(), vec![[0.0, 0.0, 0.0, 0.02], [0.0, 0.0, 0.03, 0.02]]);
+    let s = SphereSet::new(&m, "base", &["finger_b"], &given).unwrap();
+    assert_eq!(s.radii, vec![0.1, 0.02, 0.02]);
+}

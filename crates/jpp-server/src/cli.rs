@@ -2,6 +2,7 @@
 
 use clap::{Parser, Subcommand};
 
+use crate::kin_cmd::{FkArgs, IkArgs};
 use crate::sdf_cmd::SdfArgs;
 
 /// jpp: joint pick-and-place planning.
@@ -18,6 +19,10 @@ pub struct Cli {
 pub enum Command {
     /// Build a signed distance field from a point cloud file and save it as .npy (+ .json, optional .png).
     Sdf(SdfArgs),
+    /// Forward kinematics of a URDF chain: the tip pose in the base frame, as JSON.
+    Fk(FkArgs),
+    /// Inverse kinematics of a URDF chain to a position (and orientation), as JSON.
+    Ik(IkArgs),
 }
 
 /// Runs a parsed command line; returns the line to print on success.
@@ -27,5 +32,7 @@ pub fn run(cli: &Cli) -> anyhow::Result<String> {
             let report = crate::sdf_cmd::run(args)?;
             Ok(crate::sdf_cmd::summary(args, &report))
         }
+        Command::Fk(args) => crate::kin_cmd::fk(args),
+        Command::Ik(args) => crate::kin_cmd::ik(args),
     }
 }

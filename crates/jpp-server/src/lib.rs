@@ -5,6 +5,7 @@
 //!
 //! - `jpp sdf`: build a signed distance field from a cloud file
 //!   ([`sdf_cmd`]).
+//! - `jpp fk`, `jpp ik`: kinematics of a URDF chain ([`kin_cmd`]).
 //!
 //! The planning daemon (`serve`), one-shot `plan`, `demo`, `replay` and
 //! `bench` arrive with the planner; see ARCHITECTURE.md.
@@ -12,5 +13,6 @@
 
 pub mod cli;
 pub mod cloud_io;
+pub mod kin_cmd;
 pub mod sdf_cmd;
 mod slice_png;

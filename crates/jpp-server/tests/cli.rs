@@ -138,3 +138,46 @@ fn usage_errors_come_from_clap_with_status_2() {
     assert_eq!(run.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&run.stderr).contains("expected X,Y,Z"));
 }
+
+fn json(out: &Output) -> serde_json::Value {
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn fk_and_ik_of_the_bundled_robot_round_trip() {
+    let urdf = repo().join("assets/robots/iiwa7_reflex/iiwa7_reflex.urdf");
+    let urdf = urdf.to_str().unwrap();
+    // Straight up at zero: the flange 1.266 m above the base.
+    let fk = json(&jpp(&["fk", "--urdf", urdf, "--q", "0,0,0,0,0,0,0"]));
+    let p: Vec<f64> = serde_json::from_value(fk["position"].clone()).unwrap();
+    assert!((p[2] - 1.266).abs() < 1e-12 && p[0].abs() < 1e-12, "{p:?}");
+    // A bent pose, then IK to it.
+    let fk = json(&jpp(&["fk", "--q", "0.3,0.5,-0.2,-1.2,0.4,0.8,-0.5"]));
+    let (p, q) = (fk["position"].as_array().unwrap(), fk["quaternion"].as_array().unwrap());
+    let s = |v: &[serde_json::Value]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(",");
+    let ik = json(&jpp(&["ik", "--position", &s(p), "--quaternion", &s(q)]));
+    assert_eq!(ik["status"], "converged");
+    let q_ik: Vec<f64> = serde_json::from_value(ik["q"].clone()).unwrap();
+    let q_arg = q_ik.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",");
+    let back = json(&jpp(&["fk", "--q", &q_arg]));
+    let pb: Vec<f64> = serde_json::from_value(back["position"].clone()).unwrap();
+    let pa: Vec<f64> = serde_json::from_value(fk["position"].clone()).unwrap();
+    assert!(pa.iter().zip(&pb).all(|(a, b)| (a - b).abs() < 1e-4), "{pa:?} vs {pb:?}");
+    // Unreachable: a result, not an error.
+    let far = json(&jpp(&["ik", "--position", "3,0,0", "--restarts", "2"]));
+    assert_eq!(far["status"], "not_converged");
+    assert!(far["position_error"].as_f64().unwrap() > 1.0);
+    // A hand chain with the mimicking finger: preshape and flexion are its variables.
+    let f2 = json(&jpp(&["fk", "--base", "reflex_palm", "--tip", "reflex_distal_2", "--q", "0.5,0.2"]));
+    assert_eq!(f2["joints"], serde_json::json!(["reflex_preshape", "reflex_flex_2"]));
+}
+
+#[test]
+fn kinematics_misuse_exits_non_zero_with_a_reason() {
+    assert_fails(&jpp(&["fk", "--q", "0,0"]), "--q needs 7 values");
+    assert_fails(&jpp(&["fk", "--tip", "no_such_link", "--q", "0"]), "no link named 'no_such_link'");
+    assert_fails(&jpp(&["ik", "--position", "0.5,0"]), "--position needs 3 values");
+    assert_fails(&jpp(&["ik", "--position", "0.5,0,0.5", "--quaternion", "0,0,0,0"]), "must not be zero");
+    assert_fails(&jpp(&["fk", "--urdf", "missing.urdf", "--q", "0"]), "missing.urdf");
+}

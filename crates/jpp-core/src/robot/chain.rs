@@ -5,6 +5,29 @@ use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 use super::model::{JointKind, RobotModel};
 use crate::{Error, Result};
 
+/// A moving joint's axis in the base frame (see [`Chain::axes`]).
+#[derive(Clone, Copy, Debug)]
+pub struct JointAxis {
+    /// Unit axis in the base frame.
+    pub axis: Vector3<f64>,
+    /// A point on the axis (the joint frame's origin), base frame.
+    pub origin: Point3<f64>,
+    /// The chain variable moving it.
+    pub var: usize,
+    /// Its mimic multiplier (1 for a variable's own joint).
+    pub multiplier: f64,
+    /// Translation rather than rotation.
+    pub prismatic: bool,
+}
+
+impl JointAxis {
+    /// Velocity of point `p` per unit of the joint's own motion.
+    #[inline]
+    pub fn point_velocity(&self, p: &Point3<f64>) -> Vector3<f64> {
+        if self.prismatic { self.axis } else { self.axis.cross(&(p - self.origin)) }
+    }
+}
+
 /// One joint of a chain, with how it moves.
 #[derive(Clone, Debug)]
 struct Step {
@@ -149,6 +172,24 @@ impl Chain {
         let mut frames = vec![Isometry3::identity(); self.len()];
         self.fk(q, &mut frames)?;
         Ok(frames.last().copied().unwrap_or_else(Isometry3::identity))
+    }
+
+    /// Each joint's world axis, for Jacobians of many points: entry i is
+    /// `Some(axis)` for a moving joint, from frames of [`fk`](Self::fk).
+    pub fn axes(&self, frames: &[Isometry3<f64>], out: &mut Vec<Option<JointAxis>>) {
+        out.clear();
+        let mut parent = Isometry3::identity();
+        for (i, step) in self.steps.iter().enumerate() {
+            let joint_frame = parent * step.origin;
+            parent = frames[i];
+            out.push(step.var.map(|(var, multiplier, _)| JointAxis {
+                axis: joint_frame.rotation * step.axis.into_inner(),
+                origin: Point3::from(joint_frame.translation.vector),
+                var,
+                multiplier,
+                prismatic: step.kind == JointKind::Prismatic,
+            }));
+        }
     }
 
     /// Geometric Jacobian of a point fixed on the child link of frame `k`,
