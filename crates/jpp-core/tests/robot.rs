@@ -334,14 +334,43 @@ fn sphere_and_hand_point_jacobians_match_central_differences() {
 }
 
 #[test]
-fn mesh_links_need_given_spheres() {
-    use jpp_core::robot::SphereSet;
+fn stl_meshes_are_covered_and_sidecars_override() {
+    use jpp_core::robot::{SphereSet, parse_sphere_sidecar};
     let m = features();
-    let err = SphereSet::new(&m, "base", &["finger_b"], &Default::default()).unwrap_err().to_string();
-    assert!(err.contains("link 'turntable'") && err.contains("sidecar"), "{err}");
-    let mut given = std::collections::HashMap::new();
-    given.insert("turntable".to_string(), vec![[0.0, 0.0, 0.05, 0.1]]);
-    given.insert("slider".to_string(), vec![[0.0, 0.0, 0.0, 0.02], [0.0, 0.0, 0.03, 0.02]]);
+    // The tetrahedron (scaled ×2 in z on the turntable) lies inside its spheres.
+    let s = SphereSet::new(&m, "base", &["finger_b"], &Default::default()).unwrap();
+    let turntable = m.link("turntable").unwrap();
+    let spheres = jpp_core::robot::cover(&m.links[turntable].collision, "turntable").unwrap();
+    let x = m.links[turntable].collision[0].0;
+    let mut rng = Lcg(21);
+    for _ in 0..2000 {
+        // Uniform in the tetrahedron (0,0,0), (0.04,0,0), (0,0.03,0), (0,0,0.05) by sorted barycentrics.
+        let (mut a, mut b, mut c) = (rng.next(), rng.next(), rng.next());
+        if a + b > 1.0 {
+            (a, b) = (1.0 - a, 1.0 - b);
+        }
+        if b + c > 1.0 {
+            (b, c) = (1.0 - c, 1.0 - a - b);
+        } else if a + b + c > 1.0 {
+            (a, c) = (1.0 - b - c, a + b + c - 1.0);
+        }
+        let p = x * Point3::new(0.04 * a, 0.03 * b, 0.05 * 2.0 * c);
+        assert!(spheres.iter().any(|(q, r)| (p - q).norm() <= r + 1e-12), "{p}");
+    }
+    assert!(s.radii.len() >= spheres.len());
+    // A sidecar replaces a link's spheres.
+    let given =
+        parse_sphere_sidecar(r#"{"turntable": [[0, 0, 0.05, 0.1]], "slider": [[0, 0, 0, 0.02], [0, 0, 0.03, 0.02]]}"#)
+            .unwrap();
     let s = SphereSet::new(&m, "base", &["finger_b"], &given).unwrap();
     assert_eq!(s.radii, vec![0.1, 0.02, 0.02]);
+    assert!(parse_sphere_sidecar(r#"{"a": [[0, 0, 0, -1]]}"#).is_err());
+    assert!(parse_sphere_sidecar("not json").is_err());
+    // Mesh formats other than STL need a sidecar, and say so.
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    let urdf = r#"<robot name="dae"><link name="a"/><link name="b"><collision><geometry><mesh filename="pkgs/demo_pkg/meshes/link.dae"/></geometry></collision></link>
+        <joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>"#;
+    let m = RobotModel::from_urdf_str(urdf, Some(&dir), &[]).unwrap();
+    let err = SphereSet::new(&m, "a", &["b"], &Default::default()).unwrap_err().to_string();
+    assert!(err.contains("link.dae") && err.contains("link 'b'") && err.contains("sidecar"), "{err}");
 }

@@ -16,4 +16,4 @@ mod spheres;
 pub use chain::{Chain, JointAxis};
 pub use ik::{IkOptions, IkResult, IkStatus, IkTarget, solve_ik};
 pub use model::{Geometry, Joint, JointKind, Link, Mimic, RobotModel};
-pub use spheres::{SphereSet, TreePoints, cover, surface_points};
+pub use spheres::{SphereSet, TreePoints, cover, parse_sphere_sidecar, surface_points};

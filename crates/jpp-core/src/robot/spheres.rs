@@ -7,8 +7,10 @@
 //! the box's smallest extent; cylinders (and capsules' cylindrical parts)
 //! into slabs of height at most the radius, each covered by a sphere of
 //! radius `√(R² + (h/2)²)` on the axis, plus the capsule's end spheres.
-//! Meshes need spheres given explicitly ([`SphereSet::new`]'s
-//! `overrides`, e.g. from a sidecar file).
+//! STL meshes are covered through their bounding box (so the spheres cover
+//! the mesh, generously for non-box shapes); other mesh formats, and any
+//! link whose spheres should be hand-made, take them from a sidecar
+//! ([`parse_sphere_sidecar`], passed to [`SphereSet::new`] as overrides).
 
 use std::collections::HashMap;
 
@@ -51,16 +53,56 @@ pub fn cover(shapes: &[(Isometry3<f64>, Geometry)], link: &str) -> Result<Vec<(P
                     out.push((x * Point3::new(0.0, 0.0, 0.5 * length), radius));
                 }
             }
-            Geometry::Mesh { ref path, .. } => {
-                return Err(Error::urdf(
-                    &path.display().to_string(),
-                    &format!("link '{link}' mesh"),
-                    "collision spheres for meshes must be given as overrides (a sphere sidecar)",
-                ));
+            Geometry::Mesh { ref path, scale } => {
+                // Cover the mesh's bounding box (in the mesh frame) by the box rule.
+                let (lo, hi) = mesh_bounds(path, link)?;
+                let (lo, hi) = (lo.component_mul(&scale), hi.component_mul(&scale));
+                let (lo, hi) = (lo.inf(&hi), lo.sup(&hi));
+                let half = ((hi - lo) * 0.5).map(|v| v.max(1e-6));
+                let centre = nalgebra::Translation3::from((lo + hi) * 0.5);
+                let boxed = [(x * centre, Geometry::Box { half_extents: half })];
+                out.extend(cover(&boxed, link)?);
             }
         }
     }
     Ok(out)
+}
+
+/// Bounding box of an STL mesh's vertices (metres, unscaled).
+fn mesh_bounds(path: &std::path::Path, link: &str) -> Result<(Vector3<f64>, Vector3<f64>)> {
+    let file = path.display().to_string();
+    let element = format!("link '{link}' mesh");
+    let is_stl = path.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("stl"));
+    if !is_stl {
+        return Err(Error::urdf(&file, &element, "only STL meshes are read; give this link's spheres in a sidecar"));
+    }
+    let mut reader = std::fs::File::open(path).map_err(|e| Error::urdf(&file, &element, e))?;
+    let mesh = stl_io::read_stl(&mut reader).map_err(|e| Error::urdf(&file, &element, e))?;
+    let mut lo = Vector3::repeat(f64::INFINITY);
+    let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+    for v in &mesh.vertices {
+        let p = Vector3::new(v.0[0] as f64, v.0[1] as f64, v.0[2] as f64);
+        lo = lo.inf(&p);
+        hi = hi.sup(&p);
+    }
+    if mesh.vertices.is_empty() || !lo.iter().chain(hi.iter()).all(|v| v.is_finite()) {
+        return Err(Error::urdf(&file, &element, "the mesh has no (finite) vertices"));
+    }
+    Ok((lo, hi))
+}
+
+/// Reads a sphere sidecar: a JSON object mapping link names to lists of
+/// `[x, y, z, radius]` in the link frame (metres), e.g.
+/// `{"iiwa_link_7": [[0, 0, 0.05, 0.06]]}`; its links override generated spheres.
+pub fn parse_sphere_sidecar(json: &str) -> Result<HashMap<String, Vec<[f64; 4]>>> {
+    let map: HashMap<String, Vec<[f64; 4]>> =
+        serde_json::from_str(json).map_err(|e| Error::urdf("sphere sidecar", "json", e))?;
+    for (link, spheres) in &map {
+        if let Some(s) = spheres.iter().find(|s| !s.iter().all(|v| v.is_finite()) || s[3] <= 0.0) {
+            return Err(Error::urdf("sphere sidecar", &format!("link '{link}'"), format!("bad sphere {s:?}")));
+        }
+    }
+    Ok(map)
 }
 
 /// Points fixed on links of a robot's tree, moved by the union of the
