@@ -98,6 +98,22 @@ fn ik(c: &mut Criterion) {
         })
         .count();
     eprintln!("IK converged on {converged}/{} targets", targets.len());
+    // Per-target wall times (each the best of 5 runs), for a true median.
+    let mut per: Vec<f64> = targets
+        .iter()
+        .zip(&seeds)
+        .map(|(t, sd)| {
+            (0..5)
+                .map(|_| {
+                    let start = std::time::Instant::now();
+                    black_box(solve_ik(&chain, &IkTarget::pose(t), sd, &IkOptions::default()).unwrap());
+                    start.elapsed().as_secs_f64() * 1e6
+                })
+                .fold(f64::INFINITY, f64::min)
+        })
+        .collect();
+    per.sort_by(f64::total_cmp);
+    eprintln!("IK per-target median {:.1} µs, p90 {:.1} µs, max {:.1} µs", per[per.len() / 2], per[per.len() * 9 / 10], per[per.len() - 1]);
     let mut g = c.benchmark_group("ik_7dof_full_pose");
     let mut i = 0;
     g.bench_function("jpp_random_seed", |b| {
