@@ -113,7 +113,12 @@ fn ik(c: &mut Criterion) {
         })
         .collect();
     per.sort_by(f64::total_cmp);
-    eprintln!("IK per-target median {:.1} µs, p90 {:.1} µs, max {:.1} µs", per[per.len() / 2], per[per.len() * 9 / 10], per[per.len() - 1]);
+    eprintln!(
+        "IK per-target median {:.1} µs, p90 {:.1} µs, max {:.1} µs",
+        per[per.len() / 2],
+        per[per.len() * 9 / 10],
+        per[per.len() - 1]
+    );
     let mut g = c.benchmark_group("ik_7dof_full_pose");
     let mut i = 0;
     g.bench_function("jpp_random_seed", |b| {
