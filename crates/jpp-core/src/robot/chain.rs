@@ -178,18 +178,24 @@ impl Chain {
     /// `Some(axis)` for a moving joint, from frames of [`fk`](Self::fk).
     pub fn axes(&self, frames: &[Isometry3<f64>], out: &mut Vec<Option<JointAxis>>) {
         out.clear();
-        let mut parent = Isometry3::identity();
-        for (i, step) in self.steps.iter().enumerate() {
-            let joint_frame = parent * step.origin;
-            parent = frames[i];
-            out.push(step.var.map(|(var, multiplier, _)| JointAxis {
-                axis: joint_frame.rotation * step.axis.into_inner(),
-                origin: Point3::from(joint_frame.translation.vector),
-                var,
-                multiplier,
-                prismatic: step.kind == JointKind::Prismatic,
-            }));
-        }
+        out.extend((0..self.steps.len()).map(|i| self.axis(frames, i)));
+    }
+
+    /// The world axis of the chain's i-th joint, `None` if it is fixed.
+    #[inline]
+    fn axis(&self, frames: &[Isometry3<f64>], i: usize) -> Option<JointAxis> {
+        let step = &self.steps[i];
+        let (var, multiplier, _) = step.var?;
+        // The joint frame is the parent frame times the origin; the child
+        // frame equals it up to the joint's own motion along its axis.
+        let joint_frame = if i == 0 { step.origin } else { frames[i - 1] * step.origin };
+        Some(JointAxis {
+            axis: joint_frame.rotation * step.axis.into_inner(),
+            origin: Point3::from(joint_frame.translation.vector),
+            var,
+            multiplier,
+            prismatic: step.kind == JointKind::Prismatic,
+        })
     }
 
     /// Geometric Jacobian of a point fixed on the child link of frame `k`,
@@ -207,21 +213,12 @@ impl Chain {
         let n = self.dof();
         linear[..3 * n].fill(0.0);
         angular[..3 * n].fill(0.0);
-        let mut parent = Isometry3::identity();
-        for (i, step) in self.steps.iter().enumerate().take(k + 1) {
-            // The joint frame is the parent frame times the origin; the child
-            // frame equals it up to the joint's own motion along its axis.
-            let joint_frame = parent * step.origin;
-            parent = frames[i];
-            let Some((v, m, _)) = step.var else { continue };
-            let z = joint_frame.rotation * step.axis.into_inner();
-            let (lin, ang) = match step.kind {
-                JointKind::Prismatic => (z, Vector3::zeros()),
-                _ => (z.cross(&(p_b - Point3::from(joint_frame.translation.vector))), z),
-            };
+        for a in (0..=k).filter_map(|i| self.axis(frames, i)) {
+            let lin = a.point_velocity(p_b);
+            let ang = if a.prismatic { Vector3::zeros() } else { a.axis };
             for r in 0..3 {
-                linear[r * n + v] += m * lin[r];
-                angular[r * n + v] += m * ang[r];
+                linear[r * n + a.var] += a.multiplier * lin[r];
+                angular[r * n + a.var] += a.multiplier * ang[r];
             }
         }
     }
