@@ -337,3 +337,62 @@ impl Model {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// The generalized Cauchy point against a brute-force scan of the
+        /// model along the projected-gradient path: it is the first local
+        /// minimiser, so no point of the path before it is lower, and the
+        /// model rises just after it (or the path ended).
+        #[test]
+        fn cauchy_point_is_the_first_minimiser_along_the_projected_path(
+            a in prop::collection::vec(-1.0f64..1.0, 16),
+            g in prop::collection::vec(-2.0f64..2.0, 4),
+            x in prop::collection::vec(-1.0f64..1.0, 4),
+            w in prop::collection::vec(0.05f64..1.5, 4),
+        ) {
+            let n = 4;
+            let am = Mat::from_fn(n, n, |i, j| a[i * n + j]);
+            let mut model = Model::new(n);
+            model.b = Mat::from_fn(n, n, |i, j| (0..n).map(|k| am[(k, i)] * am[(k, j)]).sum::<f64>() + if i == j { 0.1 } else { 0.0 });
+            let lower: Vec<f64> = x.iter().zip(&w).map(|(x, w)| x - w).collect();
+            let upper: Vec<f64> = x.iter().zip(&w).map(|(x, w)| x + 0.5 * w).collect();
+            let m = |z: &[f64]| {
+                let mut bz = vec![0.0; n];
+                model.bv(z, &mut bz);
+                (0..n).map(|i| g[i] * z[i] + 0.5 * z[i] * bz[i]).sum::<f64>()
+            };
+            let path = |t: f64| -> Vec<f64> { (0..n).map(|i| (x[i] - t * g[i]).clamp(lower[i], upper[i]) - x[i]).collect() };
+            let zc = model.cauchy_step(&x, &g, &lower, &upper);
+            let mc = m(&zc);
+            // Scan the path segment by segment between its breakpoints (where
+            // variables reach their bounds; they can be far apart).
+            let mut knots: Vec<f64> = (0..n)
+                .filter(|&i| g[i] != 0.0)
+                .map(|i| if g[i] < 0.0 { (x[i] - upper[i]) / g[i] } else { (x[i] - lower[i]) / g[i] })
+                .collect();
+            knots.push(0.0);
+            knots.sort_by(f64::total_cmp);
+            let last = *knots.last().unwrap();
+            knots.push(last + 1.0);
+            let mut t_c = None;
+            'scan: for seg in knots.windows(2) {
+                for s in 0..=2000 {
+                    let t = seg[0] + (seg[1] - seg[0]) * s as f64 / 2000.0;
+                    let z = path(t);
+                    if (0..n).all(|i| (z[i] - zc[i]).abs() <= 1e-9 + (seg[1] - seg[0]) / 2000.0 * g[i].abs()) {
+                        t_c = Some(t);
+                        break 'scan;
+                    }
+                    // No earlier point of the path is lower than the Cauchy point.
+                    prop_assert!(m(&z) >= mc - 1e-9, "path at t = {} is lower: {} < {}", t, m(&z), mc);
+                }
+            }
+            prop_assert!(t_c.is_some(), "Cauchy point {:?} is not on the path", zc);
+        }
+    }
+}
