@@ -109,8 +109,7 @@ impl Sdf {
         };
         let (contrib, points) = sdf.contributions(points, fill)?;
         let (flipped, _) = sdf.apply(&contrib, true)?;
-        edt::recompute(sdf.field.grid(), sdf.trunc, &sdf.counts, &mut sdf.dist, all, &mut sdf.scratch);
-        sdf.field.update(&sdf.dist, all);
+        sdf.recompute(all);
         Ok((sdf, Update { points, flipped, recomputed: Some(all) }))
     }
 
@@ -276,13 +275,17 @@ impl Sdf {
         }
     }
 
+    /// Distances and gradients of the voxels in `out`, from the counts.
+    fn recompute(&mut self, out: VoxelBox) {
+        edt::recompute(self.field.grid(), self.trunc, &self.counts, &mut self.dist, out, &mut self.scratch);
+        self.field.update(&self.dist, out);
+    }
+
     /// Recomputes distances around the flipped voxels.
     fn refresh(&mut self, points: PointStats, (flipped, bbox): (usize, Option<VoxelBox>)) -> Update {
         let recomputed = bbox.map(|b| {
-            let dims = self.grid().dims();
-            let out = b.dilate(self.trunc.reach, dims);
-            edt::recompute(self.field.grid(), self.trunc, &self.counts, &mut self.dist, out, &mut self.scratch);
-            self.field.update(&self.dist, out);
+            let out = b.dilate(self.trunc.reach, self.grid().dims());
+            self.recompute(out);
             out
         });
         Update { points, flipped, recomputed }

@@ -101,45 +101,34 @@ pub fn solve_ik(chain: &Chain, target: &IkTarget, seed: &[f64], opts: &IkOptions
     let (lo, hi) = (chain.lower(), chain.upper());
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(opts.seed);
     let mut ws = Workspace::new(chain);
-    let mut best: Option<IkResult> = None;
-    let mut iterations = 0;
-    for start in 0..=opts.restarts {
-        let q0: Vec<f64> = if start == 0 {
-            seed.iter().zip(lo.iter().zip(hi)).map(|(q, (&l, &h))| q.clamp(l, h)).collect()
-        } else {
-            (0..n)
-                .map(|i| {
-                    let (l, h) = (lo[i].max(-std::f64::consts::PI), hi[i].min(std::f64::consts::PI));
-                    if h > l { rng.random_range(l..h) } else { l }
-                })
-                .collect()
-        };
-        let (q, pos_err, ori_err, its) = ws.descend(chain, target, q0, opts)?;
-        iterations += its;
-        let converged = pos_err <= opts.position_tolerance && ori_err <= opts.orientation_tolerance;
-        let score = pos_err * target.position_weight.max(1e-12) + ori_err * target.orientation_weight;
-        let better = best.as_ref().is_none_or(|b| {
-            score
-                < b.position_error * target.position_weight.max(1e-12) + b.orientation_error * target.orientation_weight
-        });
-        if better {
-            let status = if converged { IkStatus::Converged } else { IkStatus::NotConverged };
-            best = Some(IkResult {
-                status,
-                q,
-                position_error: pos_err,
-                orientation_error: ori_err,
-                iterations: 0,
-                starts: start + 1,
-            });
-        }
-        if converged {
+    let within = |pe: f64, oe: f64| pe <= opts.position_tolerance && oe <= opts.orientation_tolerance;
+    let score = |pe: f64, oe: f64| pe * target.position_weight.max(1e-12) + oe * target.orientation_weight;
+    // The seed first, then random restarts; keep the best.
+    let q0: Vec<f64> = seed.iter().zip(lo.iter().zip(hi)).map(|(q, (&l, &h))| q.clamp(l, h)).collect();
+    let (q, position_error, orientation_error, mut iterations) = ws.descend(chain, target, q0, opts)?;
+    let mut best =
+        IkResult { status: IkStatus::NotConverged, q, position_error, orientation_error, iterations: 0, starts: 1 };
+    for start in 1..=opts.restarts {
+        if within(best.position_error, best.orientation_error) {
             break;
         }
+        let q0: Vec<f64> = (0..n)
+            .map(|i| {
+                let (l, h) = (lo[i].max(-std::f64::consts::PI), hi[i].min(std::f64::consts::PI));
+                if h > l { rng.random_range(l..h) } else { l }
+            })
+            .collect();
+        let (q, pe, oe, its) = ws.descend(chain, target, q0, opts)?;
+        iterations += its;
+        if score(pe, oe) < score(best.position_error, best.orientation_error) {
+            best = IkResult { q, position_error: pe, orientation_error: oe, starts: start + 1, ..best };
+        }
     }
-    let mut r = best.ok_or_else(|| Error::InvalidOption { name: "restarts", value: -1.0 })?;
-    r.iterations = iterations;
-    Ok(r)
+    if within(best.position_error, best.orientation_error) {
+        best.status = IkStatus::Converged;
+    }
+    best.iterations = iterations;
+    Ok(best)
 }
 
 struct Workspace {
@@ -213,9 +202,7 @@ impl Workspace {
                 lambda *= 4.0;
             }
             if !accepted {
-                // Restore frames of the current q for the next caller, then stop: stuck.
-                self.residual(chain, t, &q)?;
-                break;
+                break; // stuck: no damping gives a decrease
             }
         }
         Ok((q, pe, oe, its))
