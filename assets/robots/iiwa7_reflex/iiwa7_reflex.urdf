@@ -107,7 +107,7 @@
   <link name="reflex_palm">
     <collision>
       <origin xyz="0.0375 0 0" rpy="0 1.5707963267948966 0"/>
-      <geometry><cylinder radius="0.055" length="0.075"/></geometry>
+      <geometry><cylinder radius="0.062" length="0.075"/></geometry>
     </collision>
   </link>
   <joint name="reflex_mount" type="fixed">
@@ -125,7 +125,7 @@
   <joint name="reflex_preshape" type="revolute">
     <parent link="reflex_palm"/>
     <child link="reflex_finger_1_base"/>
-    <origin xyz="0.075 0.03 0.0254" rpy="0 0 0"/>
+    <origin xyz="0.075 0.03 0.05" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="0" upper="1.5707963267948966" effort="10" velocity="1"/>
   </joint>
@@ -139,7 +139,7 @@
     <parent link="reflex_finger_1_base"/>
     <child link="reflex_proximal_1"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
-    <axis xyz="0 -1 0"/>
+    <axis xyz="0 1 0"/>
     <limit lower="0" upper="2.8" effort="10" velocity="2"/>
   </joint>
   <link name="reflex_distal_1">
@@ -152,7 +152,7 @@
     <parent link="reflex_proximal_1"/>
     <child link="reflex_distal_1"/>
     <origin xyz="0.056 0 0" rpy="0 0 0"/>
-    <axis xyz="0 -1 0"/>
+    <axis xyz="0 1 0"/>
     <limit lower="0" upper="1.68" effort="10" velocity="2"/>
     <mimic joint="reflex_flex_1" multiplier="0.6" offset="0"/>
   </joint>
@@ -160,7 +160,7 @@
   <joint name="reflex_preshape_2" type="revolute">
     <parent link="reflex_palm"/>
     <child link="reflex_finger_2_base"/>
-    <origin xyz="0.075 -0.03 0.0254" rpy="0 0 0"/>
+    <origin xyz="0.075 -0.03 0.05" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-1.5707963267948966" upper="0" effort="10" velocity="1"/>
     <mimic joint="reflex_preshape" multiplier="-1" offset="0"/>
@@ -175,7 +175,7 @@
     <parent link="reflex_finger_2_base"/>
     <child link="reflex_proximal_2"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
-    <axis xyz="0 -1 0"/>
+    <axis xyz="0 1 0"/>
     <limit lower="0" upper="2.8" effort="10" velocity="2"/>
   </joint>
   <link name="reflex_distal_2">
@@ -188,7 +188,7 @@
     <parent link="reflex_proximal_2"/>
     <child link="reflex_distal_2"/>
     <origin xyz="0.056 0 0" rpy="0 0 0"/>
-    <axis xyz="0 -1 0"/>
+    <axis xyz="0 1 0"/>
     <limit lower="0" upper="1.68" effort="10" velocity="2"/>
     <mimic joint="reflex_flex_2" multiplier="0.6" offset="0"/>
   </joint>
@@ -196,7 +196,7 @@
   <joint name="reflex_finger_3_mount" type="fixed">
     <parent link="reflex_palm"/>
     <child link="reflex_finger_3_base"/>
-    <origin xyz="0.075 0 -0.0254" rpy="3.141592653589793 0 0"/>
+    <origin xyz="0.075 0 -0.05" rpy="3.141592653589793 0 0"/>
   </joint>
   <link name="reflex_proximal_3">
     <collision>
@@ -208,7 +208,7 @@
     <parent link="reflex_finger_3_base"/>
     <child link="reflex_proximal_3"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
-    <axis xyz="0 -1 0"/>
+    <axis xyz="0 1 0"/>
     <limit lower="0" upper="2.8" effort="10" velocity="2"/>
   </joint>
   <link name="reflex_distal_3">
@@ -221,7 +221,7 @@
     <parent link="reflex_proximal_3"/>
     <child link="reflex_distal_3"/>
     <origin xyz="0.056 0 0" rpy="0 0 0"/>
-    <axis xyz="0 -1 0"/>
+    <axis xyz="0 1 0"/>
     <limit lower="0" upper="1.68" effort="10" velocity="2"/>
     <mimic joint="reflex_flex_3" multiplier="0.6" offset="0"/>
   </joint>

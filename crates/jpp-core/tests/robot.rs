@@ -134,10 +134,20 @@ fn hand_joints_follow_the_reflex_layout() {
     assert!((swivel(b, b0) + Vector3::x() * 0.5).norm() < 1e-12);
     assert_eq!(f3.joint_names(), ["reflex_flex_3"]);
     // The distal link turns 0.6 × the proximal flexion: at flexion 1 rad the
-    // distal link's x axis is 1.6 rad from the palm's (about the finger's −y).
+    // distal link's x axis is 1.6 rad from the palm's (about the finger's +y).
     let x = f1.tip_pose(&[0.0, 1.0]).unwrap();
     let angle = x.rotation.angle();
     assert!((angle - 1.6).abs() < 1e-12, "{angle}");
+    // Flexion closes the hand: fingers 1 and 2 (at palm z > 0) move their
+    // tips towards −z, finger 3 towards +z, and the opening at zero flexion
+    // is the documented 0.082 m between the opposing 18 mm thick fingers.
+    let tip_z = |x: Isometry3<f64>| (x * Point3::new(0.045, 0.0, 0.0)).z;
+    for f in [&f1, &f2] {
+        assert!(tip_z(f.tip_pose(&[0.0, 0.5]).unwrap()) < tip_z(f.tip_pose(&[0.0, 0.0]).unwrap()) - 0.05);
+    }
+    assert!(tip_z(f3.tip_pose(&[0.5]).unwrap()) > tip_z(f3.tip_pose(&[0.0]).unwrap()) + 0.05);
+    let gap = f1.tip_pose(&[0.0, 0.0]).unwrap().translation.z - f3.tip_pose(&[0.0]).unwrap().translation.z - 0.018;
+    assert!((gap - 0.082).abs() < 1e-12, "{gap}");
     // The approach axis: the palm's +x is the flange's +z.
     let arm = Chain::new(&model, "iiwa_link_0", "reflex_tcp").unwrap();
     let tcp = arm.tip_pose(&[0.0; 7]).unwrap();

@@ -1,0 +1,653 @@
+//! Executing grasps and plans in the physics world, and judging them.
+//!
+//! Grasp (as the paper counts it): from a pre-grasp pose backed off along
+//! the palm's −x, approach (a guarded move that stops at the first contact
+//! of the hand with anything), close the fingers, lift `lift_height` and hold
+//! for `hold_seconds` (labelling adds a short shake). Success: the object
+//! rose at least `min_lift_fraction` of the lift, touches the hand and
+//! not the table, and slid at most `max_slip` in the hand during the lift
+//! and hold.
+//!
+//! Place: transfer to the pre-place pose (`lift_height` above the place
+//! pose), descend (guarded: it stops when the object touches the table or
+//! another object), open, retreat along the palm's −x, settle for
+//! `settle_seconds`. Success: the object rests on a table (touching it,
+//! slower than 5 cm/s, not touching the hand), within `place_tolerance` of
+//! its planned position and `max_tilt_deg` of its planned orientation's z
+//! axis; every other object stayed within `max_tilt_deg` of its start
+//! orientation and `max_clutter_shift` of its start position.
+//!
+//! Along the whole motion the arm's links are posed by IK of the palm path
+//! and checked against the scene (tables and objects other than the held
+//! one): each distinct (link, obstacle) pair in contact counts once.
+
+use std::collections::BTreeSet;
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use rand::SeedableRng;
+use rand::rngs::Xoshiro256PlusPlus;
+use rand_distr::{Distribution, Normal};
+use rapier3d::parry::shape::SharedShape;
+use serde::{Deserialize, Serialize};
+
+use crate::arm::ArmModel;
+use crate::camera::{Hit, scene_shapes};
+use crate::hand::HandModel;
+use crate::object::{ObjectSpec, PosedShape};
+use crate::pose::{Pose, tilt};
+use crate::scene::{Scene, SceneObject, Table};
+use crate::world::{SimParams, SimWorld};
+use crate::{Error, Result};
+
+/// Timing of the motions and the thresholds that judge them.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Thresholds {
+    /// Pre-grasp back-off along the palm's −x (m).
+    pub pregrasp_distance: f64,
+    /// Palm speed on approach, descent and retreat (m/s).
+    pub approach_speed: f64,
+    /// Time to close the fingers (s).
+    pub close_seconds: f64,
+    /// Lift after closing (m), straight up.
+    pub lift_height: f64,
+    /// Time of the lift (s).
+    pub lift_seconds: f64,
+    /// Hold after the lift (s).
+    pub hold_seconds: f64,
+    /// Grasp success needs the object to rise this fraction of the lift.
+    pub min_lift_fraction: f64,
+    /// Largest slip of the object in the hand during lift and hold (m).
+    pub max_slip: f64,
+    /// Palm speed during transfer (m/s).
+    pub transfer_speed: f64,
+    /// Time to open the fingers (s).
+    pub open_seconds: f64,
+    /// Retreat along the palm's −x after opening (m).
+    pub retreat_distance: f64,
+    /// Settle time after the retreat (s).
+    pub settle_seconds: f64,
+    /// Largest distance of the placed object from its planned position (m).
+    pub place_tolerance: f64,
+    /// Largest tilt of any object, placed or clutter (degrees).
+    pub max_tilt_deg: f64,
+    /// Largest displacement of a clutter object (m).
+    pub max_clutter_shift: f64,
+    /// Check the arm every this many physics steps.
+    pub arm_check_every: usize,
+}
+
+impl Default for Thresholds {
+    fn default() -> Self {
+        Self {
+            pregrasp_distance: 0.10,
+            approach_speed: 0.25,
+            close_seconds: 0.8,
+            lift_height: 0.10,
+            lift_seconds: 0.5,
+            hold_seconds: 1.0,
+            min_lift_fraction: 0.5,
+            max_slip: 0.03,
+            transfer_speed: 0.4,
+            open_seconds: 0.6,
+            retreat_distance: 0.10,
+            settle_seconds: 2.0,
+            place_tolerance: 0.05,
+            max_tilt_deg: 15.0,
+            max_clutter_shift: 0.03,
+            arm_check_every: 12,
+        }
+    }
+}
+
+/// A grasp: the palm pose (`reflex_palm` frame, world) and the preshape.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Grasp {
+    /// Palm pose in the world.
+    pub palm: Pose,
+    /// Preshape angle (radians, 0 to π/2).
+    #[serde(default)]
+    pub preshape: f64,
+}
+
+/// What became of a grasp.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GraspOutcome {
+    /// The grasp held.
+    pub success: bool,
+    /// Why it failed (empty on success).
+    pub reason: String,
+    /// How far the object rose during lift and hold (m).
+    pub rise: f64,
+    /// How far it slid in the hand during lift and hold (m).
+    pub slip: f64,
+    /// Whether it touched the hand at the end.
+    pub in_hand: bool,
+}
+
+/// Options of [`label_grasp`].
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(default)]
+pub struct LabelOptions {
+    /// Seed of the execution noise.
+    pub seed: u64,
+    /// Standard deviation of the palm's position error (m), per axis.
+    pub position_noise: f64,
+    /// Standard deviation of the palm's rotation error (rad), per axis.
+    pub rotation_noise: f64,
+    /// Shake after the hold: amplitude (m) of a vertical 4 Hz oscillation.
+    pub shake_amplitude: f64,
+    /// Duration of the shake (s).
+    pub shake_seconds: f64,
+    /// Physics settings.
+    pub params: SimParams,
+    /// Timing and thresholds.
+    pub thresholds: Thresholds,
+}
+
+impl Default for LabelOptions {
+    fn default() -> Self {
+        Self {
+            seed: 0,
+            position_noise: 0.002,
+            rotation_noise: 0.02,
+            shake_amplitude: 0.015,
+            shake_seconds: 0.5,
+            params: SimParams::default(),
+            thresholds: Thresholds::default(),
+        }
+    }
+}
+
+/// The pose backed off `d` along the palm's −x (the approach axis).
+pub fn backed_off(palm: &Isometry3<f64>, d: f64) -> Isometry3<f64> {
+    palm * Translation3::new(-d, 0.0, 0.0)
+}
+
+fn raised(x: &Isometry3<f64>, dz: f64) -> Isometry3<f64> {
+    Translation3::new(0.0, 0.0, dz) * x
+}
+
+/// Duration of a move whose mean speed is `speed` (m/s) and mean turn rate
+/// at most 1 rad/s.
+fn move_seconds(a: &Isometry3<f64>, b: &Isometry3<f64>, speed: f64) -> f64 {
+    let d = (a.translation.vector - b.translation.vector).norm();
+    let r = (a.rotation.inverse() * b.rotation).angle();
+    (d / speed).max(r / 1.0).max(0.1)
+}
+
+/// Something that watches the motion every few steps (the arm check).
+trait Watch {
+    fn see(&mut self, sim: &SimWorld, palm_target: &Isometry3<f64>);
+}
+
+struct NoWatch;
+impl Watch for NoWatch {
+    fn see(&mut self, _: &SimWorld, _: &Isometry3<f64>) {}
+}
+
+/// Minimum-jerk time scaling: 0 → 1 with zero velocity and acceleration
+/// at both ends, so that moves start and stop smoothly.
+fn min_jerk(t: f64) -> f64 {
+    t * t * t * (10.0 - 15.0 * t + 6.0 * t * t)
+}
+
+/// Moves the palm to `to` in `seconds` along a straight line and a slerp,
+/// with minimum-jerk timing.
+fn drive(sim: &mut SimWorld, to: &Isometry3<f64>, seconds: f64, every: usize, w: &mut dyn Watch) {
+    let Some(from) = sim.palm_pose() else { return };
+    let n = (seconds / sim.params().dt).round().max(1.0) as usize;
+    for k in 1..=n {
+        let x = from.lerp_slerp(to, min_jerk(k as f64 / n as f64));
+        sim.set_palm_target(&x);
+        sim.step();
+        if k % every.max(1) == 0 || k == n {
+            w.see(sim, &x);
+        }
+    }
+}
+
+/// Like [`drive`], but a guarded move: stops after the first step at
+/// which `stop` holds; returns where the palm stopped.
+fn drive_until(
+    sim: &mut SimWorld,
+    to: &Isometry3<f64>,
+    seconds: f64,
+    every: usize,
+    w: &mut dyn Watch,
+    stop: &dyn Fn(&SimWorld) -> bool,
+) -> Isometry3<f64> {
+    let Some(from) = sim.palm_pose() else { return *to };
+    let n = (seconds / sim.params().dt).round().max(1.0) as usize;
+    for k in 1..=n {
+        let x = from.lerp_slerp(to, min_jerk(k as f64 / n as f64));
+        sim.set_palm_target(&x);
+        sim.step();
+        if k % every.max(1) == 0 || k == n {
+            w.see(sim, &x);
+        }
+        if stop(sim) {
+            return x;
+        }
+    }
+    *to
+}
+
+fn hold(sim: &mut SimWorld, seconds: f64, every: usize, w: &mut dyn Watch) {
+    if let Some(x) = sim.palm_pose() {
+        drive(sim, &x, seconds, every, w);
+    }
+}
+
+/// Approach, close, lift, hold (and shake); the hand must already be at
+/// the pre-grasp pose. Returns the outcome and the palm pose at the end.
+fn grasp_motion(
+    sim: &mut SimWorld,
+    obj: usize,
+    palm: &Isometry3<f64>,
+    th: &Thresholds,
+    shake: Option<(f64, f64)>,
+    w: &mut dyn Watch,
+) -> GraspOutcome {
+    let every = th.arm_check_every;
+    let speed = sim.params().finger_speed;
+    // A guarded approach: the arm stops where the hand first touches
+    // something (an object or a table), as a force-limited robot would.
+    let palm = &drive_until(sim, palm, th.pregrasp_distance / th.approach_speed, every, w, &|s| s.hand_in_contact());
+    sim.drive_fingers(speed);
+    hold(sim, th.close_seconds, every, w);
+    let z0 = sim.object_pose(obj).translation.z;
+    let rel0 = sim.palm_pose().map(|p| p.inverse() * sim.object_pose(obj));
+    let lifted = raised(palm, th.lift_height);
+    drive(sim, &lifted, th.lift_seconds, every, w);
+    hold(sim, th.hold_seconds, every, w);
+    if let Some((amp, secs)) = shake {
+        let n = (secs / sim.params().dt).round() as usize;
+        for k in 1..=n {
+            let t = k as f64 * sim.params().dt;
+            sim.set_palm_target(&raised(&lifted, amp * (2.0 * std::f64::consts::PI * 4.0 * t).sin()));
+            sim.step();
+        }
+        drive(sim, &lifted, 0.1, every, w);
+    }
+    let x_obj = sim.object_pose(obj);
+    let rise = x_obj.translation.z - z0;
+    let slip = match (rel0, sim.palm_pose()) {
+        (Some(r0), Some(p)) => ((p.inverse() * x_obj).translation.vector - r0.translation.vector).norm(),
+        _ => f64::INFINITY,
+    };
+    let in_hand = sim.hand_touches(obj);
+    let reason = if rise < th.min_lift_fraction * th.lift_height {
+        format!("object rose {:.3} m of the {:.3} m lift", rise, th.lift_height)
+    } else if !in_hand || sim.on_a_table(obj) {
+        "object is not held in the hand".to_string()
+    } else if slip > th.max_slip {
+        format!("object slid {slip:.3} m in the hand")
+    } else {
+        String::new()
+    };
+    GraspOutcome { success: reason.is_empty(), reason, rise, slip, in_hand }
+}
+
+/// A one-object scene for labelling: the object on a 1 × 1 m table whose
+/// top is at the object pose's height.
+pub fn grasp_scene(object: &ObjectSpec, pose: &Pose) -> Scene {
+    let p = pose.position;
+    Scene {
+        robot_base: Pose::default(),
+        tables: vec![Table {
+            name: "table".into(),
+            centre: [p[0], p[1]],
+            size: [1.0, 1.0],
+            height: p[2],
+            friction: 0.8,
+        }],
+        objects: vec![SceneObject { id: "object".into(), table: "table".into(), object: object.clone(), pose: *pose }],
+        target: Some("object".into()),
+    }
+}
+
+fn perturb(x: &Isometry3<f64>, opts: &LabelOptions) -> Result<Isometry3<f64>> {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(opts.seed);
+    let np = Normal::new(0.0, opts.position_noise).map_err(|e| Error::Invalid(format!("position_noise: {e}")))?;
+    let nr = Normal::new(0.0, opts.rotation_noise).map_err(|e| Error::Invalid(format!("rotation_noise: {e}")))?;
+    let dp = Vector3::new(np.sample(&mut rng), np.sample(&mut rng), np.sample(&mut rng));
+    let dr = Vector3::new(nr.sample(&mut rng), nr.sample(&mut rng), nr.sample(&mut rng));
+    Ok(Isometry3::from_parts(Translation3::from(x.translation.vector + dp), UnitQuaternion::new(dr) * x.rotation))
+}
+
+/// Labels a grasp: simulates approach, close, lift, hold and shake of
+/// `object` resting at `pose` (its table top at the pose's height) and
+/// says whether it held. Deterministic for `opts.seed` (the seed draws
+/// the palm's execution error).
+pub fn label_grasp(
+    hand: &HandModel,
+    object: &ObjectSpec,
+    pose: &Pose,
+    grasp: &Grasp,
+    opts: &LabelOptions,
+) -> Result<GraspOutcome> {
+    grasp.palm.validate("grasp palm").map_err(Error::Invalid)?;
+    let scene = grasp_scene(object, pose);
+    let mut sim = SimWorld::new(&scene, &opts.params)?;
+    let palm = perturb(&grasp.palm.iso(), opts)?;
+    let th = &opts.thresholds;
+    sim.add_hand(hand, &backed_off(&palm, th.pregrasp_distance), grasp.preshape)?;
+    let shake = (opts.shake_seconds > 0.0).then_some((opts.shake_amplitude, opts.shake_seconds));
+    Ok(grasp_motion(&mut sim, 0, &palm, th, shake, &mut NoWatch))
+}
+
+/// A place target or via point: a palm pose (world) or an arm
+/// configuration (the palm pose is then its forward kinematics).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Waypoint {
+    /// Palm pose in the world.
+    Palm {
+        /// The pose.
+        palm: Pose,
+    },
+    /// Arm joint values (radians).
+    Joints {
+        /// The configuration.
+        q: Vec<f64>,
+    },
+}
+
+/// A plan to execute: which object, how to grasp it, where to put it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ExecPlan {
+    /// Id of the scene object to move.
+    pub object: String,
+    /// Preshape (radians).
+    #[serde(default)]
+    pub preshape: f64,
+    /// Palm at the grasp.
+    pub grasp: Waypoint,
+    /// Palm at the placement (the fingers open here).
+    pub place: Waypoint,
+    /// Via points of the transfer, between the lift and the pre-place pose.
+    #[serde(default)]
+    pub transfer: Vec<Waypoint>,
+    /// The planned object pose; by default the place palm pose times the
+    /// object's pose in the palm at the planned grasp.
+    #[serde(default)]
+    pub object_pose: Option<Pose>,
+}
+
+/// One clutter object after the placement.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ClutterReport {
+    /// Object id.
+    pub id: String,
+    /// How far it moved (m).
+    pub shift: f64,
+    /// How far it tipped (degrees).
+    pub tilt_deg: f64,
+}
+
+/// What became of a placement.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlaceOutcome {
+    /// The placement counts.
+    pub success: bool,
+    /// Why it failed (empty on success).
+    pub reason: String,
+    /// Distance of the object from its planned position (m).
+    pub position_error: f64,
+    /// Angle between its z axis and the planned one (degrees).
+    pub tilt_deg: f64,
+    /// It rests on a table, slow and free of the hand.
+    pub resting: bool,
+    /// Every other object.
+    pub clutter: Vec<ClutterReport>,
+}
+
+/// Arm collisions along the motion.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ArmReport {
+    /// Distinct (link, obstacle) pairs that touched.
+    pub collisions: Vec<(String, String)>,
+    /// Checks made.
+    pub checks: usize,
+    /// Checks at which IK found no configuration for the palm pose.
+    pub unreachable: usize,
+}
+
+/// Where the palm and the moved object were at the end of a phase.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PhaseRecord {
+    /// `grasp` (approach, close, lift, hold), `transfer`, `descend`,
+    /// `open`, `retreat` or `settle`.
+    pub phase: String,
+    /// Simulated time at its end (s).
+    pub time: f64,
+    /// Palm pose.
+    pub palm: Pose,
+    /// The moved object's pose.
+    pub object: Pose,
+}
+
+/// The outcome of executing a plan.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ExecOutcome {
+    /// Grasp and placement both succeeded, the arm reached every palm pose
+    /// and touched nothing.
+    pub success: bool,
+    /// The grasp.
+    pub grasp: GraspOutcome,
+    /// The placement (absent if the grasp failed).
+    pub place: Option<PlaceOutcome>,
+    /// The arm.
+    pub arm: ArmReport,
+    /// Final pose of every object.
+    pub final_poses: Vec<(String, Pose)>,
+    /// The motion, phase by phase.
+    pub phases: Vec<PhaseRecord>,
+}
+
+/// Judges a placement: object `obj` should rest at `planned`; `start`
+/// holds every object's pose before the motion.
+pub fn judge_place(
+    sim: &SimWorld,
+    scene: &Scene,
+    obj: usize,
+    planned: &Isometry3<f64>,
+    start: &[Isometry3<f64>],
+    th: &Thresholds,
+) -> PlaceOutcome {
+    let x = sim.object_pose(obj);
+    let position_error = (x.translation.vector - planned.translation.vector).norm();
+    let invariant = scene.objects[obj].object.is_rotation_invariant();
+    let tilt_deg = if invariant { 0.0 } else { tilt(&x.rotation, &planned.rotation).to_degrees() };
+    let resting = sim.on_a_table(obj) && sim.object_speed(obj) < 0.05 && !sim.hand_touches(obj);
+    let clutter: Vec<ClutterReport> = (0..sim.num_objects())
+        .filter(|&i| i != obj)
+        .map(|i| {
+            let y = sim.object_pose(i);
+            let t = if scene.objects[i].object.is_rotation_invariant() {
+                0.0
+            } else {
+                tilt(&y.rotation, &start[i].rotation).to_degrees()
+            };
+            ClutterReport {
+                id: scene.objects[i].id.clone(),
+                shift: (y.translation.vector - start[i].translation.vector).norm(),
+                tilt_deg: t,
+            }
+        })
+        .collect();
+    let reason = if !resting {
+        "object is not resting on a table".to_string()
+    } else if position_error > th.place_tolerance {
+        format!("object is {position_error:.3} m from its planned position")
+    } else if tilt_deg > th.max_tilt_deg {
+        format!("object is tilted {tilt_deg:.1}° from its planned orientation")
+    } else if let Some(c) = clutter.iter().find(|c| c.tilt_deg > th.max_tilt_deg) {
+        format!("clutter object {:?} tipped {:.1}°", c.id, c.tilt_deg)
+    } else if let Some(c) = clutter.iter().find(|c| c.shift > th.max_clutter_shift) {
+        format!("clutter object {:?} moved {:.3} m", c.id, c.shift)
+    } else {
+        String::new()
+    };
+    PlaceOutcome { success: reason.is_empty(), reason, position_error, tilt_deg, resting, clutter }
+}
+
+/// Watches the arm: IK of the palm path, collisions with the scene.
+struct ArmWatch<'a> {
+    arm: &'a ArmModel,
+    scene: &'a Scene,
+    base: Isometry3<f64>,
+    q: Vec<f64>,
+    held: usize,
+    statics: Vec<(String, SharedShape, Isometry3<f64>)>,
+    pairs: BTreeSet<(String, String)>,
+    report: ArmReport,
+}
+
+impl Watch for ArmWatch<'_> {
+    fn see(&mut self, sim: &SimWorld, palm: &Isometry3<f64>) {
+        self.report.checks += 1;
+        let target = self.base.inverse() * palm;
+        match self.arm.ik(&target, &self.q) {
+            Some(q) => self.q = q,
+            None => {
+                self.report.unreachable += 1;
+                return;
+            }
+        }
+        // Obstacles: the tables, and every object but the held one where
+        // the simulation has it now.
+        let mut names: Vec<String> = self.statics.iter().map(|s| s.0.clone()).collect();
+        let mut obstacles: Vec<PosedShape> = self.statics.iter().map(|(_, s, x)| (s.clone(), *x)).collect();
+        for (i, o) in self.scene.objects.iter().enumerate() {
+            if i == self.held {
+                continue;
+            }
+            let x = sim.object_pose(i);
+            for (s, local) in o.object.shapes() {
+                obstacles.push((s, x * local));
+                names.push(o.id.clone());
+            }
+        }
+        if let Ok(hits) = self.arm.collisions(&self.base, &self.q, &obstacles) {
+            for (link, j) in hits {
+                self.pairs.insert((link, names[j].clone()));
+            }
+        }
+    }
+}
+
+/// Executes a plan in the scene: grasp, lift, transfer, descend, open,
+/// retreat, settle; judges grasp, placement and arm.
+pub fn execute(
+    scene: &Scene,
+    plan: &ExecPlan,
+    hand: &HandModel,
+    arm: &ArmModel,
+    params: &SimParams,
+    th: &Thresholds,
+) -> Result<ExecOutcome> {
+    scene.validate()?;
+    let obj = scene
+        .object_index(&plan.object)
+        .ok_or_else(|| Error::Invalid(format!("plan moves {:?}, which is not in the scene", plan.object)))?;
+    let base = scene.robot_base.iso();
+    let palm_of = |w: &Waypoint, what: &str| -> Result<Isometry3<f64>> {
+        match w {
+            Waypoint::Palm { palm } => {
+                palm.validate(what).map_err(Error::Invalid)?;
+                Ok(palm.iso())
+            }
+            Waypoint::Joints { q } => {
+                arm.check_q(q, what)?;
+                Ok(base * arm.palm_pose(q)?)
+            }
+        }
+    };
+    let grasp = palm_of(&plan.grasp, "grasp")?;
+    let place = palm_of(&plan.place, "place")?;
+    let via: Vec<Isometry3<f64>> =
+        plan.transfer.iter().map(|w| palm_of(w, "transfer waypoint")).collect::<Result<_>>()?;
+    let start_obj = scene.objects[obj].pose.iso();
+    let planned = match &plan.object_pose {
+        Some(p) => {
+            p.validate("object_pose").map_err(Error::Invalid)?;
+            p.iso()
+        }
+        None => place * (grasp.inverse() * start_obj),
+    };
+
+    let mut sim = SimWorld::new(scene, params)?;
+    let start: Vec<Isometry3<f64>> = (0..sim.num_objects()).map(|i| sim.object_pose(i)).collect();
+    let statics = scene_shapes(scene)
+        .into_iter()
+        .filter_map(|(h, s, x)| match h {
+            Hit::Table(i) => Some((scene.tables[i].name.clone(), s, x)),
+            _ => None,
+        })
+        .collect();
+    let seed_q = match &plan.grasp {
+        Waypoint::Joints { q } => q.clone(),
+        Waypoint::Palm { .. } => arm.home.clone(),
+    };
+    let mut watch = ArmWatch {
+        arm,
+        scene,
+        base,
+        q: seed_q,
+        held: obj,
+        statics,
+        pairs: BTreeSet::new(),
+        report: ArmReport::default(),
+    };
+    let pregrasp = backed_off(&grasp, th.pregrasp_distance);
+    sim.add_hand(hand, &pregrasp, plan.preshape)?;
+    watch.see(&sim, &pregrasp);
+    let g = grasp_motion(&mut sim, obj, &grasp, th, None, &mut watch);
+    let mut phases = Vec::new();
+    let record = |sim: &SimWorld, phase: &str, phases: &mut Vec<PhaseRecord>| {
+        phases.push(PhaseRecord {
+            phase: phase.into(),
+            time: sim.time(),
+            palm: Pose::from_iso(&sim.palm_pose().unwrap_or_else(Isometry3::identity)),
+            object: Pose::from_iso(&sim.object_pose(obj)),
+        })
+    };
+    record(&sim, "grasp", &mut phases);
+    let every = th.arm_check_every;
+    let place_outcome = if g.success {
+        let preplace = raised(&place, th.lift_height);
+        for x in via.iter().chain([&preplace]) {
+            let from = sim.palm_pose().unwrap_or(*x);
+            drive(&mut sim, x, move_seconds(&from, x, th.transfer_speed), every, &mut watch);
+        }
+        record(&sim, "transfer", &mut phases);
+        // A guarded descent: stop when the held object touches anything
+        // but the hand (the table, or clutter it is packed against).
+        let place = drive_until(&mut sim, &place, th.lift_height / th.approach_speed, every, &mut watch, &|s| {
+            s.object_touches_scene(obj)
+        });
+        record(&sim, "descend", &mut phases);
+        sim.drive_fingers(-sim.params().finger_speed);
+        hold(&mut sim, th.open_seconds, every, &mut watch);
+        record(&sim, "open", &mut phases);
+        let retreat = backed_off(&place, th.retreat_distance);
+        drive(&mut sim, &retreat, th.retreat_distance / th.approach_speed, every, &mut watch);
+        record(&sim, "retreat", &mut phases);
+        hold(&mut sim, th.settle_seconds, every, &mut NoWatch);
+        record(&sim, "settle", &mut phases);
+        Some(judge_place(&sim, scene, obj, &planned, &start, th))
+    } else {
+        None
+    };
+    let mut arm_report = watch.report;
+    arm_report.collisions = watch.pairs.into_iter().collect();
+    let success = g.success
+        && place_outcome.as_ref().is_some_and(|p| p.success)
+        && arm_report.collisions.is_empty()
+        && arm_report.unreachable == 0;
+    let final_poses =
+        scene.objects.iter().enumerate().map(|(i, o)| (o.id.clone(), Pose::from_iso(&sim.object_pose(i)))).collect();
+    Ok(ExecOutcome { success, grasp: g, place: place_outcome, arm: arm_report, final_poses, phases })
+}

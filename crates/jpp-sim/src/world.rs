@@ -1,0 +1,442 @@
+//! The rapier world: tables (fixed), objects (dynamic), and the hand — a
+//! kinematic palm driven along a path, fingers as dynamic links on
+//! revolute joints driven by velocity motors with torque limits, so that
+//! they stop when they meet something.
+//!
+//! Solver settings follow DESIGN.md §6: 8 solver iterations, dt = 1/240 s,
+//! motor gain 1000 capped by the torque limit; with rapier's defaults the
+//! fingers do not squeeze and objects slip. Contact recycling is off (see
+//! [`SimWorld::new`]).
+
+use jpp_core::robot::Geometry;
+use nalgebra::{Isometry3, Point3, Vector3};
+use rapier3d::dynamics::SpringCoefficients;
+use rapier3d::dynamics::{
+    GenericJointBuilder, ImpulseJointHandle, JointAxesMask, JointAxis, MotorModel, RigidBodyBuilder, RigidBodyHandle,
+};
+use rapier3d::geometry::{ColliderBuilder, ColliderHandle, Group, InteractionGroups, InteractionTestMode};
+use rapier3d::math::{Rotation as RRot, Vector as RVec};
+use rapier3d::pipeline::PhysicsWorld;
+use serde::{Deserialize, Serialize};
+
+use crate::hand::HandModel;
+use crate::pose::{from_rapier, to_rapier, to_rvec};
+use crate::scene::Scene;
+use crate::{Error, Result};
+
+/// Physics and actuation settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct SimParams {
+    /// Time step (s).
+    pub dt: f64,
+    /// Solver iterations per step.
+    pub solver_iterations: usize,
+    /// Finger flexion speed while closing or opening (rad/s).
+    pub finger_speed: f64,
+    /// Largest torque of a flexion motor (N·m).
+    pub flex_torque: f64,
+    /// Largest torque of a distal motor (N·m).
+    pub distal_torque: f64,
+    /// Velocity-motor gain (rapier's `factor`).
+    pub motor_gain: f64,
+    /// Mass of each finger link (kg).
+    pub link_mass: f64,
+    /// Natural frequency of contacts (Hz; rapier's default is 30).
+    pub contact_frequency: f64,
+    /// Extra solver iterations for the finger links (their joints carry
+    /// the object's weight to the kinematic palm).
+    pub finger_extra_iterations: usize,
+}
+
+impl Default for SimParams {
+    fn default() -> Self {
+        Self {
+            dt: 1.0 / 240.0,
+            solver_iterations: 8,
+            finger_speed: 2.0,
+            flex_torque: 0.6,
+            distal_torque: 0.3,
+            motor_gain: 1000.0,
+            link_mass: 0.05,
+            finger_extra_iterations: 16,
+            contact_frequency: 30.0,
+        }
+    }
+}
+
+/// Distal servo stiffness (N·m/rad) and damping (N·m·s/rad).
+const DISTAL_STIFFNESS: f32 = 20.0;
+const DISTAL_DAMPING: f32 = 0.2;
+
+const TABLES: Group = Group::GROUP_1;
+const OBJECTS: Group = Group::GROUP_2;
+const HAND: Group = Group::GROUP_3;
+
+fn groups(member: Group, filter: Group) -> InteractionGroups {
+    InteractionGroups::new(member, filter, InteractionTestMode::And)
+}
+
+struct FingerBodies {
+    proximal: RigidBodyHandle,
+    distal: RigidBodyHandle,
+    flex: ImpulseJointHandle,
+    distal_joint: ImpulseJointHandle,
+    distal_ratio: f64,
+    /// Flexion joint frames in the palm and in the proximal link.
+    flex_frames: (Isometry3<f64>, Isometry3<f64>),
+}
+
+struct HandBodies {
+    palm: RigidBodyHandle,
+    fingers: Vec<FingerBodies>,
+    colliders: Vec<ColliderHandle>,
+}
+
+/// A scene in rapier, with an optional hand.
+pub struct SimWorld {
+    /// The rapier world (public for inspection; prefer the methods).
+    pub world: PhysicsWorld,
+    params: SimParams,
+    objects: Vec<(RigidBodyHandle, Vec<ColliderHandle>)>,
+    tables: Vec<ColliderHandle>,
+    hand: Option<HandBodies>,
+    time: f64,
+}
+
+/// A collider for a URDF geometry (meshes are refused: the bundled hand
+/// uses primitives only).
+fn geometry_collider(g: &Geometry) -> Result<ColliderBuilder> {
+    use std::f64::consts::FRAC_PI_2;
+    let to_z = rapier3d::math::Pose::rotation(RVec::X * FRAC_PI_2 as f32);
+    Ok(match g {
+        Geometry::Box { half_extents: h } => ColliderBuilder::cuboid(h.x as f32, h.y as f32, h.z as f32),
+        Geometry::Cylinder { radius, length } => {
+            ColliderBuilder::cylinder(*length as f32 / 2.0, *radius as f32).position(to_z)
+        }
+        Geometry::Capsule { radius, length } => ColliderBuilder::capsule_z(*length as f32 / 2.0, *radius as f32),
+        Geometry::Sphere { radius } => ColliderBuilder::ball(*radius as f32),
+        Geometry::Mesh { path, .. } => {
+            return Err(Error::Invalid(format!("hand link mesh {} is not supported by jpp-sim", path.display())));
+        }
+    })
+}
+
+/// The rotation taking +x to `axis` (rapier's revolute joints turn about
+/// their frames' x axis).
+fn x_to(axis: &Vector3<f64>) -> Isometry3<f64> {
+    let r = RRot::from_rotation_arc(RVec::X, to_rvec(&axis.normalize()));
+    from_rapier(&rapier3d::math::Pose::from_rotation(r))
+}
+
+impl SimWorld {
+    /// Builds the world of a scene: gravity along −z, tables fixed,
+    /// objects dynamic at their poses.
+    pub fn new(scene: &Scene, params: &SimParams) -> Result<Self> {
+        scene.validate()?;
+        if !(params.dt > 0.0 && params.dt <= 0.02 && params.solver_iterations >= 1) {
+            return Err(Error::Invalid("sim params: dt must be in (0, 0.02] s and solver_iterations ≥ 1".into()));
+        }
+        let mut world = PhysicsWorld::new();
+        world.gravity = RVec::new(0.0, 0.0, -9.81);
+        world.integration_parameters.dt = params.dt as f32;
+        world.integration_parameters.num_solver_iterations = params.solver_iterations;
+        // rapier 0.36 reuses a pair's contacts while the pair has moved less
+        // than 0.05 × length_unit (5 cm at the default 1 m unit) since its
+        // last full update. Fingers sliding along an object move less than
+        // that and would keep pushing on stale contact points, so every
+        // pair is recomputed every step.
+        world.integration_parameters.contact_recycling = false;
+        // Contacts are springs scaled by the bodies' masses; with 50 g
+        // finger links rapier's default (30 Hz) lets a squeezing fingertip
+        // sink ~5 mm into the object. A stiffer contact keeps it on the
+        // surface.
+        world.integration_parameters.contact_softness = SpringCoefficients::new(params.contact_frequency as f32, 10.0);
+        let mut tables = Vec::new();
+        for t in &scene.tables {
+            let h = t.half_extents();
+            let c = ColliderBuilder::cuboid(h[0] as f32, h[1] as f32, h[2] as f32)
+                .position(to_rapier(&t.box_pose()))
+                .friction(t.friction as f32)
+                .collision_groups(groups(TABLES, OBJECTS | HAND));
+            tables.push(world.insert_collider(c, None));
+        }
+        let mut objects = Vec::new();
+        for o in &scene.objects {
+            let body = world.insert_body(
+                RigidBodyBuilder::dynamic()
+                    .pose(to_rapier(&o.pose.iso()))
+                    .can_sleep(false)
+                    .additional_solver_iterations(params.finger_extra_iterations),
+            );
+            let total = o.object.volume();
+            let mut cs = Vec::new();
+            for (shape, local) in o.object.shapes() {
+                let part_mass = o.object.mass * shape_volume(&shape) / total;
+                let c = ColliderBuilder::new(shape)
+                    .position(to_rapier(&local))
+                    .mass(part_mass as f32)
+                    .friction(o.object.friction as f32)
+                    .collision_groups(groups(OBJECTS, TABLES | OBJECTS | HAND));
+                cs.push(world.insert_collider(c, Some(body)));
+            }
+            objects.push((body, cs));
+        }
+        Ok(Self { world, params: params.clone(), objects, tables, hand: None, time: 0.0 })
+    }
+
+    /// Simulated time (s).
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// The settings.
+    pub fn params(&self) -> &SimParams {
+        &self.params
+    }
+
+    /// Adds the hand with its palm at `palm` (world), fingers straight
+    /// (zero flexion) at the given preshape.
+    pub fn add_hand(&mut self, hand: &HandModel, palm: &Isometry3<f64>, preshape: f64) -> Result<()> {
+        if self.hand.is_some() {
+            return Err(Error::Invalid("the world already has a hand".into()));
+        }
+        let [lo, hi] = hand.preshape_limits;
+        if !(preshape.is_finite() && preshape >= lo - 1e-9 && preshape <= hi + 1e-9) {
+            return Err(Error::Invalid(format!("preshape {preshape} outside [{lo}, {hi}]")));
+        }
+        let p = &self.params;
+        let hand_groups = groups(HAND, TABLES | OBJECTS);
+        let w = &mut self.world;
+        let palm_body = w.insert_body(RigidBodyBuilder::kinematic_position_based().pose(to_rapier(palm)));
+        let mut colliders = Vec::new();
+        for (x, g) in &hand.palm {
+            let c = geometry_collider(g)?;
+            let local = to_rapier(x) * c.position;
+            colliders.push(w.insert_collider(c.position(local).collision_groups(hand_groups), Some(palm_body)));
+        }
+        let mut fingers = Vec::new();
+        for f in &hand.fingers {
+            let links = [(&f.proximal, f.flex_axis, f.flex_limits), (&f.distal, f.distal_axis, f.distal_limits)];
+            let x_pp = f.base(preshape); // palm → proximal
+            let x_pd = x_pp * f.distal_origin; // palm → distal
+            let mut bodies = Vec::new();
+            for (shapes, x_link) in [(links[0].0, x_pp), (links[1].0, x_pd)] {
+                let b = w.insert_body(
+                    RigidBodyBuilder::dynamic()
+                        .pose(to_rapier(&(palm * x_link)))
+                        .can_sleep(false)
+                        .additional_solver_iterations(p.finger_extra_iterations),
+                );
+                let n = shapes.len().max(1) as f64;
+                for (x, g) in shapes {
+                    let c = geometry_collider(g)?;
+                    let local = to_rapier(x) * c.position;
+                    let c =
+                        c.position(local).mass((p.link_mass / n) as f32).friction(1.0).collision_groups(hand_groups);
+                    colliders.push(w.insert_collider(c, Some(b)));
+                }
+                bodies.push(b);
+            }
+            let mut joint = |parent, child, frame_in_parent: Isometry3<f64>, axis: Vector3<f64>, lim: [f64; 2], tq| {
+                let a = x_to(&axis);
+                let j = GenericJointBuilder::new(JointAxesMask::LOCKED_REVOLUTE_AXES)
+                    .local_frame1(to_rapier(&(frame_in_parent * a)))
+                    .local_frame2(to_rapier(&a))
+                    .limits(JointAxis::AngX, [lim[0] as f32, lim[1] as f32])
+                    .motor_model(JointAxis::AngX, MotorModel::ForceBased)
+                    .motor_velocity(JointAxis::AngX, 0.0, p.motor_gain as f32)
+                    .motor_max_force(JointAxis::AngX, tq as f32)
+                    .contacts_enabled(false);
+                w.insert_impulse_joint(parent, child, j)
+            };
+            let flex = joint(palm_body, bodies[0], x_pp, f.flex_axis.into_inner(), f.flex_limits, p.flex_torque);
+            let distal_joint = joint(
+                bodies[0],
+                bodies[1],
+                f.distal_origin,
+                f.distal_axis.into_inner(),
+                f.distal_limits,
+                p.distal_torque,
+            );
+            let a = x_to(&f.flex_axis);
+            fingers.push(FingerBodies {
+                proximal: bodies[0],
+                distal: bodies[1],
+                flex,
+                distal_joint,
+                distal_ratio: f.distal_ratio,
+                flex_frames: (x_pp * a, a),
+            });
+        }
+        self.hand = Some(HandBodies { palm: palm_body, fingers, colliders });
+        Ok(())
+    }
+
+    /// Sets every finger's flexion speed (rad/s; positive closes). The
+    /// distal joints follow the flexion at their coupling ratio (see
+    /// [`SimWorld::step`]).
+    pub fn drive_fingers(&mut self, speed: f64) {
+        let Some(h) = &self.hand else { return };
+        for f in &h.fingers {
+            if let Some(joint) = self.world.impulse_joints.get_mut(f.flex, true) {
+                joint.data.set_motor_velocity(JointAxis::AngX, speed as f32, self.params.motor_gain as f32);
+            }
+        }
+    }
+
+    /// The tendon coupling: each distal joint is servoed (a stiff,
+    /// torque-limited position motor) to `ratio × flexion`, so that a
+    /// blocked distal link bends back instead of levering the proximal
+    /// link open, as independent motors would.
+    fn couple_distal_joints(&mut self) {
+        let angles = self.finger_angles();
+        let Some(h) = &self.hand else { return };
+        for (f, a) in h.fingers.iter().zip(angles) {
+            if let Some(joint) = self.world.impulse_joints.get_mut(f.distal_joint, true) {
+                let target = (f.distal_ratio * a) as f32;
+                joint.data.set_motor_position(JointAxis::AngX, target, DISTAL_STIFFNESS, DISTAL_DAMPING);
+            }
+        }
+    }
+
+    /// Flexion angles of the fingers (radians), measured from the bodies.
+    pub fn finger_angles(&self) -> Vec<f64> {
+        let Some(h) = &self.hand else { return vec![] };
+        let palm = self.palm_pose().unwrap_or_else(Isometry3::identity);
+        h.fingers
+            .iter()
+            .filter_map(|f| {
+                let prox = from_rapier(self.world.bodies.get(f.proximal)?.position());
+                let rel = (palm * f.flex_frames.0).inverse() * (prox * f.flex_frames.1);
+                let s = rel.rotation.scaled_axis();
+                Some(s.x)
+            })
+            .collect()
+    }
+
+    /// Pose of the palm (world).
+    pub fn palm_pose(&self) -> Option<Isometry3<f64>> {
+        let h = self.hand.as_ref()?;
+        Some(from_rapier(self.world.bodies.get(h.palm)?.position()))
+    }
+
+    /// Where the kinematic palm must be after the next step.
+    pub fn set_palm_target(&mut self, pose: &Isometry3<f64>) {
+        if let Some(h) = &self.hand
+            && let Some(b) = self.world.bodies.get_mut(h.palm)
+        {
+            b.set_next_kinematic_position(to_rapier(pose));
+        }
+    }
+
+    /// One physics step (the distal joints' servo targets are updated first).
+    pub fn step(&mut self) {
+        self.couple_distal_joints();
+        self.world.step();
+        self.time += self.params.dt;
+    }
+
+    /// Steps for `seconds` with the palm held where it is.
+    pub fn wait(&mut self, seconds: f64) {
+        let hold = self.palm_pose();
+        for _ in 0..steps(seconds, self.params.dt) {
+            if let Some(x) = &hold {
+                self.set_palm_target(x);
+            }
+            self.step();
+        }
+    }
+
+    /// Moves the palm from where it is to `to` in `seconds`: translation
+    /// linear, rotation by slerp, one kinematic target per step.
+    pub fn move_palm(&mut self, to: &Isometry3<f64>, seconds: f64) {
+        let Some(from) = self.palm_pose() else { return };
+        let n = steps(seconds, self.params.dt);
+        for k in 1..=n {
+            let s = k as f64 / n as f64;
+            self.set_palm_target(&from.lerp_slerp(to, s));
+            self.step();
+        }
+    }
+
+    /// Pose of scene object `i` (world).
+    pub fn object_pose(&self, i: usize) -> Isometry3<f64> {
+        self.world.bodies.get(self.objects[i].0).map_or(Isometry3::identity(), |b| from_rapier(b.position()))
+    }
+
+    /// Speed of scene object `i`'s centre of mass (m/s).
+    pub fn object_speed(&self, i: usize) -> f64 {
+        self.world.bodies.get(self.objects[i].0).map_or(0.0, |b| b.linvel().length() as f64)
+    }
+
+    /// Number of scene objects.
+    pub fn num_objects(&self) -> usize {
+        self.objects.len()
+    }
+
+    fn touching(&self, a: &[ColliderHandle], b: &[ColliderHandle]) -> bool {
+        a.iter().any(|&ca| {
+            self.world.narrow_phase.contact_pairs_with(ca).any(|pair| {
+                let other = if pair.collider1 == ca { pair.collider2 } else { pair.collider1 };
+                b.contains(&other) && touching(pair)
+            })
+        })
+    }
+
+    /// True if object `i` touches the hand.
+    pub fn hand_touches(&self, i: usize) -> bool {
+        self.hand.as_ref().is_some_and(|h| self.touching(&self.objects[i].1, &h.colliders))
+    }
+
+    /// True if any part of the hand touches an object or a table.
+    pub fn hand_in_contact(&self) -> bool {
+        let Some(h) = &self.hand else { return false };
+        h.colliders.iter().any(|&c| self.world.narrow_phase.contact_pairs_with(c).any(touching))
+    }
+
+    /// True if object `i` touches a table or another object.
+    pub fn object_touches_scene(&self, i: usize) -> bool {
+        let others: Vec<ColliderHandle> = self
+            .objects
+            .iter()
+            .enumerate()
+            .filter(|(j, _)| *j != i)
+            .flat_map(|(_, (_, cs))| cs.iter().copied())
+            .chain(self.tables.iter().copied())
+            .collect();
+        self.touching(&self.objects[i].1, &others)
+    }
+
+    /// True if object `i` touches any table.
+    pub fn on_a_table(&self, i: usize) -> bool {
+        self.touching(&self.objects[i].1, &self.tables)
+    }
+
+    /// World points of the fingertips' distal link origins (diagnostics).
+    pub fn finger_links(&self) -> Vec<Point3<f64>> {
+        let Some(h) = &self.hand else { return vec![] };
+        h.fingers
+            .iter()
+            .flat_map(|f| [f.proximal, f.distal])
+            .filter_map(|b| self.world.bodies.get(b))
+            .map(|b| Point3::from(from_rapier(b.position()).translation.vector))
+            .collect()
+    }
+}
+
+/// Contact points closer than this count as touching (metres). rapier
+/// also reports speculative contacts centimetres apart as "active".
+pub const TOUCH_DISTANCE: f64 = 0.001;
+
+fn touching(pair: &rapier3d::geometry::ContactPair) -> bool {
+    pair.manifolds().iter().any(|m| m.points.iter().any(|p| (p.dist as f64) < TOUCH_DISTANCE))
+}
+
+fn steps(seconds: f64, dt: f64) -> usize {
+    (seconds / dt).round().max(1.0) as usize
+}
+
+fn shape_volume(s: &rapier3d::parry::shape::SharedShape) -> f64 {
+    s.mass_properties(1.0).mass() as f64
+}

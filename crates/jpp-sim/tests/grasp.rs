@@ -1,0 +1,104 @@
+//! Grasp outcomes in jpp-sim: the cases of the issue, physically judged.
+#![allow(clippy::unwrap_used)]
+
+use jpp_sim::exec::{LabelOptions, label_grasp};
+use jpp_sim::grasps::{HandReach, side_grasp, top_grasp};
+use jpp_sim::hand::HandModel;
+use jpp_sim::object::{ObjectSpec, ycb_like};
+use jpp_sim::pose::Pose;
+
+fn cracker() -> ObjectSpec {
+    ycb_like().into_iter().find(|o| o.name == "cracker_box").unwrap()
+}
+
+fn setup() -> (HandModel, HandReach, LabelOptions) {
+    let hand = HandModel::bundled().unwrap();
+    let reach = HandReach::of(&hand);
+    (hand, reach, LabelOptions::default())
+}
+
+#[test]
+fn hand_reach_matches_the_urdf() {
+    let (_, reach, _) = setup();
+    // Palm face at 0.075 m; proximal 0.056 m + distal box 0.045 m.
+    assert!((reach.palm_face - 0.075).abs() < 1e-9, "{reach:?}");
+    assert!((reach.fingertips - 0.176).abs() < 1e-9, "{reach:?}");
+}
+
+#[test]
+fn centred_top_grasp_across_the_narrow_side_succeeds() {
+    let (hand, reach, opts) = setup();
+    let o = cracker();
+    // The box's 0.060 m side runs along world x: pinch across x (yaw 0).
+    let g = top_grasp(&reach, [0.0, 0.0], o.height(), 0.0, 0.08, 0.0);
+    let out = label_grasp(&hand, &o, &Pose::default(), &g, &opts).unwrap();
+    assert!(out.success, "{out:?}");
+    assert!(out.rise > 0.09 && out.in_hand, "{out:?}");
+}
+
+#[test]
+fn grasp_ten_centimetres_away_fails() {
+    let (hand, reach, opts) = setup();
+    let o = cracker();
+    let g = top_grasp(&reach, [0.10, 0.0], o.height(), 0.0, 0.08, 0.0);
+    let out = label_grasp(&hand, &o, &Pose::default(), &g, &opts).unwrap();
+    assert!(!out.success, "{out:?}");
+    assert!(out.rise.abs() < 0.01, "{out:?}");
+}
+
+#[test]
+fn closing_on_empty_air_fails() {
+    let (hand, reach, opts) = setup();
+    let o = cracker();
+    // 25 cm above the box: the fingers close on nothing.
+    let g = top_grasp(&reach, [0.0, 0.0], o.height() + 0.25, 0.0, 0.08, 0.0);
+    let out = label_grasp(&hand, &o, &Pose::default(), &g, &opts).unwrap();
+    assert!(!out.success && !out.in_hand, "{out:?}");
+}
+
+#[test]
+fn grasp_across_the_widest_side_fails() {
+    let (hand, reach, opts) = setup();
+    let o = cracker();
+    // Across the 0.158 m side (world y), wider than the 0.082 m opening.
+    let g = top_grasp(&reach, [0.0, 0.0], o.height(), std::f64::consts::FRAC_PI_2, 0.08, 0.0);
+    let out = label_grasp(&hand, &o, &Pose::default(), &g, &opts).unwrap();
+    assert!(!out.success, "{out:?}");
+}
+
+#[test]
+fn side_grasp_of_a_can_succeeds_and_a_far_one_fails() {
+    let (hand, reach, opts) = setup();
+    let can = ycb_like().into_iter().find(|o| o.name == "soup_can").unwrap();
+    let g = side_grasp(&reach, [0.0, 0.0], 0.05, 0.0, 0.04, 0.0);
+    let out = label_grasp(&hand, &can, &Pose::default(), &g, &opts).unwrap();
+    assert!(out.success, "{out:?}");
+    let far = side_grasp(&reach, [0.0, 0.0], 0.05, 0.0, 0.15, 0.0);
+    let out = label_grasp(&hand, &can, &Pose::default(), &far, &opts).unwrap();
+    assert!(!out.success, "{out:?}");
+}
+
+#[test]
+fn labels_are_deterministic_for_a_seed() {
+    let (hand, reach, opts) = setup();
+    let o = cracker();
+    let g = top_grasp(&reach, [0.005, 0.01], o.height(), 0.1, 0.07, 0.0);
+    let a = label_grasp(&hand, &o, &Pose::default(), &g, &opts).unwrap();
+    let b = label_grasp(&hand, &o, &Pose::default(), &g, &opts).unwrap();
+    assert_eq!(a, b);
+    let c = label_grasp(&hand, &o, &Pose::default(), &g, &LabelOptions { seed: 9, ..opts }).unwrap();
+    assert_ne!(a.rise, c.rise, "another seed draws another execution error");
+}
+
+#[test]
+fn bad_grasps_are_errors_not_panics() {
+    let (hand, reach, opts) = setup();
+    let o = cracker();
+    let mut g = top_grasp(&reach, [0.0, 0.0], o.height(), 0.0, 0.08, 0.0);
+    g.palm.position[0] = f64::NAN;
+    let e = label_grasp(&hand, &o, &Pose::default(), &g, &opts).unwrap_err();
+    assert!(e.to_string().contains("non-finite"), "{e}");
+    let g = top_grasp(&reach, [0.0, 0.0], o.height(), 0.0, 0.08, 3.0);
+    let e = label_grasp(&hand, &o, &Pose::default(), &g, &opts).unwrap_err();
+    assert!(e.to_string().contains("preshape"), "{e}");
+}

@@ -1,0 +1,163 @@
+//! Placement outcomes: settling, overlap, orientation, knocked clutter,
+//! and a whole plan executed with the arm checked along the way.
+#![allow(clippy::unwrap_used)]
+
+use jpp_sim::arm::ArmModel;
+use jpp_sim::exec::{ExecPlan, Thresholds, Waypoint, execute, judge_place};
+use jpp_sim::grasps::{HandReach, top_grasp};
+use jpp_sim::hand::HandModel;
+use jpp_sim::object::{ObjectSpec, ycb_like};
+use jpp_sim::pose::Pose;
+use jpp_sim::scene::{Scene, SceneObject, default_tables};
+use jpp_sim::world::{SimParams, SimWorld};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+
+fn obj(name: &str) -> ObjectSpec {
+    ycb_like().into_iter().find(|o| o.name == name).unwrap()
+}
+
+fn scene(objects: Vec<(&str, &str, &str, Isometry3<f64>)>) -> Scene {
+    Scene {
+        robot_base: Pose::default(),
+        tables: default_tables(),
+        objects: objects
+            .into_iter()
+            .map(|(id, table, name, x)| SceneObject {
+                id: id.into(),
+                table: table.into(),
+                object: obj(name),
+                pose: Pose::from_iso(&x),
+            })
+            .collect(),
+        target: Some("target".into()),
+    }
+}
+
+/// Lets the scene settle for `seconds` and judges object 0 against `planned`.
+fn settle_and_judge(s: &Scene, planned: &Isometry3<f64>, seconds: f64) -> jpp_sim::exec::PlaceOutcome {
+    let mut sim = SimWorld::new(s, &SimParams::default()).unwrap();
+    let start: Vec<_> = s.objects.iter().map(|o| o.pose.iso()).collect();
+    // The clutter's reference is where it stood; the dropped object's is the plan.
+    sim.wait(seconds);
+    judge_place(&sim, s, 0, planned, &start, &Thresholds::default())
+}
+
+#[test]
+fn released_two_centimetres_above_the_table_it_settles_upright_and_counts() {
+    let on_table = Isometry3::translation(0.5, 0.35, 0.0);
+    let s = scene(vec![
+        ("target", "place", "sugar_box", Translation3::new(0.0, 0.0, 0.02) * on_table),
+        ("clutter", "place", "soup_can", Isometry3::translation(0.62, 0.45, 0.0)),
+    ]);
+    let out = settle_and_judge(&s, &on_table, 2.0);
+    assert!(out.success, "{out:?}");
+    assert!(out.position_error < 0.01 && out.tilt_deg < 2.0, "{out:?}");
+}
+
+#[test]
+fn released_overlapping_another_object_it_fails() {
+    // A coffee can released where a soup can stands: the solver pushes
+    // them apart, and the placement is judged by where they end up.
+    let at = Isometry3::translation(0.5, 0.35, 0.0);
+    let s = scene(vec![
+        ("target", "place", "coffee_can", at),
+        ("clutter", "place", "soup_can", Isometry3::translation(0.505, 0.35, 0.0)),
+    ]);
+    let out = settle_and_judge(&s, &at, 2.0);
+    assert!(!out.success, "{out:?}");
+    // They separated: together they moved by more than the overlap's half.
+    assert!(out.position_error + out.clutter[0].shift > 0.06, "{out:?}");
+}
+
+#[test]
+fn lying_on_its_side_when_upright_was_asked_it_fails() {
+    let upright = Isometry3::translation(0.5, 0.35, 0.0);
+    // The sugar box on its 0.089 × 0.175 face, half its 0.038 m thickness up.
+    let side = Isometry3::from_parts(
+        Translation3::new(0.5, 0.35 + 0.0, 0.019),
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
+    ) * Translation3::new(0.0, 0.0, -0.0875);
+    let s = scene(vec![("target", "place", "sugar_box", side)]);
+    let out = settle_and_judge(&s, &upright, 1.0);
+    assert!(!out.success && out.tilt_deg > 80.0, "{out:?}");
+}
+
+fn pick_and_place_scene() -> Scene {
+    scene(vec![
+        ("target", "pick", "sugar_box", Isometry3::translation(0.5, -0.4, 0.0)),
+        ("bottle", "place", "mustard_bottle", Isometry3::translation(0.62, 0.48, 0.0)),
+    ])
+}
+
+fn plan(via: Vec<Waypoint>) -> ExecPlan {
+    let hand = HandModel::bundled().unwrap();
+    let reach = HandReach::of(&hand);
+    let box_top = 0.175;
+    let grasp = top_grasp(&reach, [0.5, -0.4], box_top, 0.0, 0.08, 0.0);
+    // Put it down 1 cm above the place table, 15 cm from the bottle.
+    let place = top_grasp(&reach, [0.45, 0.30], box_top + 0.01, 0.0, 0.08, 0.0);
+    ExecPlan {
+        object: "target".into(),
+        preshape: 0.0,
+        grasp: Waypoint::Palm { palm: grasp.palm },
+        place: Waypoint::Palm { palm: place.palm },
+        transfer: via,
+        object_pose: None,
+    }
+}
+
+#[test]
+fn a_clear_pick_and_place_succeeds_with_the_arm_collision_free() {
+    let s = pick_and_place_scene();
+    let hand = HandModel::bundled().unwrap();
+    let arm = ArmModel::bundled().unwrap();
+    let out = execute(&s, &plan(vec![]), &hand, &arm, &SimParams::default(), &Thresholds::default()).unwrap();
+    assert!(out.grasp.success, "{:?}", out.grasp);
+    let place = out.place.as_ref().unwrap();
+    assert!(place.success, "{place:?} {:?}", out.phases);
+    assert_eq!(out.arm.unreachable, 0, "{:?}", out.arm);
+    assert!(out.arm.collisions.is_empty(), "{:?}", out.arm);
+    assert!(out.arm.checks > 20);
+    assert!(out.success);
+}
+
+#[test]
+fn knocking_a_clutter_object_over_fails() {
+    let s = pick_and_place_scene();
+    let hand = HandModel::bundled().unwrap();
+    let arm = ArmModel::bundled().unwrap();
+    // Carry the box through the bottle at table height before placing.
+    let through = |x: f64, y: f64| {
+        let mut p = plan(vec![]).place;
+        if let Waypoint::Palm { palm } = &mut p {
+            palm.position = [x, y, 0.16];
+        }
+        p
+    };
+    let via = vec![through(0.62, 0.62), through(0.62, 0.36)];
+    let out = execute(&s, &plan(via), &hand, &arm, &SimParams::default(), &Thresholds::default()).unwrap();
+    assert!(out.grasp.success, "{:?}", out.grasp);
+    let place = out.place.unwrap();
+    assert!(!place.success, "{place:?}");
+    let bottle = place.clutter.iter().find(|c| c.id == "bottle").unwrap();
+    assert!(bottle.tilt_deg > 15.0 || bottle.shift > 0.03, "{place:?}");
+    assert!(!out.success);
+}
+
+#[test]
+fn unknown_objects_and_bad_joint_vectors_are_errors() {
+    let s = pick_and_place_scene();
+    let hand = HandModel::bundled().unwrap();
+    let arm = ArmModel::bundled().unwrap();
+    let mut p = plan(vec![]);
+    p.object = "nothing".into();
+    let e = execute(&s, &p, &hand, &arm, &SimParams::default(), &Thresholds::default()).unwrap_err();
+    assert!(e.to_string().contains("not in the scene"), "{e}");
+    let mut p = plan(vec![]);
+    p.grasp = Waypoint::Joints { q: vec![0.0; 6] };
+    let e = execute(&s, &p, &hand, &arm, &SimParams::default(), &Thresholds::default()).unwrap_err();
+    assert!(e.to_string().contains("6 joint values"), "{e}");
+    p.grasp = Waypoint::Joints { q: vec![0.0, 0.0, 0.0, 5.0, 0.0, 0.0, 0.0] };
+    let e = execute(&s, &p, &hand, &arm, &SimParams::default(), &Thresholds::default()).unwrap_err();
+    assert!(e.to_string().contains("outside"), "{e}");
+}
