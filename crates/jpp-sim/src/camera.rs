@@ -209,7 +209,7 @@ pub fn render(scene: &Scene, camera: &Camera, seed: u64) -> Result<Render> {
                     let mut best: Option<(f32, Hit)> = None;
                     for (hit, shape, pose) in &shapes {
                         let max = best.map_or(camera.max_range as f32, |b| b.0);
-                        if let Some(t) = shape.cast_ray(pose, &ray, max, true) {
+                        if let Some(t) = cast_ray(shape, pose, &ray, max) {
                             best = Some((t, *hit));
                         }
                     }
@@ -236,6 +236,56 @@ pub fn render(scene: &Scene, camera: &Camera, seed: u64) -> Result<Render> {
         points.push(p);
     }
     Ok(Render { camera: camera.clone(), depth, hits, points })
+}
+
+/// First hit of a ray with a solid shape. Cylinders are intersected in
+/// closed form: parry casts rays on them by GJK, which is off by up to a
+/// millimetre at the rims.
+pub fn cast_ray(shape: &SharedShape, pose: &rapier3d::math::Pose, ray: &Ray, max: f32) -> Option<f32> {
+    match shape.as_cylinder() {
+        Some(c) => {
+            let local = ray.inverse_transform_by(pose);
+            ray_cylinder_y(local.origin, local.dir, c.radius, c.half_height).filter(|t| *t <= max)
+        }
+        None => shape.cast_ray(pose, ray, max, true),
+    }
+}
+
+/// Smallest t ≥ 0 at which `o + t d` meets the solid cylinder of radius
+/// `r` about the y axis, |y| ≤ `h` (0 if the origin is inside).
+fn ray_cylinder_y(o: RVec, d: RVec, r: f32, h: f32) -> Option<f32> {
+    let (o, d) = (o.as_dvec3(), d.as_dvec3());
+    let (r, h) = (r as f64, h as f64);
+    let inside =
+        |p: rapier3d::glamx::DVec3| p.x * p.x + p.z * p.z <= r * r * (1.0 + 1e-12) && p.y.abs() <= h * (1.0 + 1e-12);
+    if inside(o) {
+        return Some(0.0);
+    }
+    let mut best = f64::INFINITY;
+    // Side: (ox + t dx)² + (oz + t dz)² = r².
+    let a = d.x * d.x + d.z * d.z;
+    if a > 0.0 {
+        let b = o.x * d.x + o.z * d.z;
+        let c = o.x * o.x + o.z * o.z - r * r;
+        let disc = b * b - a * c;
+        if disc >= 0.0 {
+            let t = (-b - disc.sqrt()) / a;
+            if t >= 0.0 && (o.y + t * d.y).abs() <= h {
+                best = best.min(t);
+            }
+        }
+    }
+    // Caps: y = ±h.
+    if d.y != 0.0 {
+        for y in [-h, h] {
+            let t = (y - o.y) / d.y;
+            let (x, z) = (o.x + t * d.x, o.z + t * d.z);
+            if t >= 0.0 && x * x + z * z <= r * r {
+                best = best.min(t);
+            }
+        }
+    }
+    best.is_finite().then_some(best as f32)
 }
 
 /// Distance from `p` to the nearest solid of the scene (0 inside one).

@@ -34,7 +34,7 @@ use crate::arm::ArmModel;
 use crate::camera::{Hit, scene_shapes};
 use crate::hand::HandModel;
 use crate::object::{ObjectSpec, PosedShape};
-use crate::pose::{Pose, tilt};
+use crate::pose::Pose;
 use crate::scene::{Scene, SceneObject, Table};
 use crate::world::{SimParams, SimWorld};
 use crate::{Error, Result};
@@ -119,7 +119,8 @@ pub struct GraspOutcome {
     pub reason: String,
     /// How far the object rose during lift and hold (m).
     pub rise: f64,
-    /// How far it slid in the hand during lift and hold (m).
+    /// How far it slid in the hand during lift and hold (m; 0 when the
+    /// grasp failed before the hold).
     pub slip: f64,
     /// Whether it touched the hand at the end.
     pub in_hand: bool,
@@ -258,8 +259,18 @@ fn grasp_motion(
     hold(sim, th.close_seconds, every, w);
     let z0 = sim.object_pose(obj).translation.z;
     let rel0 = sim.palm_pose().map(|p| p.inverse() * sim.object_pose(obj));
+    let fail = |reason: String, rise: f64| GraspOutcome { success: false, reason, rise, slip: 0.0, in_hand: false };
+    // Early outs (the rest of the motion could not change the verdict):
+    // nothing between the fingers, or nothing coming up with the hand.
+    if !sim.hand_touches(obj) {
+        return fail("the fingers closed without touching the object".into(), 0.0);
+    }
     let lifted = raised(palm, th.lift_height);
     drive(sim, &lifted, th.lift_seconds, every, w);
+    let rise = sim.object_pose(obj).translation.z - z0;
+    if rise < th.min_lift_fraction * th.lift_height && !sim.hand_touches(obj) {
+        return fail(format!("object rose {rise:.3} m of the {:.3} m lift", th.lift_height), rise);
+    }
     hold(sim, th.hold_seconds, every, w);
     if let Some((amp, secs)) = shake {
         let n = (secs / sim.params().dt).round() as usize;
@@ -458,18 +469,13 @@ pub fn judge_place(
 ) -> PlaceOutcome {
     let x = sim.object_pose(obj);
     let position_error = (x.translation.vector - planned.translation.vector).norm();
-    let invariant = scene.objects[obj].object.is_rotation_invariant();
-    let tilt_deg = if invariant { 0.0 } else { tilt(&x.rotation, &planned.rotation).to_degrees() };
+    let tilt_deg = scene.objects[obj].object.tilt(&x.rotation, &planned.rotation).to_degrees();
     let resting = sim.on_a_table(obj) && sim.object_speed(obj) < 0.05 && !sim.hand_touches(obj);
     let clutter: Vec<ClutterReport> = (0..sim.num_objects())
         .filter(|&i| i != obj)
         .map(|i| {
             let y = sim.object_pose(i);
-            let t = if scene.objects[i].object.is_rotation_invariant() {
-                0.0
-            } else {
-                tilt(&y.rotation, &start[i].rotation).to_degrees()
-            };
+            let t = scene.objects[i].object.tilt(&y.rotation, &start[i].rotation).to_degrees();
             ClutterReport {
                 id: scene.objects[i].id.clone(),
                 shift: (y.translation.vector - start[i].translation.vector).norm(),

@@ -225,6 +225,27 @@ impl ObjectSpec {
         self.local_aabb().1.z
     }
 
+    /// How far orientation `a` is tipped from `b` (radians), for this
+    /// object: the angle between their z axes; for a lying capsule or
+    /// cylinder (one part, axis horizontal), which may roll about its axis
+    /// without tipping, the change of the axis's elevation instead; 0 for a
+    /// sphere.
+    pub fn tilt(&self, a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>) -> f64 {
+        if self.is_rotation_invariant() {
+            return 0.0;
+        }
+        if let [part] = self.parts.as_slice()
+            && matches!(part.shape, Primitive::Capsule { .. } | Primitive::Cylinder { .. })
+        {
+            let axis = part.pose.iso().rotation * Vector3::z();
+            if axis.z.abs() < 1e-6 {
+                let elevation = |q: &UnitQuaternion<f64>| (q * axis).z.clamp(-1.0, 1.0).asin().abs();
+                return (elevation(a) - elevation(b)).abs();
+            }
+        }
+        crate::pose::tilt(a, b)
+    }
+
     /// True if tipping the object over changes nothing (a single sphere), so
     /// that the upright test does not apply to it.
     pub fn is_rotation_invariant(&self) -> bool {

@@ -1,0 +1,53 @@
+//! Writes `assets/scenes/pick_place/{scene,plan}.json`: a sugar box on the
+//! pick table, three clutter objects on the place table, and a hand-made
+//! top-grasp plan that the demo executes in jpp-sim.
+//! `cargo run -p jpp-sim --example make_pick_place_asset`
+#![allow(clippy::unwrap_used)]
+
+use std::path::Path;
+
+use jpp_sim::exec::{ExecPlan, Waypoint};
+use jpp_sim::grasps::{HandReach, top_grasp};
+use jpp_sim::hand::HandModel;
+use jpp_sim::object::ycb_like;
+use jpp_sim::pose::Pose;
+use jpp_sim::scene::{Scene, SceneObject, default_tables};
+use nalgebra::{Isometry3, Vector3};
+
+fn main() {
+    let lib = ycb_like();
+    let obj = |id: &str, table: &str, name: &str, x: f64, y: f64, yaw: f64| SceneObject {
+        id: id.into(),
+        table: table.into(),
+        object: lib.iter().find(|o| o.name == name).unwrap().clone(),
+        pose: Pose::from_iso(&Isometry3::new(Vector3::new(x, y, 0.0), Vector3::z() * yaw)),
+    };
+    let scene = Scene {
+        robot_base: Pose::default(),
+        tables: default_tables(),
+        objects: vec![
+            obj("target", "pick", "sugar_box", 0.5, -0.4, 0.0),
+            obj("bottle", "place", "mustard_bottle", 0.62, 0.48, 0.4),
+            obj("can", "place", "soup_can", 0.36, 0.47, 0.0),
+            obj("cube", "place", "rubiks_cube", 0.64, 0.2, 0.3),
+        ],
+        target: Some("target".into()),
+    };
+    let reach = HandReach::of(&HandModel::bundled().unwrap());
+    let top = 0.175;
+    let grasp = top_grasp(&reach, [0.5, -0.4], top, 0.0, 0.08, 0.0);
+    let place = top_grasp(&reach, [0.45, 0.30], top + 0.01, 0.0, 0.08, 0.0);
+    let plan = ExecPlan {
+        object: "target".into(),
+        preshape: 0.0,
+        grasp: Waypoint::Palm { palm: grasp.palm },
+        place: Waypoint::Palm { palm: place.palm },
+        transfer: vec![],
+        object_pose: None,
+    };
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/scenes/pick_place");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("scene.json"), scene.to_json()).unwrap();
+    std::fs::write(dir.join("plan.json"), serde_json::to_string_pretty(&plan).unwrap()).unwrap();
+    println!("wrote {}", dir.display());
+}
