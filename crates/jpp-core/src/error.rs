@@ -63,6 +63,17 @@ pub enum Error {
         /// Tip link.
         tip: String,
     },
+    /// Input data that cannot be used (an empty or non-finite cloud, …).
+    #[error("{0}")]
+    InvalidInput(String),
+    /// A model file is missing, corrupt or does not have the expected shape.
+    #[error("{file}: {reason}")]
+    Model {
+        /// The file.
+        file: String,
+        /// What is wrong.
+        reason: String,
+    },
     /// A solver option is out of range.
     #[error("solver option {name} = {value} is out of range")]
     InvalidOption {

@@ -17,11 +17,14 @@
 //! - [`robot`]: URDF kinematic trees, serial chains (forward kinematics,
 //!   Jacobians) and inverse kinematics, with the bundled iiwa 7 + ReFlex-like hand.
 //!
-//! The grasp model, costs, constraints and planners follow, each as a
-//! module of this crate.
+//! - [`grasp`]: the grasp model's input side: the object-centred frame and
+//!   32³ voxel grid, and the grasp configuration in that frame.
+//!
+//! Costs, constraints and planners follow, each as a module of this crate.
 #![warn(missing_docs)]
 
 mod error;
+pub mod grasp;
 pub mod robot;
 pub mod solver;
 

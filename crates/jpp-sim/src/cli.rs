@@ -5,6 +5,7 @@
 //! - `jpp-sim render --scene scene.json --out DIR [--camera cam.json]`:
 //!   depth images and PLY clouds (one view per table by default);
 //! - `jpp-sim label REQUEST.json`: grasp outcomes;
+//! - `jpp-sim dataset --out DIR [...]`: the grasp network's training data;
 //! - `jpp-sim execute --scene scene.json --plan plan.json`: a plan's outcome.
 
 use std::path::{Path, PathBuf};
@@ -17,6 +18,7 @@ use serde_json::json;
 use crate::arm::ArmModel;
 use crate::camera::{Camera, Hit, render};
 use crate::cloud::write_ply;
+use crate::dataset::{self, DatasetConfig};
 use crate::exec::{ExecPlan, Grasp, LabelOptions, Thresholds, execute, label_grasp};
 use crate::hand::HandModel;
 use crate::object::{ObjectSpec, Split, standard_library};
@@ -101,6 +103,27 @@ pub enum Command {
     Label {
         /// Request JSON: {"object", "pose"?, "grasps", "options"?}.
         request: PathBuf,
+    },
+    /// Generate the grasp data set: views, voxel grids, labelled grasps.
+    Dataset {
+        /// Library half.
+        #[arg(long, value_enum, default_value_t = SplitArg::Train)]
+        split: SplitArg,
+        /// Use the first N objects of the split (default: all).
+        #[arg(long)]
+        objects: Option<usize>,
+        /// Views per object.
+        #[arg(long, default_value_t = 4)]
+        views: usize,
+        /// Grasps per view.
+        #[arg(long, default_value_t = 32)]
+        grasps: usize,
+        /// Seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
     },
     /// Execute a plan in a scene.
     Execute {
@@ -246,6 +269,41 @@ pub fn run(cli: &Cli) -> anyhow::Result<String> {
                 .map(|g| label_grasp(&hand, &object, &req.pose, g, &req.options))
                 .collect::<crate::Result<Vec<_>>>()?;
             Ok(serde_json::to_string(&outcomes)?)
+        }
+        Command::Dataset { split, objects, views, grasps, seed, out } => {
+            let split: Split = (*split).into();
+            let mut lib = crate::object::in_split(&standard_library(), split);
+            if let Some(n) = objects {
+                if *n == 0 || *n > lib.len() {
+                    bail!("--objects {n}: the {split:?} split has {} objects", lib.len());
+                }
+                lib.truncate(*n);
+            }
+            if *views == 0 || *grasps == 0 {
+                bail!("--views and --grasps must be at least 1");
+            }
+            let cfg = DatasetConfig {
+                seed: *seed,
+                views_per_object: *views,
+                grasps_per_view: *grasps,
+                ..DatasetConfig::default()
+            };
+            let t = std::time::Instant::now();
+            let data = dataset::generate(&HandModel::bundled()?, &lib, &cfg)?;
+            let n: usize = data.iter().map(|v| v.grasps.len()).sum();
+            let mut by_family = [[0usize; 2]; 3];
+            for (_, ok, f) in data.iter().flat_map(|v| v.grasps.iter()) {
+                by_family[*f as usize][0] += 1;
+                by_family[*f as usize][1] += *ok as usize;
+            }
+            let summary = json!({
+                "config": cfg, "split": split, "objects": lib.len(), "views": data.len(), "grasps": n,
+                "successes": by_family.iter().map(|f| f[1]).sum::<usize>(),
+                "by_family": {"top": by_family[0], "side": by_family[1], "uniform": by_family[2]},
+                "seconds": t.elapsed().as_secs_f64(),
+            });
+            dataset::write(out, &data, &summary)?;
+            Ok(summary.to_string())
         }
         Command::Execute { scene, plan, thresholds } => {
             let scene = Scene::from_json(&read(scene)?).with_context(|| format!("scene {}", scene.display()))?;

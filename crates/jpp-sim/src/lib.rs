@@ -17,6 +17,7 @@ pub mod arm;
 pub mod camera;
 pub mod cli;
 pub mod cloud;
+pub mod dataset;
 pub mod exec;
 pub mod grasps;
 pub mod hand;

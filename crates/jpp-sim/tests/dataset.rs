@@ -1,0 +1,61 @@
+//! The grasp data set: deterministic, consistent with the labeller, and
+//! written in the layout the training script reads.
+#![allow(clippy::unwrap_used)]
+
+use jpp_core::grasp::{GraspConfig, VOXELS};
+use jpp_sim::dataset::{DatasetConfig, generate, write};
+use jpp_sim::hand::HandModel;
+use jpp_sim::object::{Split, in_split, standard_library};
+
+fn small() -> (HandModel, Vec<jpp_sim::object::ObjectSpec>, DatasetConfig) {
+    let objects: Vec<_> = in_split(&standard_library(), Split::Train).into_iter().take(2).collect();
+    let cfg = DatasetConfig { seed: 5, views_per_object: 2, grasps_per_view: 6, image: [120, 90] };
+    (HandModel::bundled().unwrap(), objects, cfg)
+}
+
+#[test]
+fn views_are_deterministic_and_grasps_sit_near_the_object() {
+    let (hand, objects, cfg) = small();
+    let a = generate(&hand, &objects, &cfg).unwrap();
+    let b = generate(&hand, &objects, &cfg).unwrap();
+    assert_eq!(a.len(), 4);
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x.voxels, y.voxels);
+        assert_eq!(x.grasps, y.grasps);
+    }
+    for v in &a {
+        assert_eq!(v.voxels.len(), VOXELS * VOXELS * VOXELS);
+        assert!(v.voxels.iter().filter(|&&c| c == 1).count() > 10, "{} sees its object", v.record.object);
+        assert!(v.record.points >= 10);
+        for (c, _, family) in &v.grasps {
+            let g = GraspConfig::from_vector(&c.map(|x| x as f64)).unwrap();
+            // Palms within reach of the object frame's origin (the cloud's centroid).
+            assert!(g.palm.translation.vector.norm() < 0.5, "{family}: {:?}", g.palm);
+            assert!((0.0..=std::f64::consts::FRAC_PI_2).contains(&g.preshape));
+        }
+    }
+    let c = generate(&hand, &objects, &DatasetConfig { seed: 6, ..cfg }).unwrap();
+    assert_ne!(a[0].grasps, c[0].grasps);
+}
+
+#[test]
+fn files_have_the_documented_shapes() {
+    let (hand, objects, cfg) = small();
+    let views = generate(&hand, &objects, &cfg).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    write(dir.path(), &views, &serde_json::json!({"test": true})).unwrap();
+    let shape = |name: &str| {
+        let bytes = std::fs::read(dir.path().join(name)).unwrap();
+        npyz::NpyFile::new(&bytes[..]).unwrap().shape().to_vec()
+    };
+    let n = views.iter().map(|v| v.grasps.len()).sum::<usize>() as u64;
+    assert_eq!(shape("voxels.npy"), [4, 32, 32, 32]);
+    assert_eq!(shape("extents.npy"), [4, 3]);
+    assert_eq!(shape("grasps.npy"), [n, 10]);
+    for f in ["labels.npy", "family.npy", "grasp_view.npy"] {
+        assert_eq!(shape(f), [n]);
+    }
+    let records: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("views.json")).unwrap()).unwrap();
+    assert_eq!(records.as_array().unwrap().len(), 4);
+}
