@@ -174,7 +174,6 @@ def main():
     g, y, gv = torch.from_numpy(tr["g"]), torch.from_numpy(tr["y"]), torch.from_numpy(tr["gv"])
     enc, head = Encoder(), Head()
     opt = torch.optim.Adam(list(enc.parameters()) + list(head.parameters()), lr=1e-3, weight_decay=1e-5)
-    pos_weight = torch.tensor((1 - y.mean()) / y.mean().clamp(min=1e-3))
     nv = vox.shape[0]
     for epoch in range(args.epochs):
         enc.train()
@@ -190,7 +189,8 @@ def main():
             # Voxel augmentation: none (the frame is canonical already).
             f = enc(vox[views])
             logit = head.logit(f[remap[gv[sel]]], g[sel]).squeeze(1)
-            loss = F.binary_cross_entropy_with_logits(logit, y[sel], pos_weight=pos_weight)
+            # Unweighted: the planner adds ln P(success), so probabilities must be calibrated.
+            loss = F.binary_cross_entropy_with_logits(logit, y[sel])
             opt.zero_grad()
             loss.backward()
             opt.step()

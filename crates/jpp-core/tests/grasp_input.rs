@@ -94,8 +94,8 @@ fn configurations_round_trip_and_orthonormalise() {
     // A network's unnormalised, non-orthogonal axes: Gram–Schmidt keeps
     // the approach direction and gives a proper rotation.
     let mut w = v;
-    for k in 3..6 {
-        w[k] *= 2.5;
+    for a in &mut w[3..6] {
+        *a *= 2.5;
     }
     for k in 6..9 {
         w[k] += 0.3 * v[k - 3];

@@ -2,6 +2,7 @@
 
 use clap::{Parser, Subcommand};
 
+use crate::grasp_cmd::GraspArgs;
 use crate::kin_cmd::{FkArgs, IkArgs};
 use crate::sdf_cmd::SdfArgs;
 
@@ -23,6 +24,8 @@ pub enum Command {
     Fk(FkArgs),
     /// Inverse kinematics of a URDF chain to a position (and orientation), as JSON.
     Ik(IkArgs),
+    /// Grasps for an object's partial-view cloud from the grasp networks, best first, as JSON.
+    Grasp(GraspArgs),
 }
 
 /// Runs a parsed command line; returns the line to print on success.
@@ -34,5 +37,6 @@ pub fn run(cli: &Cli) -> anyhow::Result<String> {
         }
         Command::Fk(args) => crate::kin_cmd::fk(args),
         Command::Ik(args) => crate::kin_cmd::ik(args),
+        Command::Grasp(args) => crate::grasp_cmd::run(args),
     }
 }

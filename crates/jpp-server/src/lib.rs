@@ -6,6 +6,8 @@
 //! - `jpp sdf`: build a signed distance field from a cloud file
 //!   ([`sdf_cmd`]).
 //! - `jpp fk`, `jpp ik`: kinematics of a URDF chain ([`kin_cmd`]).
+//! - `jpp grasp`: ranked grasps for an object cloud from the grasp
+//!   networks ([`grasp_cmd`]).
 //!
 //! The planning daemon (`serve`), one-shot `plan`, `demo`, `replay` and
 //! `bench` arrive with the planner; see ARCHITECTURE.md.
@@ -13,6 +15,7 @@
 
 pub mod cli;
 pub mod cloud_io;
+pub mod grasp_cmd;
 pub mod kin_cmd;
 pub mod sdf_cmd;
 mod slice_png;

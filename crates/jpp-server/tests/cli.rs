@@ -181,3 +181,51 @@ fn kinematics_misuse_exits_non_zero_with_a_reason() {
     assert_fails(&jpp(&["ik", "--position", "0.5,0,0.5", "--quaternion", "0,0,0,0"]), "must not be zero");
     assert_fails(&jpp(&["fk", "--urdf", "missing.urdf", "--q", "0"]), "missing.urdf");
 }
+
+#[test]
+fn grasp_ranks_prior_samples_for_an_object_cloud() {
+    let dir = tempfile::tempdir().unwrap();
+    // A soup-can-sized cylinder seen from one side, standing at (0.5, 0).
+    let pts: Vec<nalgebra::Point3<f64>> = (0..40)
+        .flat_map(|i| {
+            (0..20).map(move |j| {
+                let a = -1.2 + 2.4 * j as f64 / 19.0;
+                nalgebra::Point3::new(0.5 - 0.033 * a.cos(), 0.033 * a.sin(), 0.1 * i as f64 / 39.0)
+            })
+        })
+        .collect();
+    let cloud = dir.path().join("can.ply");
+    jpp_server::cloud_io::write_ply(&cloud, &pts).unwrap();
+    let out = jpp(&["grasp", "--object-cloud", cloud.to_str().unwrap(), "--samples", "64", "--top", "3"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v = json(&out);
+    let grasps = v["grasps"].as_array().unwrap();
+    assert_eq!(grasps.len(), 3);
+    let p: Vec<f64> = grasps.iter().map(|g| g["probability"].as_f64().unwrap()).collect();
+    assert!(p.windows(2).all(|w| w[0] >= w[1]) && p.iter().all(|p| (0.0..=1.0).contains(p)), "{p:?}");
+    for g in grasps {
+        let x: Vec<f64> = g["palm"]["position"].as_array().unwrap().iter().map(|c| c.as_f64().unwrap()).collect();
+        let d = ((x[0] - 0.5).powi(2) + x[1].powi(2) + (x[2] - 0.05).powi(2)).sqrt();
+        assert!(d < 0.4, "palm {x:?} is {d} m from the can");
+    }
+    assert!(!v["prior_modes"].as_array().unwrap().is_empty());
+    // Same seed, same answer.
+    let again = jpp(&["grasp", "--object-cloud", cloud.to_str().unwrap(), "--samples", "64", "--top", "3"]);
+    assert_eq!(out.stdout, again.stdout);
+}
+
+#[test]
+fn grasp_errors_are_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let nan = dir.path().join("nan.ply");
+    jpp_server::cloud_io::write_ply(&nan, &[nalgebra::Point3::new(f64::NAN, 0.0, 0.0); 20]).unwrap();
+    assert_fails(&jpp(&["grasp", "--object-cloud", nan.to_str().unwrap()]), "0 finite points");
+    assert_fails(&jpp(&["grasp", "--object-cloud", "missing.ply"]), "missing.ply");
+    let few = dir.path().join("few.ply");
+    jpp_server::cloud_io::write_ply(&few, &[nalgebra::Point3::new(0.5, 0.0, 0.0); 20]).unwrap();
+    assert_fails(
+        &jpp(&["grasp", "--object-cloud", few.to_str().unwrap(), "--models", dir.path().to_str().unwrap()]),
+        "grasp_prior.json",
+    );
+    assert_fails(&jpp(&["grasp", "--object-cloud", few.to_str().unwrap(), "--samples", "0"]), "--samples");
+}

@@ -141,19 +141,25 @@ fn normal(rng: &mut Xoshiro256PlusPlus) -> f64 {
     (-2.0 * u1.ln()).sqrt() * (TAU * u2).cos()
 }
 
-/// One view: the object upright at the origin at a random yaw, a camera
-/// at a random azimuth, elevation 25–70° and distance 0.45–0.8 m, its
-/// cloud voxelised, `n` grasps labelled.
-pub fn make_view(hand: &HandModel, object: &ObjectSpec, cfg: &DatasetConfig, seed: u64) -> Result<Option<ViewData>> {
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+/// A random view of an object standing alone: the object upright at the
+/// origin at a random yaw, and a camera at a random azimuth, elevation
+/// 25–70° and distance 0.45–0.8 m looking at its middle (45° vertical
+/// field of view, `image` pixels).
+pub fn random_view(object: &ObjectSpec, rng: &mut Xoshiro256PlusPlus, image: [usize; 2]) -> (Pose, Camera) {
     let yaw = rng.random_range(-PI..PI);
     let pose = Pose::from_iso(&Isometry3::new(Vector3::zeros(), Vector3::z() * yaw));
-    let scene = grasp_scene(object, &pose);
     let h = object.height();
     let (az, el, d) =
         (rng.random_range(0.0..TAU), rng.random_range(25f64..70.0).to_radians(), rng.random_range(0.45..0.8));
     let eye = [d * el.cos() * az.cos(), d * el.cos() * az.sin(), h / 2.0 + d * el.sin()];
-    let camera = Camera::looking_at(eye, [0.0, 0.0, h / 2.0], cfg.image[0], cfg.image[1], 45.0);
+    (pose, Camera::looking_at(eye, [0.0, 0.0, h / 2.0], image[0], image[1], 45.0))
+}
+
+/// One view ([`random_view`]), its cloud voxelised, `n` grasps labelled.
+pub fn make_view(hand: &HandModel, object: &ObjectSpec, cfg: &DatasetConfig, seed: u64) -> Result<Option<ViewData>> {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+    let (pose, camera) = random_view(object, &mut rng, cfg.image);
+    let scene = grasp_scene(object, &pose);
     let frame_render = render(&scene, &camera, rng.random())?;
     let cloud = frame_render.object_cloud(0);
     let Ok(frame) = ObjectFrame::from_cloud(&cloud) else { return Ok(None) };

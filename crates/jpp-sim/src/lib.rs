@@ -18,6 +18,7 @@ pub mod camera;
 pub mod cli;
 pub mod cloud;
 pub mod dataset;
+pub mod eval;
 pub mod exec;
 pub mod grasps;
 pub mod hand;

@@ -1,0 +1,331 @@
+//! The grasp networks, run by tract: an encoder (voxels → features, once
+//! per object, a fixed batch-1 plan), a head (features + grasp
+//! configurations → logit and its gradient, batched) and an MDN prior
+//! (features + object size → a Gaussian mixture over configurations).
+//!
+//! Files (`models/` by default): `grasp_encoder.onnx`, `grasp_head.onnx`,
+//! `grasp_prior.onnx` and `grasp_prior.json` (mixture layout and the
+//! normalisation of configurations), made by `training/train_grasp.py`.
+//! Everything is checked when the model is loaded: a missing, corrupt or
+//! mis-shaped file is an error then, not at the first plan.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use nalgebra::{DMatrix, DVector};
+use rand::RngExt;
+use tract_onnx::prelude::*;
+
+use super::config::CONFIG_DIM;
+use super::voxel::{VOXELS, VoxelGrid};
+use crate::{Error, Result};
+
+type Plan = Arc<TypedRunnableModel>;
+
+/// The object's encoding: what the head and the prior condition on.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Encoding {
+    /// Encoder features.
+    pub features: Vec<f32>,
+    /// Size of the object's cloud box in its frame (metres).
+    pub extent: [f32; 3],
+}
+
+/// The head's answer for one grasp.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HeadOutput {
+    /// Logit of P(success).
+    pub logit: f64,
+    /// d logit / d configuration.
+    pub grad: [f64; CONFIG_DIM],
+}
+
+impl HeadOutput {
+    /// ln P(success) = ln σ(logit), computed stably.
+    pub fn log_success(&self) -> f64 {
+        let l = self.logit;
+        if l >= 0.0 { -(-l).exp().ln_1p() } else { l - l.exp().ln_1p() }
+    }
+
+    /// d ln P(success) / d configuration = (1 − σ(logit)) · d logit / d configuration.
+    pub fn log_success_grad(&self) -> [f64; CONFIG_DIM] {
+        let s = 1.0 / (1.0 + (-self.logit).exp());
+        self.grad.map(|g| (1.0 - s) * g)
+    }
+
+    /// P(success).
+    pub fn probability(&self) -> f64 {
+        1.0 / (1.0 + (-self.logit).exp())
+    }
+}
+
+/// A Gaussian mixture over grasp configurations (the MDN's output), in
+/// configuration space.
+#[derive(Clone, Debug)]
+pub struct Mixture {
+    /// Component weights (sum to 1).
+    pub weights: Vec<f64>,
+    /// Component means.
+    pub means: Vec<DVector<f64>>,
+    /// Lower-triangular Cholesky factors of the component covariances.
+    pub chol: Vec<DMatrix<f64>>,
+}
+
+impl Mixture {
+    /// `n` samples, drawn with `rng`.
+    pub fn sample<R: rand::Rng>(&self, rng: &mut R, n: usize) -> Vec<[f64; CONFIG_DIM]> {
+        (0..n)
+            .map(|_| {
+                let u: f64 = rng.random();
+                let mut acc = 0.0;
+                let mut k = self.weights.len() - 1;
+                for (i, w) in self.weights.iter().enumerate() {
+                    acc += w;
+                    if u < acc {
+                        k = i;
+                        break;
+                    }
+                }
+                let eps = DVector::from_iterator(CONFIG_DIM, (0..CONFIG_DIM).map(|_| standard_normal(rng)));
+                let x = &self.means[k] + &self.chol[k] * eps;
+                std::array::from_fn(|i| x[i])
+            })
+            .collect()
+    }
+
+    /// Log-density at `x`.
+    pub fn log_density(&self, x: &[f64; CONFIG_DIM]) -> f64 {
+        let x = DVector::from_column_slice(x);
+        let terms: Vec<f64> = (0..self.weights.len())
+            .map(|k| {
+                let l = &self.chol[k];
+                let d = &x - &self.means[k];
+                let z =
+                    l.solve_lower_triangular(&d).unwrap_or_else(|| DVector::from_element(CONFIG_DIM, f64::INFINITY));
+                let log_det: f64 = (0..CONFIG_DIM).map(|i| l[(i, i)].abs().ln()).sum();
+                self.weights[k].ln()
+                    - 0.5 * z.norm_squared()
+                    - log_det
+                    - 0.5 * CONFIG_DIM as f64 * (2.0 * std::f64::consts::PI).ln()
+            })
+            .collect();
+        let m = terms.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        m + terms.iter().map(|t| (t - m).exp()).sum::<f64>().ln()
+    }
+
+    /// The component means, heaviest first (the paper's "top" and "side"
+    /// modes, Fig. 6), with their weights.
+    pub fn modes(&self) -> Vec<(f64, [f64; CONFIG_DIM])> {
+        let mut v: Vec<(f64, [f64; CONFIG_DIM])> =
+            self.weights.iter().zip(&self.means).map(|(w, m)| (*w, std::array::from_fn(|i| m[i]))).collect();
+        v.sort_by(|a, b| b.0.total_cmp(&a.0));
+        v
+    }
+}
+
+fn standard_normal<R: rand::Rng>(rng: &mut R) -> f64 {
+    let (u1, u2): (f64, f64) = (rng.random::<f64>().max(f64::MIN_POSITIVE), rng.random());
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+/// Layout of the prior's output and the configuration normalisation.
+#[derive(Clone, Debug, PartialEq)]
+struct PriorMeta {
+    components: usize,
+    mean: Vec<f64>,
+    std: Vec<f64>,
+}
+
+/// The three networks.
+pub struct GraspModel {
+    encoder: Plan,
+    head: Plan,
+    prior: Plan,
+    meta: PriorMeta,
+    features: usize,
+    dir: PathBuf,
+}
+
+impl std::fmt::Debug for GraspModel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("GraspModel").field("dir", &self.dir).field("features", &self.features).finish()
+    }
+}
+
+fn model_err(file: &Path, reason: impl std::fmt::Display) -> Error {
+    Error::Model { file: file.display().to_string(), reason: reason.to_string() }
+}
+
+fn load_plan(path: &Path) -> Result<Plan> {
+    if !path.is_file() {
+        return Err(model_err(path, "no such file (train the networks: see training/README.md)"));
+    }
+    tract_onnx::onnx()
+        .model_for_path(path)
+        .and_then(|m| m.into_optimized())
+        .and_then(|m| m.into_runnable())
+        .map_err(|e| model_err(path, format!("not a usable ONNX model: {e:#}")))
+}
+
+fn tensor(shape: &[usize], data: &[f32], file: &Path) -> Result<TValue> {
+    Tensor::from_shape(shape, data).map(|t| t.into_tvalue()).map_err(|e| model_err(file, e))
+}
+
+fn values(t: &TValue, file: &Path) -> Result<Vec<f32>> {
+    Ok(t.to_plain_array_view::<f32>().map_err(|e| model_err(file, e))?.iter().copied().collect())
+}
+
+impl GraspModel {
+    /// The shipped networks in the repository's `models/`.
+    pub fn bundled() -> Result<Self> {
+        Self::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models"))
+    }
+
+    /// Loads and checks the networks in `dir`.
+    pub fn load(dir: &Path) -> Result<Self> {
+        let meta_path = dir.join("grasp_prior.json");
+        let text = std::fs::read_to_string(&meta_path).map_err(|e| model_err(&meta_path, e))?;
+        let json: serde_json::Value = serde_json::from_str(&text).map_err(|e| model_err(&meta_path, e))?;
+        let floats = |k: &str| -> Result<Vec<f64>> {
+            json[k]
+                .as_array()
+                .filter(|a| a.len() == CONFIG_DIM)
+                .and_then(|a| a.iter().map(|v| v.as_f64()).collect::<Option<Vec<f64>>>())
+                .ok_or_else(|| model_err(&meta_path, format!("'{k}' must be {CONFIG_DIM} numbers")))
+        };
+        let components = json["components"]
+            .as_u64()
+            .filter(|&k| (1..=16).contains(&k))
+            .ok_or_else(|| model_err(&meta_path, "'components' must be 1 to 16"))? as usize;
+        let meta = PriorMeta { components, mean: floats("mean")?, std: floats("std")? };
+        if meta.std.iter().any(|s| !s.is_finite() || *s <= 0.0) {
+            return Err(model_err(&meta_path, "'std' must be positive"));
+        }
+        let (ep, hp, pp) = (dir.join("grasp_encoder.onnx"), dir.join("grasp_head.onnx"), dir.join("grasp_prior.onnx"));
+        let mut m = Self {
+            encoder: load_plan(&ep)?,
+            head: load_plan(&hp)?,
+            prior: load_plan(&pp)?,
+            meta,
+            features: 0,
+            dir: dir.to_path_buf(),
+        };
+        // Check the shapes once, with an empty grid.
+        let out = m.encoder.run(tvec![tensor(&[1, 1, VOXELS, VOXELS, VOXELS], &vec![0.0; VOXELS.pow(3)], &ep)?]);
+        let f = values(
+            &out.map_err(|e| model_err(&ep, format!("does not take [1, 1, 32, 32, 32] voxels: {e:#}")))?[0],
+            &ep,
+        )?;
+        m.features = f.len();
+        let enc = Encoding { features: f, extent: [0.1; 3] };
+        m.head(&enc, &[[0.0, 0.0, 0.2, 0.0, 0.0, -1.0, 1.0, 0.0, 0.0, 0.0]])?;
+        m.prior_raw(&enc)?;
+        Ok(m)
+    }
+
+    /// Length of the encoder's feature vector.
+    pub fn feature_len(&self) -> usize {
+        self.features
+    }
+
+    /// Encodes an object's voxel grid (one batch-1 encoder run).
+    pub fn encode(&self, grid: &VoxelGrid) -> Result<Encoding> {
+        let e = &self.dir.join("grasp_encoder.onnx");
+        let out = self
+            .encoder
+            .run(tvec![tensor(&[1, 1, VOXELS, VOXELS, VOXELS], &grid.occupancy, e)?])
+            .map_err(|x| model_err(e, x))?;
+        let x = grid.frame.extent;
+        Ok(Encoding { features: values(&out[0], e)?, extent: [x.x as f32, x.y as f32, x.z as f32] })
+    }
+
+    /// The head on a batch of configurations: logits and their gradients,
+    /// one tract run.
+    pub fn head(&self, enc: &Encoding, configs: &[[f64; CONFIG_DIM]]) -> Result<Vec<HeadOutput>> {
+        let h = &self.dir.join("grasp_head.onnx");
+        let b = configs.len();
+        if b == 0 {
+            return Ok(vec![]);
+        }
+        if enc.features.len() != self.features {
+            return Err(Error::SizeMismatch {
+                what: "encoding".into(),
+                expected: self.features,
+                got: enc.features.len(),
+            });
+        }
+        let feats: Vec<f32> = (0..b).flat_map(|_| enc.features.iter().copied()).collect();
+        let g: Vec<f32> = configs.iter().flat_map(|c| c.iter().map(|&v| v as f32)).collect();
+        let out = self
+            .head
+            .run(tvec![tensor(&[b, self.features], &feats, h)?, tensor(&[b, CONFIG_DIM], &g, h)?])
+            .map_err(|e| model_err(h, format!("head run failed: {e:#}")))?;
+        if out.len() != 2 {
+            return Err(model_err(h, format!("head has {} outputs, expected logit and grad", out.len())));
+        }
+        let (l, d) = (values(&out[0], h)?, values(&out[1], h)?);
+        if l.len() != b || d.len() != b * CONFIG_DIM {
+            return Err(model_err(
+                h,
+                format!("head outputs have {} and {} values for a batch of {b}", l.len(), d.len()),
+            ));
+        }
+        Ok((0..b)
+            .map(|i| HeadOutput { logit: l[i] as f64, grad: std::array::from_fn(|k| d[i * CONFIG_DIM + k] as f64) })
+            .collect())
+    }
+
+    /// The prior network's raw output for one object (see
+    /// `training/train_grasp.py` for the packing).
+    pub fn prior_raw(&self, enc: &Encoding) -> Result<Vec<f32>> {
+        let p = &self.dir.join("grasp_prior.onnx");
+        let out = self
+            .prior
+            .run(tvec![tensor(&[1, self.features], &enc.features, p)?, tensor(&[1, 3], &enc.extent, p)?])
+            .map_err(|e| model_err(p, format!("prior run failed: {e:#}")))?;
+        let raw = values(&out[0], p)?;
+        let per = 1 + CONFIG_DIM + CONFIG_DIM * (CONFIG_DIM + 1) / 2;
+        if raw.len() != self.meta.components * per {
+            return Err(model_err(
+                p,
+                format!("prior gives {} values, grasp_prior.json says {} × {per}", raw.len(), self.meta.components),
+            ));
+        }
+        Ok(raw)
+    }
+
+    /// The prior mixture for one object, in configuration space.
+    pub fn prior(&self, enc: &Encoding) -> Result<Mixture> {
+        let raw = self.prior_raw(enc)?;
+        let per = 1 + CONFIG_DIM + CONFIG_DIM * (CONFIG_DIM + 1) / 2;
+        let (mean, std) = (&self.meta.mean, &self.meta.std);
+        let logits: Vec<f64> = (0..self.meta.components).map(|k| raw[k * per] as f64).collect();
+        let m = logits.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let z: f64 = logits.iter().map(|l| (l - m).exp()).sum();
+        let weights = logits.iter().map(|l| (l - m).exp() / z).collect();
+        let mut means = Vec::new();
+        let mut chol = Vec::new();
+        for k in 0..self.meta.components {
+            let c = &raw[k * per..(k + 1) * per];
+            means.push(DVector::from_iterator(CONFIG_DIM, (0..CONFIG_DIM).map(|i| mean[i] + std[i] * c[1 + i] as f64)));
+            // Row-major lower triangle; diagonal stored as its log (clamped as in training).
+            let mut l = DMatrix::zeros(CONFIG_DIM, CONFIG_DIM);
+            let mut t = 1 + CONFIG_DIM;
+            for i in 0..CONFIG_DIM {
+                for j in 0..=i {
+                    let v = c[t] as f64;
+                    l[(i, j)] = if i == j { v.clamp(-7.0, 5.0).exp() } else { v };
+                    t += 1;
+                }
+            }
+            // Configuration = mean + std ∘ z, so L_config = diag(std) · L_z.
+            for i in 0..CONFIG_DIM {
+                for j in 0..CONFIG_DIM {
+                    l[(i, j)] *= std[i];
+                }
+            }
+            chol.push(l);
+        }
+        Ok(Mixture { weights, means, chol })
+    }
+}

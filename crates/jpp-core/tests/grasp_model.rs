@@ -1,0 +1,183 @@
+//! The shipped grasp networks in tract: equal to PyTorch's outputs on the
+//! saved reference, gradients equal to central differences, mixtures
+//! that sample and score consistently, and clear errors for bad files.
+#![allow(clippy::unwrap_used)]
+
+use std::path::Path;
+
+use jpp_core::Error;
+use jpp_core::grasp::{CONFIG_DIM, GraspModel, VOXELS, VoxelGrid, voxelize_in};
+use jpp_core::grasp::{GraspConfig, ObjectFrame};
+use nalgebra::{Isometry3, Point3, Vector3};
+use rand::SeedableRng;
+use rand::rngs::Xoshiro256PlusPlus;
+
+fn models() -> &'static Path {
+    Box::leak(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models").into_boxed_path())
+}
+
+fn reference() -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(models().join("grasp_reference.json")).unwrap()).unwrap()
+}
+
+fn floats(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|x| if x.is_array() { floats(x) } else { vec![x.as_f64().unwrap()] })
+        .collect()
+}
+
+fn reference_grid(r: &serde_json::Value) -> VoxelGrid {
+    let mut occupancy = vec![0.0f32; VOXELS.pow(3)];
+    for i in r["voxels_nonzero"].as_array().unwrap() {
+        occupancy[i.as_u64().unwrap() as usize] = 1.0;
+    }
+    let e = floats(&r["extent"]);
+    let frame = ObjectFrame { pose: Isometry3::identity(), extent: Vector3::new(e[0], e[1], e[2]) };
+    VoxelGrid { frame, occupancy, inside: 0, outside: 0 }
+}
+
+fn close(a: &[f64], b: &[f64], tol: f64, what: &str) {
+    assert_eq!(a.len(), b.len(), "{what}");
+    for (i, (x, y)) in a.iter().zip(b).enumerate() {
+        assert!((x - y).abs() <= tol * (1.0 + y.abs()), "{what}[{i}]: tract {x} vs torch {y}");
+    }
+}
+
+#[test]
+fn tract_reproduces_the_pytorch_reference_outputs() {
+    let m = GraspModel::bundled().unwrap();
+    let r = reference();
+    let enc = m.encode(&reference_grid(&r)).unwrap();
+    let feats: Vec<f64> = enc.features.iter().map(|&f| f as f64).collect();
+    close(&feats, &floats(&r["features"]), 1e-4, "features");
+    let g = floats(&r["grasps"]);
+    let configs: Vec<[f64; CONFIG_DIM]> = g.chunks(CONFIG_DIM).map(|c| std::array::from_fn(|i| c[i])).collect();
+    let out = m.head(&enc, &configs).unwrap();
+    close(&out.iter().map(|o| o.logit).collect::<Vec<_>>(), &floats(&r["logit"]), 1e-4, "logit");
+    close(&out.iter().flat_map(|o| o.grad).collect::<Vec<_>>(), &floats(&r["grad"]), 1e-4, "grad");
+    let raw: Vec<f64> = m.prior_raw(&enc).unwrap().iter().map(|&v| v as f64).collect();
+    close(&raw, &floats(&r["mixture"]), 1e-4, "mixture");
+}
+
+#[test]
+fn head_gradients_match_central_differences() {
+    let m = GraspModel::bundled().unwrap();
+    let r = reference();
+    let enc = m.encode(&reference_grid(&r)).unwrap();
+    let g = floats(&r["grasps"]);
+    let configs: Vec<[f64; CONFIG_DIM]> =
+        g.chunks(CONFIG_DIM).take(16).map(|c| std::array::from_fn(|i| c[i])).collect();
+    let base = m.head(&enc, &configs).unwrap();
+    // All ± perturbations of all grasps in one batched call.
+    // The network runs in f32: a logit carries ~1e-6 of rounding, so a
+    // central difference over 2h = 6e-4 is good to ~2e-3; ReLU kinks inside
+    // ±h are skipped below.
+    let h = 3e-4;
+    let mut batch = Vec::new();
+    for c in &configs {
+        for k in 0..CONFIG_DIM {
+            for s in [h, -h] {
+                let mut x = *c;
+                x[k] += s;
+                batch.push(x);
+            }
+        }
+    }
+    let out = m.head(&enc, &batch).unwrap();
+    let (mut worst, mut checked) = (0.0f64, 0);
+    for (i, b) in base.iter().enumerate() {
+        for k in 0..CONFIG_DIM {
+            let (p, q) = (out[(i * CONFIG_DIM + k) * 2], out[(i * CONFIG_DIM + k) * 2 + 1]);
+            let fd = (p.logit - q.logit) / (2.0 * h);
+            // A ReLU switching inside ±h breaks the difference quotient:
+            // skip the entries whose two one-sided slopes disagree.
+            let (right, left) = ((p.logit - b.logit) / h, (b.logit - q.logit) / h);
+            if (right - left).abs() > 1e-2 * (1.0 + fd.abs()) {
+                continue;
+            }
+            worst = worst.max((fd - b.grad[k]).abs() / (1.0 + b.grad[k].abs()));
+            checked += 1;
+        }
+    }
+    println!("{checked} of 160 entries smooth, worst relative error {worst:.2e}");
+    assert!(checked >= 150, "only {checked} of 160 entries were smooth");
+    assert!(worst < 1e-2, "worst relative error {worst}");
+    // ln P(success) and its gradient follow from the logit's.
+    let o = base[0];
+    let s = o.probability();
+    assert!((o.log_success() - s.ln()).abs() < 1e-12);
+    assert!((o.log_success_grad()[0] - (1.0 - s) * o.grad[0]).abs() < 1e-12);
+}
+
+#[test]
+fn the_prior_samples_what_it_scores() {
+    let m = GraspModel::bundled().unwrap();
+    let r = reference();
+    let enc = m.encode(&reference_grid(&r)).unwrap();
+    let mix = m.prior(&enc).unwrap();
+    assert!((mix.weights.iter().sum::<f64>() - 1.0).abs() < 1e-9);
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(3);
+    let xs = mix.sample(&mut rng, 4000);
+    // The sample mean approaches the mixture mean (weights × means).
+    let mean: Vec<f64> = (0..CONFIG_DIM).map(|i| xs.iter().map(|x| x[i]).sum::<f64>() / xs.len() as f64).collect();
+    for i in 0..CONFIG_DIM {
+        let want: f64 = mix.weights.iter().zip(&mix.means).map(|(w, m)| w * m[i]).sum();
+        let spread = (xs.iter().map(|x| (x[i] - mean[i]).powi(2)).sum::<f64>() / xs.len() as f64).sqrt();
+        assert!((mean[i] - want).abs() < 5.0 * spread / (xs.len() as f64).sqrt() + 1e-9, "dim {i}");
+    }
+    // Samples are likelier than points far from every mode.
+    let typical = xs.iter().take(200).map(|x| mix.log_density(x)).sum::<f64>() / 200.0;
+    let far = mix.log_density(&[5.0; CONFIG_DIM]);
+    assert!(typical > far + 10.0, "{typical} vs {far}");
+    // Modes are the component means, heaviest first; each is a valid grasp.
+    let modes = mix.modes();
+    assert!(modes.windows(2).all(|w| w[0].0 >= w[1].0));
+    for (_, x) in &modes {
+        GraspConfig::from_vector(x).unwrap();
+    }
+    // Deterministic for a seed.
+    assert_eq!(mix.sample(&mut Xoshiro256PlusPlus::seed_from_u64(3), 5), xs[..5]);
+}
+
+#[test]
+fn an_encoding_of_a_real_cloud_runs_end_to_end() {
+    let m = GraspModel::bundled().unwrap();
+    let pts: Vec<Point3<f64>> = (0..400)
+        .map(|i| {
+            let a = i as f64 * 0.1;
+            Point3::new(0.5 + 0.033 * a.cos(), 0.033 * a.sin(), 0.1 * (i as f64 / 400.0))
+        })
+        .collect();
+    let frame = ObjectFrame::from_cloud(&pts).unwrap();
+    let enc = m.encode(&voxelize_in(&pts, &frame)).unwrap();
+    assert_eq!(enc.features.len(), m.feature_len());
+    let mix = m.prior(&enc).unwrap();
+    let xs = mix.sample(&mut Xoshiro256PlusPlus::seed_from_u64(1), 64);
+    let out = m.head(&enc, &xs).unwrap();
+    assert_eq!(out.len(), 64);
+    assert!(out.iter().all(|o| o.logit.is_finite() && o.grad.iter().all(|g| g.is_finite())));
+    assert!(m.head(&enc, &[]).unwrap().is_empty());
+}
+
+#[test]
+fn missing_or_corrupt_model_files_fail_at_load() {
+    let dir = tempfile::tempdir().unwrap();
+    for f in ["grasp_encoder.onnx", "grasp_head.onnx", "grasp_prior.onnx", "grasp_prior.json"] {
+        std::fs::copy(models().join(f), dir.path().join(f)).unwrap();
+    }
+    GraspModel::load(dir.path()).unwrap();
+    std::fs::write(dir.path().join("grasp_head.onnx"), b"not a protobuf at all").unwrap();
+    let e = GraspModel::load(dir.path()).unwrap_err();
+    assert!(matches!(&e, Error::Model { file, .. } if file.ends_with("grasp_head.onnx")), "{e}");
+    std::fs::remove_file(dir.path().join("grasp_head.onnx")).unwrap();
+    let e = GraspModel::load(dir.path()).unwrap_err();
+    assert!(e.to_string().contains("no such file"), "{e}");
+    // The encoder in the head's place: loads as ONNX, fails the shape check.
+    std::fs::copy(models().join("grasp_encoder.onnx"), dir.path().join("grasp_head.onnx")).unwrap();
+    assert!(GraspModel::load(dir.path()).is_err());
+    std::fs::write(dir.path().join("grasp_prior.json"), "{\"components\": 0}").unwrap();
+    let e = GraspModel::load(dir.path()).unwrap_err();
+    assert!(e.to_string().contains("components"), "{e}");
+}

@@ -1,0 +1,93 @@
+//! `jpp grasp`: the grasp networks on an object's partial-view cloud —
+//! sample the MDN prior, score every sample with the classifier, print
+//! the best as JSON (palm pose in the cloud's frame, preshape,
+//! probability) with the prior's modes.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use jpp_core::grasp::{GraspConfig, GraspModel, voxelize};
+use rand::SeedableRng;
+use rand::rngs::Xoshiro256PlusPlus;
+use serde_json::json;
+
+use crate::cloud_io::read_cloud;
+
+/// The bundled networks, relative to the repository root.
+pub const BUNDLED_MODELS: &str = "models";
+
+/// Arguments of `jpp grasp`.
+#[derive(Debug, Clone, Args)]
+pub struct GraspArgs {
+    /// The object's cloud (PLY or NPY, world frame, metres).
+    #[arg(long)]
+    pub object_cloud: PathBuf,
+    /// Prior samples to score.
+    #[arg(long, default_value_t = 256)]
+    pub samples: usize,
+    /// Grasps to print.
+    #[arg(long, default_value_t = 5)]
+    pub top: usize,
+    /// Seed of the prior samples.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Directory of the networks (default: the bundled models/).
+    #[arg(long)]
+    pub models: Option<PathBuf>,
+}
+
+fn pose_json(x: &nalgebra::Isometry3<f64>) -> serde_json::Value {
+    let q = x.rotation.coords;
+    json!({"position": [x.translation.x, x.translation.y, x.translation.z], "quaternion": [q.x, q.y, q.z, q.w]})
+}
+
+/// Runs `jpp grasp`.
+pub fn run(args: &GraspArgs) -> Result<String> {
+    if args.samples == 0 || args.samples > 100_000 {
+        bail!("--samples must be 1 to 100000");
+    }
+    let dir = match &args.models {
+        Some(d) => d.clone(),
+        None if PathBuf::from(BUNDLED_MODELS).join("grasp_prior.json").is_file() => PathBuf::from(BUNDLED_MODELS),
+        None => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..").join(BUNDLED_MODELS),
+    };
+    let model = GraspModel::load(&dir)?;
+    let cloud = read_cloud(&args.object_cloud)?;
+    let grid = voxelize(&cloud).with_context(|| format!("object cloud {}", args.object_cloud.display()))?;
+    let enc = model.encode(&grid)?;
+    let prior = model.prior(&enc)?;
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(args.seed);
+    let xs = prior.sample(&mut rng, args.samples);
+    let scores = model.head(&enc, &xs)?;
+    let mut ranked: Vec<(f64, GraspConfig)> = xs
+        .iter()
+        .zip(&scores)
+        .filter_map(|(x, s)| GraspConfig::from_vector(x).ok().map(|g| (s.probability(), g)))
+        .collect();
+    ranked.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let grasps: Vec<serde_json::Value> = ranked
+        .iter()
+        .take(args.top)
+        .map(|(p, g)| {
+            json!({"probability": p, "palm": pose_json(&g.palm_world(&grid.frame)),
+                   "preshape": g.preshape.clamp(0.0, std::f64::consts::FRAC_PI_2), "config": g.to_vector()})
+        })
+        .collect();
+    let modes: Vec<serde_json::Value> = prior
+        .modes()
+        .iter()
+        .filter_map(|(w, x)| {
+            let g = GraspConfig::from_vector(x).ok()?;
+            Some(json!({"weight": w, "palm": pose_json(&g.palm_world(&grid.frame)), "preshape": g.preshape}))
+        })
+        .collect();
+    Ok(json!({
+        "object_frame": pose_json(&grid.frame.pose),
+        "points": grid.inside,
+        "samples": args.samples,
+        "grasps": grasps,
+        "prior_modes": modes,
+    })
+    .to_string())
+}

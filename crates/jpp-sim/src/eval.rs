@@ -1,0 +1,93 @@
+//! Does the grasp classifier pick better grasps than the prior alone?
+//! For held-out objects seen from random cameras: sample grasps from the
+//! MDN prior, rank them by the classifier, and simulate the top-ranked one
+//! and one random prior sample (paper Sec. V, "the classifier's top-ranked
+//! grasp against a random MDN sample").
+
+use jpp_core::grasp::{CONFIG_DIM, GraspConfig, GraspModel, ObjectFrame, voxelize_in};
+use rand::rngs::Xoshiro256PlusPlus;
+use rand::{RngExt, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+use crate::Result;
+use crate::camera::render;
+use crate::dataset::random_view;
+use crate::exec::{Grasp, LabelOptions, grasp_scene, label_grasp};
+use crate::hand::HandModel;
+use crate::object::ObjectSpec;
+use crate::pose::Pose;
+
+/// One object view's pair of trials.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RankTrial {
+    /// Library name.
+    pub object: String,
+    /// The classifier's top-ranked prior sample succeeded in simulation.
+    pub top_success: bool,
+    /// A random prior sample succeeded.
+    pub random_success: bool,
+    /// Classifier probability of the top-ranked sample.
+    pub top_probability: f64,
+    /// Classifier probability of the random sample.
+    pub random_probability: f64,
+}
+
+fn world_grasp(frame: &ObjectFrame, x: &[f64; CONFIG_DIM]) -> Option<Grasp> {
+    let g = GraspConfig::from_vector(x).ok()?;
+    let preshape = g.preshape.clamp(0.0, std::f64::consts::FRAC_PI_2);
+    Some(Grasp { palm: Pose::from_iso(&g.palm_world(frame)), preshape })
+}
+
+/// Runs `views` trials per object (`samples` prior samples each),
+/// deterministic for `seed`. Views whose cloud is too small are skipped.
+pub fn rank_vs_random(
+    model: &GraspModel,
+    hand: &HandModel,
+    objects: &[ObjectSpec],
+    views: usize,
+    samples: usize,
+    seed: u64,
+) -> Result<Vec<RankTrial>> {
+    let mut trials = Vec::new();
+    for (i, object) in objects.iter().enumerate() {
+        for v in 0..views {
+            let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed ^ ((i as u64) << 20 | v as u64));
+            let (pose, camera) = random_view(object, &mut rng, [200, 150]);
+            let cloud = render(&grasp_scene(object, &pose), &camera, rng.random())?.object_cloud(0);
+            let Ok(frame) = ObjectFrame::from_cloud(&cloud) else { continue };
+            let enc = model.encode(&voxelize_in(&cloud, &frame))?;
+            let xs = model.prior(&enc)?.sample(&mut rng, samples.max(1));
+            let scores = model.head(&enc, &xs)?;
+            let valid = |k: usize| world_grasp(&frame, &xs[k]).is_some();
+            let Some(top) =
+                (0..xs.len()).filter(|&k| valid(k)).max_by(|&a, &b| scores[a].logit.total_cmp(&scores[b].logit))
+            else {
+                continue;
+            };
+            let Some(random) = (0..xs.len()).find(|&k| valid(k)) else { continue };
+            let mut run = |k: usize| -> Result<bool> {
+                let g = world_grasp(&frame, &xs[k]).ok_or_else(|| crate::Error::Invalid("degenerate grasp".into()))?;
+                let opts = LabelOptions { seed: rng.random(), ..LabelOptions::default() };
+                Ok(label_grasp(hand, object, &pose, &g, &opts)?.success)
+            };
+            let (top_success, random_success) = (run(top)?, run(random)?);
+            trials.push(RankTrial {
+                object: object.name.clone(),
+                top_success,
+                random_success,
+                top_probability: scores[top].probability(),
+                random_probability: scores[random].probability(),
+            });
+        }
+    }
+    Ok(trials)
+}
+
+/// One-sided exact sign test on paired outcomes: the probability of at
+/// least `wins` wins among `wins + losses` discordant pairs if either
+/// method were as good as the other.
+pub fn sign_test_p(wins: usize, losses: usize) -> f64 {
+    let n = wins + losses;
+    let ln_choose = |n: usize, k: usize| -> f64 { (1..=k).map(|i| ((n - k + i) as f64).ln() - (i as f64).ln()).sum() };
+    (wins..=n).map(|k| (ln_choose(n, k) - n as f64 * std::f64::consts::LN_2).exp()).sum::<f64>().min(1.0)
+}
