@@ -164,10 +164,11 @@ def main():
     ap.add_argument("--epochs", type=int, default=30)
     ap.add_argument("--prior-epochs", type=int, default=60)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=2, help="CPU threads; the weights depend on it (reduction order)")
     args = ap.parse_args()
     torch.manual_seed(args.seed)
     np.random.seed(args.seed)
-    torch.set_num_threads(os.cpu_count() or 1)
+    torch.set_num_threads(args.threads)
     t0 = time.time()
     tr, te = load(args.train), load(args.test)
     vox = torch.from_numpy(tr["vox"]).float().unsqueeze(1)
@@ -254,7 +255,7 @@ def main():
                extent=ex_ext.numpy().ravel().tolist(), mixture=ex_prior.numpy().ravel().tolist())
     json.dump(ref, open(os.path.join(args.out, "grasp_reference.json"), "w"))
     report = dict(held_out=metrics, train=metrics_train, prior_train_nll=prior_nll, train_seconds=train_seconds,
-                  epochs=args.epochs, prior_epochs=args.prior_epochs, seed=args.seed,
+                  epochs=args.epochs, prior_epochs=args.prior_epochs, seed=args.seed, threads=args.threads,
                   train_views=int(nv), train_grasps=int(len(y)), test_views=int(te["vox"].shape[0]), test_grasps=int(len(te["y"])))
     json.dump(report, open(os.path.join(args.out, "training_report.json"), "w"), indent=1)
     print(json.dumps(report, indent=1))

@@ -1,6 +1,7 @@
 //! `jpp grasp`: the grasp networks on an object's partial-view cloud —
 //! sample the MDN prior, score every sample with the classifier, print
-//! the best as JSON (palm pose in the cloud's frame, preshape,
+//! the best as JSON (palm pose in the cloud's frame as `{position,
+//! orientation: [x, y, z, w]}` — jpp-sim's pose layout — preshape,
 //! probability) with the prior's modes.
 
 use std::path::PathBuf;
@@ -39,7 +40,8 @@ pub struct GraspArgs {
 
 fn pose_json(x: &nalgebra::Isometry3<f64>) -> serde_json::Value {
     let q = x.rotation.coords;
-    json!({"position": [x.translation.x, x.translation.y, x.translation.z], "quaternion": [q.x, q.y, q.z, q.w]})
+    // jpp-sim's pose layout, so a grasp can be fed to `jpp-sim label`.
+    json!({"position": [x.translation.x, x.translation.y, x.translation.z], "orientation": [q.x, q.y, q.z, q.w]})
 }
 
 /// Runs `jpp grasp`.
@@ -58,20 +60,18 @@ pub fn run(args: &GraspArgs) -> Result<String> {
     let enc = model.encode(&grid)?;
     let prior = model.prior(&enc)?;
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(args.seed);
-    let xs = prior.sample(&mut rng, args.samples);
+    // The bundled hand's preshape range (reflex_preshape in the URDF).
+    let candidates = prior.sample_grasps(&mut rng, args.samples, [0.0, std::f64::consts::FRAC_PI_2]);
+    let xs: Vec<_> = candidates.iter().map(GraspConfig::to_vector).collect();
     let scores = model.head(&enc, &xs)?;
-    let mut ranked: Vec<(f64, GraspConfig)> = xs
-        .iter()
-        .zip(&scores)
-        .filter_map(|(x, s)| GraspConfig::from_vector(x).ok().map(|g| (s.probability(), g)))
-        .collect();
+    let mut ranked: Vec<(f64, GraspConfig)> = scores.iter().map(|s| s.probability()).zip(candidates).collect();
     ranked.sort_by(|a, b| b.0.total_cmp(&a.0));
     let grasps: Vec<serde_json::Value> = ranked
         .iter()
         .take(args.top)
         .map(|(p, g)| {
             json!({"probability": p, "palm": pose_json(&g.palm_world(&grid.frame)),
-                   "preshape": g.preshape.clamp(0.0, std::f64::consts::FRAC_PI_2), "config": g.to_vector()})
+                   "preshape": g.preshape, "config": g.to_vector()})
         })
         .collect();
     let modes: Vec<serde_json::Value> = prior
@@ -79,7 +79,8 @@ pub fn run(args: &GraspArgs) -> Result<String> {
         .iter()
         .filter_map(|(w, x)| {
             let g = GraspConfig::from_vector(x).ok()?;
-            Some(json!({"weight": w, "palm": pose_json(&g.palm_world(&grid.frame)), "preshape": g.preshape}))
+            let preshape = g.preshape.clamp(0.0, std::f64::consts::FRAC_PI_2);
+            Some(json!({"weight": w, "palm": pose_json(&g.palm_world(&grid.frame)), "preshape": preshape}))
         })
         .collect();
     Ok(json!({

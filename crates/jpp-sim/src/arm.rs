@@ -23,9 +23,9 @@ pub struct ArmModel {
     pub home: Vec<f64>,
 }
 
-fn shape_of(g: &Geometry) -> Option<PosedShape> {
+fn shape_of(g: &Geometry) -> Result<PosedShape> {
     let to_z = Isometry3::rotation(nalgebra::Vector3::x() * std::f64::consts::FRAC_PI_2);
-    Some(match g {
+    Ok(match g {
         Geometry::Box { half_extents: h } => {
             (SharedShape::cuboid(h.x as f32, h.y as f32, h.z as f32), Isometry3::identity())
         }
@@ -34,7 +34,12 @@ fn shape_of(g: &Geometry) -> Option<PosedShape> {
             (SharedShape::capsule_z(*length as f32 / 2.0, *radius as f32), Isometry3::identity())
         }
         Geometry::Sphere { radius } => (SharedShape::ball(*radius as f32), Isometry3::identity()),
-        Geometry::Mesh { .. } => return None,
+        Geometry::Mesh { path, .. } => {
+            return Err(Error::Invalid(format!(
+                "arm link mesh {} is not supported by jpp-sim's arm check",
+                path.display()
+            )));
+        }
     })
 }
 
@@ -57,11 +62,15 @@ impl ArmModel {
                 let shapes = if l == palm_link {
                     vec![]
                 } else {
-                    model.links[l].collision.iter().filter_map(|(x, g)| shape_of(g).map(|(s, y)| (s, x * y))).collect()
+                    model.links[l]
+                        .collision
+                        .iter()
+                        .map(|(x, g)| shape_of(g).map(|(s, y)| (s, x * y)))
+                        .collect::<Result<_>>()?
                 };
-                (model.links[l].name.clone(), shapes)
+                Ok((model.links[l].name.clone(), shapes))
             })
-            .collect();
+            .collect::<Result<_>>()?;
         let n = chain.dof();
         let mut home = vec![0.0; n];
         if n == 7 {

@@ -90,7 +90,7 @@ impl Camera {
     pub fn validate(&self) -> Result<()> {
         let ok = self.width > 0
             && self.height > 0
-            && self.width * self.height <= 4096 * 4096
+            && self.width.checked_mul(self.height).is_some_and(|n| n <= 4096 * 4096)
             && [self.fx, self.fy].iter().all(|f| f.is_finite() && *f > 0.0)
             && self.cx.is_finite()
             && self.cy.is_finite()

@@ -4,7 +4,7 @@
 //! and one random prior sample (paper Sec. V, "the classifier's top-ranked
 //! grasp against a random MDN sample").
 
-use jpp_core::grasp::{CONFIG_DIM, GraspConfig, GraspModel, ObjectFrame, voxelize_in};
+use jpp_core::grasp::{CONFIG_DIM, GraspConfig, GraspModel, voxelize};
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
@@ -32,12 +32,6 @@ pub struct RankTrial {
     pub random_probability: f64,
 }
 
-fn world_grasp(frame: &ObjectFrame, x: &[f64; CONFIG_DIM]) -> Option<Grasp> {
-    let g = GraspConfig::from_vector(x).ok()?;
-    let preshape = g.preshape.clamp(0.0, std::f64::consts::FRAC_PI_2);
-    Some(Grasp { palm: Pose::from_iso(&g.palm_world(frame)), preshape })
-}
-
 /// Runs `views` trials per object (`samples` prior samples each),
 /// deterministic for `seed`. Views whose cloud is too small are skipped.
 pub fn rank_vs_random(
@@ -54,21 +48,22 @@ pub fn rank_vs_random(
             let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed ^ ((i as u64) << 20 | v as u64));
             let (pose, camera) = random_view(object, &mut rng, [200, 150]);
             let cloud = render(&grasp_scene(object, &pose), &camera, rng.random())?.object_cloud(0);
-            let Ok(frame) = ObjectFrame::from_cloud(&cloud) else { continue };
-            let enc = model.encode(&voxelize_in(&cloud, &frame))?;
-            let xs = model.prior(&enc)?.sample(&mut rng, samples.max(1));
-            let scores = model.head(&enc, &xs)?;
-            let valid = |k: usize| world_grasp(&frame, &xs[k]).is_some();
-            let Some(top) =
-                (0..xs.len()).filter(|&k| valid(k)).max_by(|&a, &b| scores[a].logit.total_cmp(&scores[b].logit))
-            else {
+            let Ok(grid) = voxelize(&cloud) else { continue };
+            let frame = grid.frame;
+            let enc = model.encode(&grid)?;
+            let grasps = model.prior(&enc)?.sample_grasps(&mut rng, samples.max(1), hand.preshape_limits);
+            if grasps.is_empty() {
                 continue;
-            };
-            let Some(random) = (0..xs.len()).find(|&k| valid(k)) else { continue };
+            }
+            let xs: Vec<[f64; CONFIG_DIM]> = grasps.iter().map(GraspConfig::to_vector).collect();
+            let scores = model.head(&enc, &xs)?;
+            let top = (0..xs.len()).max_by(|&a, &b| scores[a].logit.total_cmp(&scores[b].logit)).unwrap_or(0);
+            let random = 0;
             let mut run = |k: usize| -> Result<bool> {
-                let g = world_grasp(&frame, &xs[k]).ok_or_else(|| crate::Error::Invalid("degenerate grasp".into()))?;
+                let g = &grasps[k];
+                let grasp = Grasp { palm: Pose::from_iso(&g.palm_world(&frame)), preshape: g.preshape };
                 let opts = LabelOptions { seed: rng.random(), ..LabelOptions::default() };
-                Ok(label_grasp(hand, object, &pose, &g, &opts)?.success)
+                Ok(label_grasp(hand, object, &pose, &grasp, &opts)?.success)
             };
             let (top_success, random_success) = (run(top)?, run(random)?);
             trials.push(RankTrial {

@@ -100,6 +100,47 @@ impl Default for Thresholds {
     }
 }
 
+fn check_range(name: &str, v: f64, lo: f64, hi: f64) -> Result<()> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(Error::Invalid(format!("{name} = {v} is outside [{lo}, {hi}]")))
+    }
+}
+
+impl Thresholds {
+    /// Checks every field's range (durations up to a minute, speeds up to
+    /// 5 m/s, distances up to a metre), so that a bad file cannot stall a
+    /// simulation.
+    pub fn validate(&self) -> Result<()> {
+        for (n, v) in [
+            ("close_seconds", self.close_seconds),
+            ("lift_seconds", self.lift_seconds),
+            ("hold_seconds", self.hold_seconds),
+            ("open_seconds", self.open_seconds),
+            ("settle_seconds", self.settle_seconds),
+        ] {
+            check_range(n, v, 0.0, 60.0)?;
+        }
+        for (n, v) in [("approach_speed", self.approach_speed), ("transfer_speed", self.transfer_speed)] {
+            check_range(n, v, 1e-3, 5.0)?;
+        }
+        for (n, v) in [
+            ("pregrasp_distance", self.pregrasp_distance),
+            ("lift_height", self.lift_height),
+            ("max_slip", self.max_slip),
+            ("retreat_distance", self.retreat_distance),
+            ("place_tolerance", self.place_tolerance),
+            ("max_clutter_shift", self.max_clutter_shift),
+        ] {
+            check_range(n, v, 0.0, 1.0)?;
+        }
+        check_range("min_lift_fraction", self.min_lift_fraction, 0.0, 1.0)?;
+        check_range("max_tilt_deg", self.max_tilt_deg, 0.0, 180.0)?;
+        check_range("arm_check_every", self.arm_check_every as f64, 1.0, 1e6)
+    }
+}
+
 /// A grasp: the palm pose (`reflex_palm` frame, world) and the preshape.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Grasp {
@@ -160,6 +201,17 @@ impl Default for LabelOptions {
     }
 }
 
+impl LabelOptions {
+    /// Checks noise, shake and the thresholds.
+    pub fn validate(&self) -> Result<()> {
+        check_range("position_noise", self.position_noise, 0.0, 0.1)?;
+        check_range("rotation_noise", self.rotation_noise, 0.0, 1.0)?;
+        check_range("shake_amplitude", self.shake_amplitude, 0.0, 0.1)?;
+        check_range("shake_seconds", self.shake_seconds, 0.0, 10.0)?;
+        self.thresholds.validate()
+    }
+}
+
 /// The pose backed off `d` along the palm's −x (the approach axis).
 pub fn backed_off(palm: &Isometry3<f64>, d: f64) -> Isometry3<f64> {
     palm * Translation3::new(-d, 0.0, 0.0)
@@ -174,7 +226,7 @@ fn raised(x: &Isometry3<f64>, dz: f64) -> Isometry3<f64> {
 fn move_seconds(a: &Isometry3<f64>, b: &Isometry3<f64>, speed: f64) -> f64 {
     let d = (a.translation.vector - b.translation.vector).norm();
     let r = (a.rotation.inverse() * b.rotation).angle();
-    (d / speed).max(r / 1.0).max(0.1)
+    (d / speed).max(r).max(0.1)
 }
 
 /// Something that watches the motion every few steps (the arm check).
@@ -196,16 +248,7 @@ fn min_jerk(t: f64) -> f64 {
 /// Moves the palm to `to` in `seconds` along a straight line and a slerp,
 /// with minimum-jerk timing.
 fn drive(sim: &mut SimWorld, to: &Isometry3<f64>, seconds: f64, every: usize, w: &mut dyn Watch) {
-    let Some(from) = sim.palm_pose() else { return };
-    let n = (seconds / sim.params().dt).round().max(1.0) as usize;
-    for k in 1..=n {
-        let x = from.lerp_slerp(to, min_jerk(k as f64 / n as f64));
-        sim.set_palm_target(&x);
-        sim.step();
-        if k % every.max(1) == 0 || k == n {
-            w.see(sim, &x);
-        }
-    }
+    drive_until(sim, to, seconds, every, w, &|_| false);
 }
 
 /// Like [`drive`], but a guarded move: stops after the first step at
@@ -339,6 +382,7 @@ pub fn label_grasp(
     opts: &LabelOptions,
 ) -> Result<GraspOutcome> {
     grasp.palm.validate("grasp palm").map_err(Error::Invalid)?;
+    opts.validate()?;
     let scene = grasp_scene(object, pose);
     let mut sim = SimWorld::new(&scene, &opts.params)?;
     let palm = perturb(&grasp.palm.iso(), opts)?;
@@ -555,6 +599,7 @@ pub fn execute(
     th: &Thresholds,
 ) -> Result<ExecOutcome> {
     scene.validate()?;
+    th.validate()?;
     let obj = scene
         .object_index(&plan.object)
         .ok_or_else(|| Error::Invalid(format!("plan moves {:?}, which is not in the scene", plan.object)))?;

@@ -81,6 +81,12 @@ impl HandModel {
             let Ok(p) = model.link(&pn) else { break };
             let d = model.link(&dn)?;
             let chain = Chain::new(model, &palm_name, &pn)?;
+            if !(1..=2).contains(&chain.dof()) {
+                return Err(Error::Invalid(format!(
+                    "finger {k}: {} joints from {palm_name} to {pn}; expected flexion and at most a preshape",
+                    chain.dof()
+                )));
+            }
             let flex = joint_of(model, p)?;
             let dist = joint_of(model, d)?;
             if chain.dof() == 2 && k == 1 {

@@ -110,6 +110,14 @@ impl Scene {
             }
         }
         for (i, o) in self.objects.iter().enumerate() {
+            // Ids name the rendered cloud files (`<id>.ply`).
+            let safe = !o.id.is_empty() && o.id.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+            if !safe || o.id == "environment" {
+                return bad(format!(
+                    "object id {:?} must be letters, digits, '_' or '-' (and not 'environment')",
+                    o.id
+                ));
+            }
             o.object.validate().map_err(Error::Invalid)?;
             o.pose.validate(&o.id).map_err(Error::Invalid)?;
             if self.objects[..i].iter().any(|p| p.id == o.id) {

@@ -9,7 +9,7 @@
 //! [`SimWorld::new`]).
 
 use jpp_core::robot::Geometry;
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::{Isometry3, Vector3};
 use rapier3d::dynamics::SpringCoefficients;
 use rapier3d::dynamics::{
     GenericJointBuilder, ImpulseJointHandle, JointAxesMask, JointAxis, MotorModel, RigidBodyBuilder, RigidBodyHandle,
@@ -79,7 +79,6 @@ fn groups(member: Group, filter: Group) -> InteractionGroups {
 
 struct FingerBodies {
     proximal: RigidBodyHandle,
-    distal: RigidBodyHandle,
     flex: ImpulseJointHandle,
     distal_joint: ImpulseJointHandle,
     distal_ratio: f64,
@@ -262,7 +261,6 @@ impl SimWorld {
             let a = x_to(&f.flex_axis);
             fingers.push(FingerBodies {
                 proximal: bodies[0],
-                distal: bodies[1],
                 flex,
                 distal_joint,
                 distal_ratio: f.distal_ratio,
@@ -348,18 +346,6 @@ impl SimWorld {
         }
     }
 
-    /// Moves the palm from where it is to `to` in `seconds`: translation
-    /// linear, rotation by slerp, one kinematic target per step.
-    pub fn move_palm(&mut self, to: &Isometry3<f64>, seconds: f64) {
-        let Some(from) = self.palm_pose() else { return };
-        let n = steps(seconds, self.params.dt);
-        for k in 1..=n {
-            let s = k as f64 / n as f64;
-            self.set_palm_target(&from.lerp_slerp(to, s));
-            self.step();
-        }
-    }
-
     /// Pose of scene object `i` (world).
     pub fn object_pose(&self, i: usize) -> Isometry3<f64> {
         self.world.bodies.get(self.objects[i].0).map_or(Isometry3::identity(), |b| from_rapier(b.position()))
@@ -411,17 +397,6 @@ impl SimWorld {
     /// True if object `i` touches any table.
     pub fn on_a_table(&self, i: usize) -> bool {
         self.touching(&self.objects[i].1, &self.tables)
-    }
-
-    /// World points of the fingertips' distal link origins (diagnostics).
-    pub fn finger_links(&self) -> Vec<Point3<f64>> {
-        let Some(h) = &self.hand else { return vec![] };
-        h.fingers
-            .iter()
-            .flat_map(|f| [f.proximal, f.distal])
-            .filter_map(|b| self.world.bodies.get(b))
-            .map(|b| Point3::from(from_rapier(b.position()).translation.vector))
-            .collect()
     }
 }
 

@@ -101,4 +101,13 @@ fn bad_grasps_are_errors_not_panics() {
     let g = top_grasp(&reach, [0.0, 0.0], o.height(), 0.0, 0.08, 3.0);
     let e = label_grasp(&hand, &o, &Pose::default(), &g, &opts).unwrap_err();
     assert!(e.to_string().contains("preshape"), "{e}");
+    // Settings that would stall the simulation are refused up front.
+    let g = top_grasp(&reach, [0.0, 0.0], o.height(), 0.0, 0.08, 0.0);
+    let mut stalled = opts.clone();
+    stalled.thresholds.approach_speed = 0.0;
+    let e = label_grasp(&hand, &o, &Pose::default(), &g, &stalled).unwrap_err();
+    assert!(e.to_string().contains("approach_speed"), "{e}");
+    let mut stalled = opts;
+    stalled.shake_seconds = f64::INFINITY;
+    assert!(label_grasp(&hand, &o, &Pose::default(), &g, &stalled).is_err());
 }

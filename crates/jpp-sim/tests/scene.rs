@@ -86,6 +86,11 @@ fn too_much_clutter_and_bad_files_are_clear_errors() {
     let mut s = good.clone();
     s.objects[1].id = s.objects[0].id.clone();
     assert!(s.validate().unwrap_err().to_string().contains("twice"));
+    for id in ["../escape", "environment", ""] {
+        let mut s = good.clone();
+        s.objects[1].id = id.into();
+        assert!(s.validate().unwrap_err().to_string().contains("must be letters"), "{id:?}");
+    }
     let mut s = good.clone();
     s.objects[0].pose.position[2] = f64::NAN;
     assert!(s.validate().unwrap_err().to_string().contains("non-finite"));
@@ -213,6 +218,10 @@ fn bad_cameras_are_rejected() {
     let s = generate(&SceneConfig::default()).unwrap();
     let mut cam = Camera::looking_at([0.0, 0.0, 1.0], [0.5, 0.0, 0.0], 10, 10, 50.0);
     cam.fx = -1.0;
+    assert!(render(&s, &cam, 0).is_err());
+    let mut cam = Camera::looking_at([0.0, 0.0, 1.0], [0.5, 0.0, 0.0], 10, 10, 50.0);
+    cam.width = usize::MAX / 2;
+    cam.height = 4;
     assert!(render(&s, &cam, 0).is_err());
     let mut cam = Camera::looking_at([0.0, 0.0, 1.0], [0.5, 0.0, 0.0], 10, 10, 50.0);
     cam.dropout = 1.5;

@@ -16,7 +16,7 @@ use nalgebra::{DMatrix, DVector};
 use rand::RngExt;
 use tract_onnx::prelude::*;
 
-use super::config::CONFIG_DIM;
+use super::config::{CONFIG_DIM, GraspConfig};
 use super::voxel::{VOXELS, VoxelGrid};
 use crate::{Error, Result};
 
@@ -93,6 +93,22 @@ impl Mixture {
             .collect()
     }
 
+    /// `n` samples made into valid grasps: axes orthonormalised
+    /// ([`GraspConfig::from_vector`]) and the preshape clamped into
+    /// `preshape` (the hand's limits); degenerate samples are dropped. Score
+    /// these, not the raw samples: they are what the hand will execute and
+    /// what the classifier was trained on.
+    pub fn sample_grasps<R: rand::Rng>(&self, rng: &mut R, n: usize, preshape: [f64; 2]) -> Vec<GraspConfig> {
+        self.sample(rng, n)
+            .iter()
+            .filter_map(|x| GraspConfig::from_vector(x).ok())
+            .map(|mut g| {
+                g.preshape = g.preshape.clamp(preshape[0], preshape[1]);
+                g
+            })
+            .collect()
+    }
+
     /// Log-density at `x`.
     pub fn log_density(&self, x: &[f64; CONFIG_DIM]) -> f64 {
         let x = DVector::from_column_slice(x);
@@ -110,6 +126,9 @@ impl Mixture {
             })
             .collect();
         let m = terms.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        if m == f64::NEG_INFINITY {
+            return m;
+        }
         m + terms.iter().map(|t| (t - m).exp()).sum::<f64>().ln()
     }
 
