@@ -127,6 +127,21 @@ def mixture_nll(raw, z):
     return -(torch.logsumexp(F.log_softmax(logits, -1) + lp, -1)).mean()
 
 
+def density_reference(ref, meta, n=8):
+    """The prior's log-density in configuration space at the first `n`
+    reference grasps, from the raw mixture output (float64)."""
+    raw = torch.tensor(ref["mixture"], dtype=torch.float64).view(1, -1)
+    logits, mu, L = unpack(raw)
+    mix = torch.distributions.MixtureSameFamily(
+        torch.distributions.Categorical(logits=logits[0]),
+        torch.distributions.MultivariateNormal(mu[0], scale_tril=L[0]))
+    mean = torch.tensor(meta["mean"], dtype=torch.float64)
+    std = torch.tensor(meta["std"], dtype=torch.float64)
+    g = torch.tensor(ref["grasps"][:n], dtype=torch.float64)
+    # z = (g - mean) / std, so the density in g loses sum(log std).
+    return (mix.log_prob((g - mean) / std) - torch.log(std).sum()).tolist()
+
+
 def auc(scores, labels):
     order = np.argsort(scores)
     ranks = np.empty(len(scores))
@@ -247,12 +262,13 @@ def main():
     torch.onnx.export(prior, (ex_f, ex_ext), os.path.join(args.out, "grasp_prior.onnx"),
                       input_names=["features", "extent"], output_names=["mixture"],
                       dynamic_axes={"features": {0: "batch"}, "extent": {0: "batch"}, "mixture": {0: "batch"}}, **kw)
-    json.dump(dict(components=K, dim=DIM, mean=mean.tolist(), std=std.tolist(),
-                   layout="per component: 1 logit, 10 means, 55 lower-triangular Cholesky entries row by row (diagonal as log), normalised space z = (config - mean) / std"),
-              open(os.path.join(args.out, "grasp_prior.json"), "w"), indent=1)
+    meta = dict(components=K, dim=DIM, mean=mean.tolist(), std=std.tolist(),
+                layout="per component: 1 logit, 10 means, 55 lower-triangular Cholesky entries row by row (diagonal as log), normalised space z = (config - mean) / std")
+    json.dump(meta, open(os.path.join(args.out, "grasp_prior.json"), "w"), indent=1)
     ref = dict(voxels_nonzero=np.flatnonzero(ex_vox.numpy().ravel()).tolist(), features=ex_f.numpy().ravel().tolist(),
                grasps=ex_g.numpy().tolist(), logit=ex_logit.numpy().ravel().tolist(), grad=ex_grad.numpy().tolist(),
                extent=ex_ext.numpy().ravel().tolist(), mixture=ex_prior.numpy().ravel().tolist())
+    ref["mixture_log_density"] = density_reference(ref, meta)
     json.dump(ref, open(os.path.join(args.out, "grasp_reference.json"), "w"))
     report = dict(held_out=metrics, train=metrics_train, prior_train_nll=prior_nll, train_seconds=train_seconds,
                   epochs=args.epochs, prior_epochs=args.prior_epochs, seed=args.seed, threads=args.threads,

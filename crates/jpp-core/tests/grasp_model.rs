@@ -59,6 +59,12 @@ fn tract_reproduces_the_pytorch_reference_outputs() {
     close(&out.iter().flat_map(|o| o.grad).collect::<Vec<_>>(), &floats(&r["grad"]), 1e-4, "grad");
     let raw: Vec<f64> = m.prior_raw(&enc).unwrap().iter().map(|&v| v as f64).collect();
     close(&raw, &floats(&r["mixture"]), 1e-4, "mixture");
+    // The mixture built from the raw output (Cholesky unpacking,
+    // de-normalisation) against torch.distributions on the same numbers.
+    let mix = m.prior(&enc).unwrap();
+    let want = floats(&r["mixture_log_density"]);
+    let got: Vec<f64> = configs.iter().take(want.len()).map(|c| mix.log_density(c)).collect();
+    close(&got, &want, 1e-4, "mixture log-density");
 }
 
 #[test]
