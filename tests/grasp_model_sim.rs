@@ -4,7 +4,7 @@
 #![allow(clippy::unwrap_used)]
 
 use jpp_core::grasp::GraspModel;
-use jpp_sim::eval::{rank_vs_random, sign_test_p};
+use jpp_sim::eval::{RankSummary, rank_vs_random, sign_test_p};
 use jpp_sim::hand::HandModel;
 use jpp_sim::object::{Split, in_split, standard_library};
 
@@ -16,11 +16,7 @@ fn the_classifiers_top_grasp_beats_a_random_prior_sample_on_held_out_objects() {
     assert!(objects.len() >= 20);
     let trials = rank_vs_random(&model, &hand, &objects, 1, 64, 2027).unwrap();
     assert!(trials.len() >= objects.len() - 2, "{} views usable", trials.len());
-    let top = trials.iter().filter(|t| t.top_success).count();
-    let random = trials.iter().filter(|t| t.random_success).count();
-    let wins = trials.iter().filter(|t| t.top_success && !t.random_success).count();
-    let losses = trials.iter().filter(|t| !t.top_success && t.random_success).count();
-    let p = sign_test_p(wins, losses);
+    let RankSummary { top, random, wins, losses, p, .. } = RankSummary::of(&trials);
     println!("{} trials: top-ranked {top}, random {random}; sign test p = {p:.2e}", trials.len());
     assert!(top > random, "top {top} vs random {random}");
     assert!(p < 0.01, "wins {wins}, losses {losses}: p = {p}");

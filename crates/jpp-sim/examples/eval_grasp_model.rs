@@ -6,7 +6,7 @@
 #![allow(clippy::unwrap_used)]
 
 use jpp_core::grasp::GraspModel;
-use jpp_sim::eval::{rank_vs_random, sign_test_p};
+use jpp_sim::eval::{RankSummary, rank_vs_random};
 use jpp_sim::hand::HandModel;
 use jpp_sim::object::{Split, in_split, standard_library};
 
@@ -25,20 +25,17 @@ fn main() {
         seed,
     )
     .unwrap();
-    let n = trials.len();
-    let top = trials.iter().filter(|t| t.top_success).count();
-    let random = trials.iter().filter(|t| t.random_success).count();
-    let wins = trials.iter().filter(|t| t.top_success && !t.random_success).count();
-    let losses = trials.iter().filter(|t| !t.top_success && t.random_success).count();
+    let sum = RankSummary::of(&trials);
+    let n = sum.trials;
     let mean_p = trials.iter().map(|t| t.top_probability).sum::<f64>() / n as f64;
     println!(
         "{}",
         serde_json::json!({
             "objects": objects.len(), "trials": n, "views_per_object": views, "prior_samples": samples, "seed": seed,
-            "top_ranked_successes": top, "random_sample_successes": random,
-            "top_ranked_rate": top as f64 / n as f64, "random_sample_rate": random as f64 / n as f64,
+            "top_ranked_successes": sum.top, "random_sample_successes": sum.random,
+            "top_ranked_rate": sum.top as f64 / n as f64, "random_sample_rate": sum.random as f64 / n as f64,
             "mean_predicted_probability_of_top": mean_p,
-            "sign_test": {"wins": wins, "losses": losses, "p": sign_test_p(wins, losses)},
+            "sign_test": {"wins": sum.wins, "losses": sum.losses, "p": sum.p},
             "seconds": t.elapsed().as_secs_f64(),
         })
     );

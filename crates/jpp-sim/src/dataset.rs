@@ -83,10 +83,12 @@ pub struct ViewData {
     pub grasps: Vec<([f32; 10], bool, u8)>,
 }
 
-/// Samples `n` world grasps of the object whose cloud is `cloud`.
+/// Samples `n` world grasps of the object whose cloud is `cloud`, with
+/// `frame` its object frame.
 pub fn sample_grasps(
     reach: &HandReach,
     cloud: &[Point3<f64>],
+    frame: &ObjectFrame,
     rng: &mut Xoshiro256PlusPlus,
     n: usize,
 ) -> Vec<(Grasp, u8)> {
@@ -94,10 +96,10 @@ pub fn sample_grasps(
     let top = cloud.iter().map(|p| p.z).fold(f64::NEG_INFINITY, f64::max);
     let bottom = cloud.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
     // The horizontal axis across the cloud's spread (the object frame's y).
-    let narrow = ObjectFrame::from_cloud(cloud).map_or(0.0, |f| {
-        let y = f.pose.rotation * Vector3::y();
+    let narrow = {
+        let y = frame.pose.rotation * Vector3::y();
         y.y.atan2(y.x)
-    });
+    };
     (0..n)
         .map(|_| {
             let preshape = if rng.random::<f64>() < 0.7 { 0.0 } else { rng.random_range(0.0..FRAC_PI_2) };
@@ -165,7 +167,7 @@ pub fn make_view(hand: &HandModel, object: &ObjectSpec, cfg: &DatasetConfig, see
     let Ok(frame) = ObjectFrame::from_cloud(&cloud) else { return Ok(None) };
     let grid = voxelize_in(&cloud, &frame);
     let reach = HandReach::of(hand);
-    let grasps = sample_grasps(&reach, &cloud, &mut rng, cfg.grasps_per_view);
+    let grasps = sample_grasps(&reach, &cloud, &frame, &mut rng, cfg.grasps_per_view);
     let mut out = Vec::with_capacity(grasps.len());
     for (g, family) in grasps {
         let opts = LabelOptions { seed: rng.random(), ..LabelOptions::default() };

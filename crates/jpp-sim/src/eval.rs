@@ -78,6 +78,40 @@ pub fn rank_vs_random(
     Ok(trials)
 }
 
+/// Tallies of a set of trials.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RankSummary {
+    /// Trials.
+    pub trials: usize,
+    /// Top-ranked samples that succeeded.
+    pub top: usize,
+    /// Random samples that succeeded.
+    pub random: usize,
+    /// Pairs where only the top-ranked sample succeeded.
+    pub wins: usize,
+    /// Pairs where only the random sample succeeded.
+    pub losses: usize,
+    /// One-sided sign-test p-value of the wins against the losses.
+    pub p: f64,
+}
+
+impl RankSummary {
+    /// Tallies `trials`.
+    pub fn of(trials: &[RankTrial]) -> Self {
+        let count = |f: &dyn Fn(&RankTrial) -> bool| trials.iter().filter(|t| f(t)).count();
+        let wins = count(&|t| t.top_success && !t.random_success);
+        let losses = count(&|t| !t.top_success && t.random_success);
+        Self {
+            trials: trials.len(),
+            top: count(&|t| t.top_success),
+            random: count(&|t| t.random_success),
+            wins,
+            losses,
+            p: sign_test_p(wins, losses),
+        }
+    }
+}
+
 /// One-sided exact sign test on paired outcomes: the probability of at
 /// least `wins` wins among `wins + losses` discordant pairs if either
 /// method were as good as the other.

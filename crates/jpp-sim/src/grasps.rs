@@ -4,7 +4,8 @@
 //! grasp prior learns from grasps like these; tests use them as known
 //! good and bad grasps.
 
-use nalgebra::{Isometry3, Matrix3, Rotation3, UnitQuaternion, Vector3};
+use jpp_core::grasp::palm_rotation;
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 
 use crate::exec::Grasp;
 use crate::hand::HandModel;
@@ -55,11 +56,10 @@ fn x_reach(c: &Isometry3<f64>, g: &jpp_core::robot::Geometry) -> f64 {
     c.translation.x + ext
 }
 
+/// The palm orientation for an approach and a pinch direction; the
+/// families below always pass perpendicular, non-zero axes.
 fn frame(approach: Vector3<f64>, pinch: Vector3<f64>) -> UnitQuaternion<f64> {
-    let x = approach.normalize();
-    let z = (pinch - x * x.dot(&pinch)).normalize();
-    let y = z.cross(&x);
-    UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z])))
+    palm_rotation(&approach, &pinch).unwrap_or_else(|_| UnitQuaternion::identity())
 }
 
 /// A top grasp of an object whose top is at height `top` (world z) above

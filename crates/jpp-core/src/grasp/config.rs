@@ -56,25 +56,27 @@ impl GraspConfig {
         if v.iter().any(|x| !x.is_finite()) {
             return Err(Error::InvalidInput("grasp configuration has a non-finite value".into()));
         }
-        let a = Vector3::new(v[3], v[4], v[5]);
-        let n = Vector3::new(v[6], v[7], v[8]);
-        if a.norm() < 1e-9 {
-            return Err(Error::InvalidInput("grasp approach axis is zero".into()));
-        }
-        let x = a.normalize();
-        let z = n - x * x.dot(&n);
-        if z.norm() < 1e-9 {
-            return Err(Error::InvalidInput("grasp pinch axis is parallel to the approach axis".into()));
-        }
-        let z = z.normalize();
-        let y = z.cross(&x);
-        let r = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
+        let rotation = palm_rotation(&Vector3::new(v[3], v[4], v[5]), &Vector3::new(v[6], v[7], v[8]))?;
         Ok(Self {
-            palm: Isometry3::from_parts(
-                Translation3::from(Point3::new(v[0], v[1], v[2]).coords),
-                UnitQuaternion::from_rotation_matrix(&r),
-            ),
+            palm: Isometry3::from_parts(Translation3::from(Point3::new(v[0], v[1], v[2]).coords), rotation),
             preshape: v[9],
         })
     }
+}
+
+/// The palm orientation whose +x is `approach` and whose +z is `pinch`
+/// made orthogonal to it (Gram–Schmidt; neither needs to be unit). A zero
+/// approach axis, or a pinch axis parallel to it, is an error.
+pub fn palm_rotation(approach: &Vector3<f64>, pinch: &Vector3<f64>) -> Result<UnitQuaternion<f64>> {
+    if approach.norm() < 1e-9 {
+        return Err(Error::InvalidInput("grasp approach axis is zero".into()));
+    }
+    let x = approach.normalize();
+    let z = pinch - x * x.dot(pinch);
+    if z.norm() < 1e-9 {
+        return Err(Error::InvalidInput("grasp pinch axis is parallel to the approach axis".into()));
+    }
+    let z = z.normalize();
+    let y = z.cross(&x);
+    Ok(UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]))))
 }

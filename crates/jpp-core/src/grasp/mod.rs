@@ -10,6 +10,6 @@ pub mod config;
 pub mod model;
 pub mod voxel;
 
-pub use config::{CONFIG_DIM, GraspConfig};
+pub use config::{CONFIG_DIM, GraspConfig, palm_rotation};
 pub use model::{Encoding, GraspModel, HeadOutput, Mixture};
 pub use voxel::{GRID_SIDE, MIN_POINTS, ObjectFrame, VOXELS, VoxelGrid, voxelize, voxelize_in};
