@@ -74,6 +74,9 @@ pub enum Error {
         /// What is wrong.
         reason: String,
     },
+    /// A signed distance field could not be built or queried.
+    #[error("signed distance field: {0}")]
+    Sdf(#[from] jpp_sdf::Error),
     /// A solver option is out of range.
     #[error("solver option {name} = {value} is out of range")]
     InvalidOption {

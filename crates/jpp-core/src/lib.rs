@@ -25,6 +25,8 @@
 
 mod error;
 pub mod grasp;
+pub mod motion;
+pub mod planner;
 pub mod robot;
 pub mod solver;
 

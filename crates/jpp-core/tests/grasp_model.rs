@@ -187,3 +187,25 @@ fn missing_or_corrupt_model_files_fail_at_load() {
     let e = GraspModel::load(dir.path()).unwrap_err();
     assert!(e.to_string().contains("components"), "{e}");
 }
+
+#[test]
+fn mixture_log_density_gradient_matches_central_differences() {
+    let m = GraspModel::bundled().unwrap();
+    let r = reference();
+    let enc = m.encode(&reference_grid(&r)).unwrap();
+    let mix = m.prior(&enc).unwrap();
+    let g = floats(&r["grasps"]);
+    for c in g.chunks(CONFIG_DIM).take(8) {
+        let x: [f64; CONFIG_DIM] = std::array::from_fn(|i| c[i]);
+        let (v, grad) = mix.log_density_grad(&x);
+        assert!((v - mix.log_density(&x)).abs() < 1e-9 * (1.0 + v.abs()));
+        let h = 1e-6;
+        for i in 0..CONFIG_DIM {
+            let (mut a, mut b) = (x, x);
+            a[i] += h;
+            b[i] -= h;
+            let fd = (mix.log_density(&a) - mix.log_density(&b)) / (2.0 * h);
+            assert!((fd - grad[i]).abs() < 1e-4 * (1.0 + fd.abs()), "component {i}: fd {fd} vs {}", grad[i]);
+        }
+    }
+}

@@ -14,6 +14,7 @@
 //! The planner (`jpp-core`) does not depend on this crate.
 
 pub mod arm;
+pub mod bridge;
 pub mod camera;
 pub mod cli;
 pub mod cloud;

@@ -132,6 +132,46 @@ impl Mixture {
         m + terms.iter().map(|t| (t - m).exp()).sum::<f64>().ln()
     }
 
+    /// Log-density at `x` and its gradient: `−Σ_k r_k Σ_k⁻¹ (x − μ_k)` with
+    /// `r_k` the components' responsibilities.
+    pub fn log_density_grad(&self, x: &[f64; CONFIG_DIM]) -> (f64, [f64; CONFIG_DIM]) {
+        let xv = DVector::from_column_slice(x);
+        let mut terms = Vec::with_capacity(self.weights.len());
+        let mut dirs = Vec::with_capacity(self.weights.len());
+        for k in 0..self.weights.len() {
+            let l = &self.chol[k];
+            let d = &xv - &self.means[k];
+            let Some(z) = l.solve_lower_triangular(&d) else {
+                terms.push(f64::NEG_INFINITY);
+                dirs.push(DVector::zeros(CONFIG_DIM));
+                continue;
+            };
+            // Σ⁻¹ d = L⁻ᵀ (L⁻¹ d)
+            let w = l.transpose().solve_upper_triangular(&z).unwrap_or_else(|| DVector::zeros(CONFIG_DIM));
+            let log_det: f64 = (0..CONFIG_DIM).map(|i| l[(i, i)].abs().ln()).sum();
+            terms.push(
+                self.weights[k].ln()
+                    - 0.5 * z.norm_squared()
+                    - log_det
+                    - 0.5 * CONFIG_DIM as f64 * (2.0 * std::f64::consts::PI).ln(),
+            );
+            dirs.push(-w);
+        }
+        let m = terms.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        if m == f64::NEG_INFINITY {
+            return (m, [0.0; CONFIG_DIM]);
+        }
+        let total: f64 = terms.iter().map(|t| (t - m).exp()).sum();
+        let mut g = [0.0; CONFIG_DIM];
+        for (t, d) in terms.iter().zip(&dirs) {
+            let r = (t - m).exp() / total;
+            for i in 0..CONFIG_DIM {
+                g[i] += r * d[i];
+            }
+        }
+        (m + total.ln(), g)
+    }
+
     /// The component means, heaviest first (the paper's "top" and "side"
     /// modes, Fig. 6), with their weights.
     pub fn modes(&self) -> Vec<(f64, [f64; CONFIG_DIM])> {

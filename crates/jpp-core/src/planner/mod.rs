@@ -1,0 +1,756 @@
+//! The joint pick-and-place planner (paper Eq. 4) and its two baselines.
+//!
+//! ```text
+//! Scene (clouds, table) ──SceneModel::build──▶ place/grasp SDFs, object points, voxel grid
+//!   ──encoder──▶ features ──MDN──▶ grasp samples ──IK──▶ q_g starts
+//!   ──footprint prior (per grasp)──▶ (x, y, yaw) ──IK──▶ q_p starts
+//!   ──augmented Lagrangian / projected BFGS, multi-start──▶ best feasible z = [q_g | s | q_p]
+//!   ──motion (Cartesian segments + RRT-Connect)──▶ Plan
+//! ```
+//!
+//! - [`PlannerKind::Joint`] solves grasp and placement together.
+//! - [`PlannerKind::Sequential`] solves the grasp alone (grasp cost and
+//!   grasp-side constraints), freezes it, then solves the placement.
+//! - [`PlannerKind::Sampling`] pairs MDN grasps with footprint placements,
+//!   ranks the pairs by objective and feasibility, and refines the best few
+//!   with a short local solve.
+//!
+//! All three share the costs, the constraints, the priors and the motion
+//! planner, so their differences are the method's. Failing to plan is a
+//! [`Plan`] with a [`PlanStatus`] and a reason; `Err` is for bad input.
+
+mod costs;
+mod plan;
+mod prior;
+mod problem;
+mod robot;
+mod scene;
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use nalgebra::{Isometry3, Point3, Translation3, Vector3};
+use rand::SeedableRng;
+use rand::rngs::Xoshiro256PlusPlus;
+use rayon::prelude::*;
+
+pub use costs::{InlineCost, PackCost, PlaceCost, PoseGradient, StackCost, TargetCost, Task};
+pub use plan::{Margin, Plan, PlanStatus, PlannerKind, Segment, Timings, pose_json};
+pub use prior::YAWS;
+pub use robot::{HandArm, RobotLinks, SpherePoses};
+pub use scene::{ObjectModel, Scene, SceneModel, SceneOptions, Table};
+
+use crate::grasp::{GraspConfig, GraspModel};
+use crate::motion::{MotionOptions, edge_is_valid, time_parametrize};
+use crate::solver::{Problem, SolveResult, SolverOptions, solve_multistart};
+use crate::{Error, Result};
+use problem::{Parts, Shared};
+
+/// Everything that can be tuned; the defaults are what `jpp plan` uses.
+#[derive(Clone, Debug)]
+pub struct PlannerOptions {
+    /// Weight of −ln F (grasp).
+    pub grasp_weight: f64,
+    /// Weight of −ln p(grasp) under the MDN prior (0: the classifier alone).
+    pub prior_weight: f64,
+    /// Weight of α H (placement); the paper's code uses 15 : 1.
+    pub place_weight: f64,
+    /// SDF clearance of the placed object's points (metres).
+    pub object_clearance: f64,
+    /// SDF clearance of the robot's spheres (metres).
+    pub hand_clearance: f64,
+    /// Clearance of the robot's spheres from the table and the pick surface (metres).
+    pub table_margin: f64,
+    /// The placed object stays this far inside the table's edges (metres).
+    pub footprint_margin: f64,
+    /// Largest x, y component of the placed object's up axis (upright tasks; ≈ radians of tilt).
+    pub upright_tolerance: f64,
+    /// The placed object's bottom is this far above the table, [min, max] (metres).
+    pub rest_gap: [f64; 2],
+    /// Grasps drawn from the MDN prior.
+    pub grasp_samples: usize,
+    /// The grasp stays inside the prior's level set holding this share of
+    /// its samples (where the classifier was trained).
+    pub prior_mass: f64,
+    /// Best grasps used as starts (joint, sequential).
+    pub grasp_starts: usize,
+    /// Placements per grasp used as starts (joint).
+    pub places_per_grasp: usize,
+    /// Grasps × placements paired by the sampling planner.
+    pub sampling_grasps: usize,
+    /// Placements per grasp of the sampling planner.
+    pub sampling_places: usize,
+    /// Best pairs the sampling planner refines.
+    pub sampling_refine: usize,
+    /// Cell of the footprint prior's grid (metres).
+    pub prior_cell: f64,
+    /// Solver settings.
+    pub solver: SolverOptions,
+    /// A result is feasible when no constraint is missed by more than this.
+    pub feasibility_tolerance: f64,
+    /// Plan the motion after the solve.
+    pub plan_motion: bool,
+    /// RRT-Connect settings.
+    pub motion: MotionOptions,
+    /// Pre-grasp and retreat distance along the palm's −x (metres).
+    pub pregrasp_distance: f64,
+    /// Lift and pre-place height (metres).
+    pub lift_height: f64,
+    /// Clearance of spheres and carried points during motion (metres).
+    pub motion_clearance: f64,
+    /// Joint velocity limit for the time parametrisation (rad/s).
+    pub max_velocity: f64,
+    /// Joint acceleration limit (rad/s²).
+    pub max_acceleration: f64,
+    /// Arm configuration the motion starts from (default: the robot's home).
+    pub start: Option<Vec<f64>>,
+    /// Seed of every random choice: the same seed gives the same plan.
+    pub seed: u64,
+    /// Give up (status `timeout`) when a stage ends after this.
+    pub deadline: Option<Duration>,
+    /// How the scene is built.
+    pub scene: SceneOptions,
+}
+
+impl Default for PlannerOptions {
+    fn default() -> Self {
+        Self {
+            grasp_weight: 1.0,
+            prior_weight: 0.25,
+            place_weight: 15.0,
+            object_clearance: 0.01,
+            hand_clearance: 0.01,
+            table_margin: 0.005,
+            footprint_margin: 0.01,
+            upright_tolerance: 0.01,
+            rest_gap: [0.002, 0.012],
+            grasp_samples: 64,
+            prior_mass: 0.9,
+            grasp_starts: 4,
+            places_per_grasp: 2,
+            sampling_grasps: 30,
+            sampling_places: 15,
+            sampling_refine: 4,
+            prior_cell: 0.015,
+            solver: SolverOptions {
+                opt_tol: 1e-3,
+                feas_tol: 1e-4,
+                max_outer: 20,
+                max_inner: 150,
+                inner_ftol: 1e-9,
+                penalty_initial: 100.0,
+                ..SolverOptions::default()
+            },
+            feasibility_tolerance: 1e-3,
+            plan_motion: true,
+            motion: MotionOptions { max_iterations: 3000, ..MotionOptions::default() },
+            pregrasp_distance: 0.12,
+            lift_height: 0.1,
+            motion_clearance: 0.002,
+            max_velocity: 1.0,
+            max_acceleration: 2.0,
+            start: None,
+            seed: 0,
+            deadline: None,
+            scene: SceneOptions::default(),
+        }
+    }
+}
+
+/// The planner: a robot and a grasp model, reused across requests.
+pub struct Planner {
+    robot: HandArm,
+    model: Arc<GraspModel>,
+}
+
+/// A grasp start: arm joints, preshape, −ln F and the grasp-side violation.
+#[derive(Clone, Debug)]
+struct GraspStart {
+    q: Vec<f64>,
+    s: f64,
+    cost: f64,
+    violation: f64,
+}
+
+/// A stage's result: the solution with (starts, feasible starts), or why
+/// there is none with the starts tried.
+type Outcome = std::result::Result<(Solved, (usize, usize)), (PlanStatus, String, usize)>;
+
+/// A finished optimisation: the point and how good it is.
+struct Solved {
+    z: Vec<f64>,
+    objective: f64,
+    violation: f64,
+}
+
+fn sigmoid(x: f64) -> f64 {
+    1.0 / (1.0 + (-x).exp())
+}
+
+/// Margins per constraint at `z`, in the problem's order.
+fn margins(problem: &Problem, z: &[f64]) -> Result<Vec<Margin>> {
+    let rows = problem.num_constraint_rows();
+    let mut values = vec![0.0; rows];
+    let mut jac = faer::Mat::zeros(rows, problem.num_vars());
+    problem.eval_constraints(z, &mut values, &mut jac)?;
+    let (lo, hi) = problem.constraint_bounds();
+    let mut out: Vec<Margin> = Vec::new();
+    for r in 0..rows {
+        let name = problem.row_name(r).map(|(n, _)| n).unwrap_or("?");
+        let m = (values[r] - lo[r]).min(hi[r] - values[r]);
+        let m = if m.is_nan() { f64::NEG_INFINITY } else { m };
+        match out.last_mut() {
+            Some(last) if last.name == name => {
+                last.margin = last.margin.min(m);
+                last.rows += 1;
+            }
+            _ => out.push(Margin { name: name.to_string(), margin: m, rows: 1 }),
+        }
+    }
+    Ok(out)
+}
+
+fn worst(m: &[Margin]) -> f64 {
+    m.iter().map(|m| -m.margin).fold(0.0, f64::max)
+}
+
+impl Planner {
+    /// A planner for `robot` with grasp networks `model`.
+    pub fn new(robot: HandArm, model: Arc<GraspModel>) -> Self {
+        Self { robot, model }
+    }
+
+    /// The bundled robot at the world origin and the shipped networks.
+    pub fn bundled() -> Result<Self> {
+        Ok(Self::new(HandArm::bundled(Isometry3::identity())?, Arc::new(GraspModel::bundled()?)))
+    }
+
+    /// The robot.
+    pub fn robot(&self) -> &HandArm {
+        &self.robot
+    }
+
+    /// Plans a pick and place of `scene.object` for `task`.
+    pub fn plan(&self, scene: &Scene, task: &Task, kind: PlannerKind, opts: &PlannerOptions) -> Result<Plan> {
+        let start = Instant::now();
+        let model = SceneModel::build(scene, &opts.scene)?;
+        self.plan_in(model, task, kind, opts, start)
+    }
+
+    /// Plans in a scene built earlier (a daemon's cached scene); `start` is
+    /// when the request arrived, for the timings and the deadline.
+    pub fn plan_in(
+        &self,
+        scene: SceneModel,
+        task: &Task,
+        kind: PlannerKind,
+        opts: &PlannerOptions,
+        start: Instant,
+    ) -> Result<Plan> {
+        let sdf_seconds = scene.build_seconds;
+        let t_prior = Instant::now();
+        let encoding = self.model.encode(&scene.object.voxels)?;
+        let mixture = self.model.prior(&encoding)?;
+        let cost = task.cost(&scene);
+        let home = opts.start.clone().unwrap_or_else(|| self.robot.home.clone());
+        if !self.robot.within_limits(&home, 1e-9) {
+            return Err(Error::InvalidInput("the start configuration is outside the joint limits".into()));
+        }
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(opts.seed);
+        let samples = mixture.sample_grasps(&mut rng, opts.grasp_samples, self.robot.preshape_limits);
+        // The prior's level set holding `prior_mass` of its samples.
+        let mut dens: Vec<f64> = samples.iter().map(|g| mixture.log_density(&g.to_vector())).collect();
+        dens.sort_by(f64::total_cmp);
+        let floor_at = ((1.0 - opts.prior_mass.clamp(0.0, 1.0)) * dens.len() as f64).floor() as usize;
+        let prior_floor = dens.get(floor_at.min(dens.len().saturating_sub(1))).copied().unwrap_or(f64::NEG_INFINITY);
+        let sh = Arc::new(Shared {
+            robot: self.robot.clone(),
+            scene,
+            model: self.model.clone(),
+            encoding,
+            mixture,
+            prior_floor,
+            cost,
+            opts: opts.clone(),
+        });
+        let layout = sh.layout();
+        let full = problem::build(&sh, Parts::Joint, &[])?;
+        let grasps = self.grasp_starts(&sh, &samples, &home, opts)?;
+        let mut timings = Timings { sdf: sdf_seconds, priors: t_prior.elapsed().as_secs_f64(), ..Timings::default() };
+        let mut plan = self.empty_plan(kind, &sh, &home, timings);
+        let timed_out = |plan: &mut Plan| match opts.deadline {
+            Some(d) if start.elapsed() > d => {
+                plan.status = PlanStatus::Timeout;
+                plan.reason = format!("the deadline of {:.3} s passed", d.as_secs_f64());
+                plan.timings.total = start.elapsed().as_secs_f64();
+                true
+            }
+            _ => false,
+        };
+        if grasps.is_empty() {
+            plan.status = PlanStatus::Unreachable;
+            plan.reason = format!("none of {} sampled grasps is reachable by the arm", samples.len());
+            plan.timings.total = start.elapsed().as_secs_f64();
+            return Ok(plan);
+        }
+        if timed_out(&mut plan) {
+            return Ok(plan);
+        }
+        let t_solve = Instant::now();
+        let outcome = match kind {
+            PlannerKind::Joint => self.solve_joint(&sh, &full, &grasps, opts)?,
+            PlannerKind::Sequential => self.solve_sequential(&sh, &grasps, &home, opts)?,
+            PlannerKind::Sampling => self.solve_sampling(&sh, &full, &grasps, opts)?,
+        };
+        timings.solve = t_solve.elapsed().as_secs_f64();
+        plan.timings = timings;
+        let (solved, starts) = match outcome {
+            Err((status, reason, starts)) => {
+                plan.status = status;
+                plan.reason = reason;
+                plan.starts = starts;
+                plan.timings.total = start.elapsed().as_secs_f64();
+                return Ok(plan);
+            }
+            Ok(x) => x,
+        };
+        plan.starts = starts.0;
+        plan.feasible_starts = starts.1;
+        self.fill_solution(&sh, &full, &solved, &mut plan)?;
+        if solved.violation > opts.feasibility_tolerance {
+            plan.status = PlanStatus::Infeasible;
+            let mut missed: Vec<&Margin> =
+                plan.margins.iter().filter(|m| m.margin < -opts.feasibility_tolerance).collect();
+            missed.sort_by(|a, b| a.margin.total_cmp(&b.margin));
+            plan.reason = format!(
+                "no start met every constraint; the best missed {}",
+                missed.iter().map(|m| format!("{} by {:.4}", m.name, -m.margin)).collect::<Vec<_>>().join(", ")
+            );
+            plan.timings.total = start.elapsed().as_secs_f64();
+            return Ok(plan);
+        }
+        if timed_out(&mut plan) {
+            return Ok(plan);
+        }
+        if opts.plan_motion {
+            let t_motion = Instant::now();
+            let motion = self.motion(&sh, &home, layout.qg(&solved.z), layout.s(&solved.z), layout.qp(&solved.z), opts);
+            plan.timings.motion = t_motion.elapsed().as_secs_f64();
+            match motion? {
+                Ok(segments) => plan.trajectory = segments,
+                Err(reason) => {
+                    plan.status = PlanStatus::NoPath;
+                    plan.reason = reason;
+                    plan.timings.total = start.elapsed().as_secs_f64();
+                    return Ok(plan);
+                }
+            }
+        }
+        plan.status = PlanStatus::Success;
+        plan.timings.total = start.elapsed().as_secs_f64();
+        if timed_out(&mut plan) {
+            return Ok(plan);
+        }
+        Ok(plan)
+    }
+
+    fn empty_plan(&self, kind: PlannerKind, sh: &Shared, home: &[f64], timings: Timings) -> Plan {
+        Plan {
+            status: PlanStatus::Error,
+            reason: String::new(),
+            planner: kind,
+            grasp_palm: Isometry3::identity(),
+            place_palm: Isometry3::identity(),
+            preshape: 0.0,
+            q_grasp: home.to_vec(),
+            q_place: home.to_vec(),
+            place_transform: Isometry3::identity(),
+            object_pose: sh.scene.object.frame.pose,
+            grasp_probability: f64::NAN,
+            place_cost: f64::NAN,
+            place_likelihood: 0.0,
+            objective: f64::NAN,
+            margins: vec![],
+            trajectory: vec![],
+            timings,
+            starts: 0,
+            feasible_starts: 0,
+        }
+    }
+
+    /// Reachable MDN grasps, best first (feasible grasp side, then −ln F).
+    fn grasp_starts(
+        &self,
+        sh: &Arc<Shared>,
+        samples: &[GraspConfig],
+        home: &[f64],
+        opts: &PlannerOptions,
+    ) -> Result<Vec<GraspStart>> {
+        let frame = sh.scene.object.frame;
+        let reached: Vec<(Vec<f64>, f64)> = samples
+            .par_iter()
+            .enumerate()
+            .filter_map(|(i, g)| {
+                let palm = g.palm_world(&frame);
+                self.robot.ik(&palm, home, 3, opts.seed ^ i as u64).map(|q| (q, g.preshape))
+            })
+            .collect();
+        if reached.is_empty() {
+            return Ok(vec![]);
+        }
+        let configs: Vec<_> =
+            reached.iter().map(|(q, s)| self.robot.palm(q).map(|x| sh.grasp_config(&x, *s))).collect::<Result<_>>()?;
+        let heads = self.model.head(&sh.encoding, &configs)?;
+        let grasp_side = problem::build(sh, Parts::GraspOnly, &[])?;
+        let l = sh.layout();
+        let mut out: Vec<GraspStart> = reached
+            .into_iter()
+            .zip(heads)
+            .map(|((q, s), h)| {
+                let z = l.join(&q, s, &q);
+                let violation = margins(&grasp_side, &z).map(|m| worst(&m)).unwrap_or(f64::INFINITY);
+                GraspStart { q, s, cost: -h.log_success(), violation }
+            })
+            .collect();
+        let tol = opts.feasibility_tolerance;
+        out.sort_by(|a, b| (a.violation > tol).cmp(&(b.violation > tol)).then(a.cost.total_cmp(&b.cost)));
+        Ok(out)
+    }
+
+    /// Upright placements for a grasp, turned into place configurations by IK.
+    fn place_starts(&self, sh: &Shared, g: &GraspStart, count: usize, tries: usize, seed: u64) -> Vec<Vec<f64>> {
+        let Ok(xg) = self.robot.palm(&g.q) else { return vec![] };
+        let mut out = Vec::new();
+        for (i, c) in prior::footprint_candidates(sh, &g.q, g.s, tries).into_iter().enumerate() {
+            if out.len() >= count {
+                break;
+            }
+            if let Some(qp) = self.robot.ik(&(c.t * xg), &g.q, 2, seed ^ (i as u64) << 8) {
+                out.push(sh.layout().join(&g.q, g.s, &qp));
+            }
+        }
+        out
+    }
+
+    /// Solves from every start; the feasible result with the lowest objective
+    /// wins (else the least violating). Returns it and (starts, feasible).
+    fn best_of(
+        &self,
+        problem: &Problem,
+        starts: &[Vec<f64>],
+        solver: &SolverOptions,
+        tol: f64,
+    ) -> Result<(Solved, (usize, usize))> {
+        let results = solve_multistart(problem, starts, solver)?.results;
+        let solved: Vec<Solved> = results
+            .into_iter()
+            .map(|r: SolveResult| {
+                let violation = margins(problem, &r.x).map(|m| worst(&m)).unwrap_or(f64::INFINITY);
+                let objective = if r.objective.is_finite() { r.objective } else { f64::INFINITY };
+                Solved { z: r.x, objective, violation }
+            })
+            .collect();
+        let feasible = solved.iter().filter(|s| s.violation <= tol).count();
+        let best = solved
+            .into_iter()
+            .min_by(|a, b| {
+                (a.violation > tol).cmp(&(b.violation > tol)).then(if a.violation > tol {
+                    a.violation.total_cmp(&b.violation)
+                } else {
+                    a.objective.total_cmp(&b.objective)
+                })
+            })
+            .ok_or_else(|| Error::InvalidInput("no solver starts".into()))?;
+        Ok((best, (starts.len(), feasible)))
+    }
+
+    fn solve_joint(
+        &self,
+        sh: &Arc<Shared>,
+        full: &Problem,
+        grasps: &[GraspStart],
+        opts: &PlannerOptions,
+    ) -> Result<Outcome> {
+        let starts: Vec<Vec<f64>> = grasps
+            .iter()
+            .take(opts.grasp_starts)
+            .enumerate()
+            .flat_map(|(i, g)| {
+                self.place_starts(sh, g, opts.places_per_grasp, 4 * opts.places_per_grasp, opts.seed ^ i as u64)
+            })
+            .collect();
+        if starts.is_empty() {
+            return Ok(Err((PlanStatus::Unreachable, no_place_reason(opts.grasp_starts.min(grasps.len())), 0)));
+        }
+        Ok(Ok(self.best_of(full, &starts, &opts.solver, opts.feasibility_tolerance)?))
+    }
+
+    fn solve_sequential(
+        &self,
+        sh: &Arc<Shared>,
+        grasps: &[GraspStart],
+        home: &[f64],
+        opts: &PlannerOptions,
+    ) -> Result<Outcome> {
+        let l = sh.layout();
+        // 1. The grasp alone (q_p pinned: it does not enter the grasp problem).
+        let pin_place: Vec<(usize, f64)> = (0..l.n).map(|j| (l.n + 1 + j, home[j])).collect();
+        let grasp_problem = problem::build(sh, Parts::GraspOnly, &pin_place)?;
+        let starts: Vec<Vec<f64>> = grasps.iter().take(opts.grasp_starts).map(|g| l.join(&g.q, g.s, home)).collect();
+        let (g, counts) = self.best_of(&grasp_problem, &starts, &opts.solver, opts.feasibility_tolerance)?;
+        if g.violation > opts.feasibility_tolerance {
+            return Ok(Err((PlanStatus::Infeasible, "no grasp met the grasp-side constraints".into(), counts.0)));
+        }
+        let grasp = GraspStart { q: l.qg(&g.z).to_vec(), s: l.s(&g.z), cost: g.objective, violation: g.violation };
+        // 2. The placement for that grasp.
+        let starts = self.place_starts(
+            sh,
+            &grasp,
+            opts.grasp_starts * opts.places_per_grasp,
+            8 * opts.places_per_grasp,
+            opts.seed,
+        );
+        if starts.is_empty() {
+            return Ok(Err((PlanStatus::Unreachable, no_place_reason(1), counts.0)));
+        }
+        let mut pin_grasp: Vec<(usize, f64)> = (0..l.n).map(|j| (j, grasp.q[j])).collect();
+        pin_grasp.push((l.n, grasp.s));
+        let place_problem = problem::build(sh, Parts::Joint, &pin_grasp)?;
+        let (best, c2) = self.best_of(&place_problem, &starts, &opts.solver, opts.feasibility_tolerance)?;
+        Ok(Ok((best, (counts.0 + c2.0, c2.1))))
+    }
+
+    fn solve_sampling(
+        &self,
+        sh: &Arc<Shared>,
+        full: &Problem,
+        grasps: &[GraspStart],
+        opts: &PlannerOptions,
+    ) -> Result<Outcome> {
+        let pairs: Vec<Vec<f64>> = grasps
+            .par_iter()
+            .take(opts.sampling_grasps)
+            .enumerate()
+            .flat_map_iter(|(i, g)| {
+                self.place_starts(sh, g, opts.sampling_places, opts.sampling_places, opts.seed ^ i as u64)
+            })
+            .collect();
+        if pairs.is_empty() {
+            return Ok(Err((PlanStatus::Unreachable, no_place_reason(opts.sampling_grasps.min(grasps.len())), 0)));
+        }
+        let tol = opts.feasibility_tolerance;
+        let mut scored: Vec<(bool, f64, Vec<f64>)> = pairs
+            .into_par_iter()
+            .map(|z| {
+                let mut g = vec![0.0; z.len()];
+                let f = full.eval_cost(&z, &mut g).unwrap_or(f64::INFINITY);
+                let v = margins(full, &z).map(|m| worst(&m)).unwrap_or(f64::INFINITY);
+                (v > tol, if f.is_finite() { f } else { f64::INFINITY }, z)
+            })
+            .collect();
+        let sampled = scored.len();
+        scored.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+        let refine: Vec<Vec<f64>> = scored.into_iter().take(opts.sampling_refine).map(|s| s.2).collect();
+        let short = SolverOptions { max_outer: 6, max_inner: 40, ..opts.solver };
+        let (best, c) = self.best_of(full, &refine, &short, tol)?;
+        Ok(Ok((best, (sampled, c.1))))
+    }
+
+    /// Fills the plan's solution fields from `z`.
+    fn fill_solution(&self, sh: &Shared, full: &Problem, s: &Solved, plan: &mut Plan) -> Result<()> {
+        let l = sh.layout();
+        let k = sh.kin(&s.z)?;
+        plan.grasp_palm = k.xg;
+        plan.place_palm = k.xp;
+        plan.preshape = l.s(&s.z);
+        plan.q_grasp = l.qg(&s.z).to_vec();
+        plan.q_place = l.qp(&s.z).to_vec();
+        plan.place_transform = k.t;
+        plan.object_pose = k.pose;
+        let head = self.model.head(&sh.encoding, &[sh.grasp_config(&k.xg, plan.preshape)])?;
+        plan.grasp_probability = head[0].probability();
+        let pts = sh.placed_points(&k.t);
+        plan.place_cost = sh.cost.eval(&k.pose, &pts, &mut PoseGradient::default());
+        plan.place_likelihood = (-sh.cost.alpha() * plan.place_cost).exp();
+        let mut g = vec![0.0; s.z.len()];
+        plan.objective = full.eval_cost(&s.z, &mut g)?;
+        plan.margins = margins(full, &s.z)?;
+        let _ = sigmoid;
+        Ok(())
+    }
+
+    /// Whether the robot at `q` (preshape `s`) is clear of the scene;
+    /// `carried` are the object's points in the palm frame when it is in the
+    /// hand; `object` makes the unpicked object an obstacle; `support`
+    /// keeps the hand above the pick surface.
+    fn clear(
+        &self,
+        sh: &Shared,
+        q: &[f64],
+        s: f64,
+        carried: Option<&[Point3<f64>]>,
+        object: bool,
+        support: bool,
+    ) -> bool {
+        let margin = sh.opts.motion_clearance;
+        let free = sh.scene.options.truncation;
+        let mut sp = SpherePoses::default();
+        if self.robot.spheres(q, s, &mut sp).is_err() {
+            return false;
+        }
+        let sdf_ok = |p: &Point3<f64>, r: f64| {
+            scene::scene_distance(sh.scene.place_sdf.as_ref(), p, free).0 - r >= margin
+                && scene::scene_distance(sh.scene.grasp_sdf.as_ref(), p, free).0 - r >= margin
+                && sh.scene.table.distance(p).0 - r >= margin
+        };
+        for (i, c) in sp.centers.iter().enumerate() {
+            let r = self.robot.radii()[i];
+            if !sdf_ok(c, r) {
+                return false;
+            }
+            if support && self.robot.on_hand[i] && c.z - r < sh.scene.object.support_z {
+                return false;
+            }
+            if object && sh.scene.object.points.iter().any(|p| (p - c).norm() < r + margin) {
+                return false;
+            }
+        }
+        if let Some(points) = carried {
+            let Ok(x) = self.robot.palm(q) else { return false };
+            return points.iter().all(|p| sdf_ok(&(x * p), 0.0));
+        }
+        true
+    }
+
+    /// A straight palm path from the pose at `from` to `to` (position
+    /// linear, orientation slerped) by IK every centimetre; None if IK fails,
+    /// a joint jumps, or a configuration is not clear.
+    fn cartesian(
+        &self,
+        from: &[f64],
+        to: &Isometry3<f64>,
+        end: Option<&[f64]>,
+        valid: &dyn Fn(&[f64]) -> bool,
+    ) -> Option<Vec<Vec<f64>>> {
+        let x0 = self.robot.palm(from).ok()?;
+        let dist = (to.translation.vector - x0.translation.vector).norm();
+        let angle = x0.rotation.angle_to(&to.rotation);
+        let steps = ((dist / 0.01).max(angle / 0.05).ceil() as usize).max(1);
+        let mut path = vec![from.to_vec()];
+        for k in 1..=steps {
+            let t = k as f64 / steps as f64;
+            let q = match end {
+                Some(e) if k == steps => e.to_vec(),
+                _ => {
+                    let p = x0.translation.vector.lerp(&to.translation.vector, t);
+                    let r = x0.rotation.slerp(&to.rotation, t);
+                    let x = Isometry3::from_parts(Translation3::from(p), r);
+                    self.robot.ik(&x, path.last()?, 0, 0)?
+                }
+            };
+            let prev = path.last()?;
+            let jump = q.iter().zip(prev).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            if jump > 0.3 || !edge_is_valid(prev, &q, 0.02, valid) {
+                return None;
+            }
+            path.push(q);
+        }
+        Some(path)
+    }
+
+    /// The motion from `home`: to pre-grasp, approach, lift, transfer, descend, retreat.
+    #[allow(clippy::type_complexity)]
+    fn motion(
+        &self,
+        sh: &Shared,
+        home: &[f64],
+        qg: &[f64],
+        s: f64,
+        qp: &[f64],
+        opts: &PlannerOptions,
+    ) -> Result<std::result::Result<Vec<Segment>, String>> {
+        let xg = self.robot.palm(qg)?;
+        let xp = self.robot.palm(qp)?;
+        let in_palm: Vec<Point3<f64>> = sh.scene.object.points.iter().map(|p| xg.inverse() * p).collect();
+        let up = |x: &Isometry3<f64>, h: f64| {
+            Isometry3::from_parts(Translation3::from(x.translation.vector + Vector3::z() * h), x.rotation)
+        };
+        let back = |x: &Isometry3<f64>, d: f64| x * Isometry3::translation(-d, 0.0, 0.0);
+        let (lo, hi) = (self.robot.arm().lower().to_vec(), self.robot.arm().upper().to_vec());
+        let free_with_object = |q: &[f64]| self.clear(sh, q, s, None, true, true);
+        let free = |q: &[f64]| self.clear(sh, q, s, None, false, true);
+        let carrying = |q: &[f64]| self.clear(sh, q, s, Some(&in_palm), false, false);
+        let released = |q: &[f64]| self.clear(sh, q, s, None, false, false);
+
+        let mut paths: Vec<(&str, bool, bool, Vec<Vec<f64>>)> = Vec::new();
+        // Pre-grasp by IK, reached by RRT-Connect with the object as an obstacle.
+        let pre = back(&xg, opts.pregrasp_distance);
+        let Some(q_pre) = self.robot.ik(&pre, qg, 4, opts.seed) else {
+            return Ok(Err("to_pregrasp: the pre-grasp pose is not reachable".into()));
+        };
+        let approach = match self.cartesian(&q_pre, &xg, Some(qg), &free) {
+            Some(p) => p,
+            None => return Ok(Err("approach: no straight collision-free approach to the grasp".into())),
+        };
+        match crate::motion::plan(home, &q_pre, &lo, &hi, &free_with_object, &opts.motion)? {
+            Ok(p) => paths.push(("to_pregrasp", false, false, p)),
+            Err(e) => return Ok(Err(format!("to_pregrasp: {e}"))),
+        }
+        paths.push(("approach", false, true, approach));
+        // Lift straight up, carrying.
+        let lifted = up(&xg, opts.lift_height);
+        let Some(lift) = self.cartesian(qg, &lifted, None, &carrying) else {
+            return Ok(Err("lift: no straight collision-free lift".into()));
+        };
+        let q_lift = lift.last().cloned().unwrap_or_else(|| qg.to_vec());
+        paths.push(("lift", true, true, lift));
+        // Descend is planned backwards from the place: pre-place above it.
+        let preplace = up(&xp, opts.lift_height);
+        let Some(q_preplace) = self.robot.ik(&preplace, qp, 4, opts.seed) else {
+            return Ok(Err("descend: the pre-place pose is not reachable".into()));
+        };
+        let Some(descend) = self.cartesian(&q_preplace, &xp, Some(qp), &carrying) else {
+            return Ok(Err("descend: no straight collision-free descent to the place".into()));
+        };
+        // Transfer: a straight palm path (the object stays upright), else RRT-Connect.
+        match self.cartesian(&q_lift, &preplace, Some(&q_preplace), &carrying) {
+            Some(p) => paths.push(("transfer", true, true, p)),
+            None => match crate::motion::plan(&q_lift, &q_preplace, &lo, &hi, &carrying, &opts.motion)? {
+                Ok(p) => paths.push(("transfer", true, false, p)),
+                Err(e) => return Ok(Err(format!("transfer: {e}"))),
+            },
+        }
+        paths.push(("descend", true, true, descend));
+        let Some(retreat) = self.cartesian(qp, &back(&xp, opts.pregrasp_distance), None, &released) else {
+            return Ok(Err("retreat: no straight collision-free retreat".into()));
+        };
+        paths.push(("retreat", false, true, retreat));
+
+        let n = self.robot.dof();
+        let (v, a) = (vec![opts.max_velocity; n], vec![opts.max_acceleration; n]);
+        let mut t0 = 0.0;
+        let mut out = Vec::new();
+        for (name, carrying, cartesian, path) in paths {
+            let timed = time_parametrize(&path, &v, &a)?;
+            let times: Vec<f64> = timed.times.iter().map(|t| t + t0).collect();
+            t0 = times.last().copied().unwrap_or(t0);
+            let waypoints = match (cartesian, path.first(), path.last()) {
+                (true, Some(a), Some(b)) => vec![a.clone(), b.clone()],
+                _ => path,
+            };
+            out.push(Segment {
+                name: name.to_string(),
+                carrying,
+                cartesian,
+                waypoints,
+                times,
+                positions: timed.positions,
+            });
+        }
+        Ok(Ok(out))
+    }
+}
+
+fn no_place_reason(grasps: usize) -> String {
+    format!("no collision-free placement on the table is reachable with any of the {grasps} best grasps")
+}

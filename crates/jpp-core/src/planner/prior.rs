@@ -1,0 +1,157 @@
+//! Starts for the solver: grasps from the MDN prior through IK, and
+//! placements from the footprint prior (paper Sec. IV-D, Fig. 5).
+//!
+//! **Footprint prior.** The object's collision points and the hand's
+//! spheres (at the sampled grasp) are projected to the table plane around
+//! the object's origin; the clutter on the table is projected to a 2-D
+//! occupancy grid and dilated by the object clearance. For each of
+//! [`YAWS`] turns about the vertical the footprint is slid over every cell
+//! (a binary correlation): cells where no footprint cell meets the clutter,
+//! and the object's cells stay on the table, are collision-free placements.
+//! They are ranked by the task cost H and thinned so that the kept ones are
+//! spread out.
+
+use std::collections::HashSet;
+
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+
+use super::costs::PoseGradient;
+use super::problem::Shared;
+use super::robot::SpherePoses;
+
+/// Turns tried by the footprint prior.
+pub const YAWS: usize = 12;
+
+/// A placement candidate: the place transform (seen → placed).
+#[derive(Clone, Debug)]
+pub(crate) struct PlaceCandidate {
+    pub t: Isometry3<f64>,
+}
+
+/// The place transform turning the seen object by `yaw` about the vertical
+/// through its origin and moving its origin to `(x, y)` at rest height.
+pub(crate) fn upright_transform(sh: &Shared, x: f64, y: f64, yaw: f64) -> Isometry3<f64> {
+    let obj = &sh.scene.object;
+    let c = obj.frame.pose.translation.vector;
+    let gap = 0.5 * (sh.opts.rest_gap[0] + sh.opts.rest_gap[1]);
+    let target = Vector3::new(x, y, c.z - obj.support_z + sh.scene.table.z + gap);
+    let r = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw);
+    Isometry3::from_parts(Translation3::from(target - r * c), r)
+}
+
+/// Collision-free upright placements for the grasp at `q_g` with preshape
+/// `s`, best task cost first, at most `max`.
+pub(crate) fn footprint_candidates(sh: &Shared, q_g: &[f64], s: f64, max: usize) -> Vec<PlaceCandidate> {
+    let t = sh.scene.table;
+    let cell = sh.opts.prior_cell;
+    let nx = ((t.max[0] - t.min[0]) / cell).floor() as usize;
+    let ny = ((t.max[1] - t.min[1]) / cell).floor() as usize;
+    if nx == 0 || ny == 0 {
+        return vec![];
+    }
+    let index = |x: f64, y: f64| -> Option<(usize, usize)> {
+        let (i, j) = (((x - t.min[0]) / cell).floor(), ((y - t.min[1]) / cell).floor());
+        (i >= 0.0 && j >= 0.0 && (i as usize) < nx && (j as usize) < ny).then_some((i as usize, j as usize))
+    };
+    // Clutter occupancy, dilated by the clearance.
+    let mut blocked = vec![false; nx * ny];
+    let dilate = (sh.opts.object_clearance / cell).ceil() as isize;
+    let mut top = t.z;
+    for p in &sh.scene.clutter {
+        top = top.max(p.z);
+        if let Some((i, j)) = index(p.x, p.y) {
+            for di in -dilate..=dilate {
+                for dj in -dilate..=dilate {
+                    let (a, b) = (i as isize + di, j as isize + dj);
+                    if a >= 0 && b >= 0 && (a as usize) < nx && (b as usize) < ny {
+                        blocked[a as usize * ny + b as usize] = true;
+                    }
+                }
+            }
+        }
+    }
+    // Footprint offsets from the object origin: object points (must be on
+    // the table) and low hand spheres (must only miss the clutter).
+    let obj = &sh.scene.object;
+    let c = obj.frame.pose.translation.vector;
+    let lift = sh.scene.table.z - obj.support_z;
+    let mut offsets: Vec<(Vector3<f64>, bool)> = obj.points.iter().map(|p| (p.coords - c, true)).collect();
+    let mut sp = SpherePoses::default();
+    if sh.robot.spheres(q_g, s, &mut sp).is_ok() {
+        for (i, p) in sp.centers.iter().enumerate() {
+            let r = sh.robot.radii()[i] + sh.opts.hand_clearance;
+            if !sh.robot.on_hand[i] || p.z + lift - r > top + sh.opts.hand_clearance {
+                continue;
+            }
+            let k = (r / cell).ceil() as isize;
+            for di in -k..=k {
+                for dj in -k..=k {
+                    let d = Vector3::new(di as f64 * cell, dj as f64 * cell, 0.0);
+                    if d.norm() <= r {
+                        offsets.push((p.coords - c + d, false));
+                    }
+                }
+            }
+        }
+    }
+    let margin = sh.opts.footprint_margin;
+    let mut found = Vec::new();
+    for k in 0..YAWS {
+        let yaw = std::f64::consts::TAU * k as f64 / YAWS as f64;
+        let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw);
+        // Offsets in cells, deduplicated; object cells also keep their metric offset.
+        let mut cells: HashSet<(isize, isize, bool)> = HashSet::new();
+        let mut metric: Vec<(f64, f64)> = Vec::new();
+        for (o, on_table) in &offsets {
+            let r = rot * o;
+            cells.insert(((r.x / cell).round() as isize, (r.y / cell).round() as isize, *on_table));
+            if *on_table {
+                metric.push((r.x, r.y));
+            }
+        }
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for (x, y) in &metric {
+            lo = [lo[0].min(*x), lo[1].min(*y)];
+            hi = [hi[0].max(*x), hi[1].max(*y)];
+        }
+        for i in 0..nx {
+            for j in 0..ny {
+                let (x, y) = (t.min[0] + (i as f64 + 0.5) * cell, t.min[1] + (j as f64 + 0.5) * cell);
+                // The object stays on the table (with the margin).
+                if x + lo[0] < t.min[0] + margin
+                    || x + hi[0] > t.max[0] - margin
+                    || y + lo[1] < t.min[1] + margin
+                    || y + hi[1] > t.max[1] - margin
+                {
+                    continue;
+                }
+                let free = cells.iter().all(|&(di, dj, _)| {
+                    let (a, b) = (i as isize + di, j as isize + dj);
+                    a < 0 || b < 0 || a as usize >= nx || b as usize >= ny || !blocked[a as usize * ny + b as usize]
+                });
+                if free {
+                    let tr = upright_transform(sh, x, y, yaw);
+                    let pose = tr * obj.frame.pose;
+                    let pts: Vec<Point3<f64>> = obj.points.iter().map(|p| tr * p).collect();
+                    let cost = sh.cost.eval(&pose, &pts, &mut PoseGradient::default());
+                    found.push((cost, i, j, k, tr));
+                }
+            }
+        }
+    }
+    found.sort_by(|a, b| a.0.total_cmp(&b.0));
+    // Thin: keep candidates at least 3 cells from a kept one of the same yaw.
+    let mut kept: Vec<(usize, usize, usize)> = Vec::new();
+    let mut out = Vec::new();
+    for (_, i, j, k, tr) in found {
+        if out.len() >= max {
+            break;
+        }
+        if kept.iter().any(|&(a, b, y)| y == k && a.abs_diff(i) < 3 && b.abs_diff(j) < 3) {
+            continue;
+        }
+        kept.push((i, j, k));
+        out.push(PlaceCandidate { t: tr });
+    }
+    out
+}

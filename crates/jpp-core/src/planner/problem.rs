@@ -1,0 +1,537 @@
+//! The paper's Eq. 4 as a [`Problem`]: decision vector `z = [q_g | s | q_p]`,
+//! the grasp and placement costs, and the named constraints.
+//!
+//! Kinematics: `X_WP_g = FK(q_g)`, `X_WP_p = FK(q_p)`; the object rides in
+//! the hand, so the place transform is `T = X_WP_p · X_WP_g⁻¹` and the
+//! object's place pose `X_WO_p = T · X_WO` (X_WO: its frame as seen). A
+//! perturbation `dz` moves the placed object rigidly with angular velocity
+//! `ω = ω_p − R_T ω_g` and origin velocity
+//! `dc' = v_p + ω_p × (c' − t_p) − R_T (v_g + ω_g × (c − t_g))`
+//! (v, ω the palm's Jacobians at grasp and place): the 3 × N matrices `jw`
+//! and `jc` of [`Kin`]. Every placed point `x'` then moves by
+//! `dc' + ω × (x' − c')`, which is how each placement cost and constraint
+//! gets its gradient.
+
+use std::sync::Arc;
+
+use nalgebra::{Isometry3, Matrix3xX, Point3, Vector3};
+
+use super::PlannerOptions;
+use super::costs::{PlaceCost, PoseGradient};
+use super::robot::{HandArm, SpherePoses};
+use super::scene::{SceneModel, scene_distance};
+use crate::grasp::{CONFIG_DIM, Encoding, GraspConfig, GraspModel, Mixture};
+use crate::sdf::Sdf;
+use crate::solver::{Constraint, Cost, Problem};
+use crate::{Error, Result};
+
+/// Everything the costs and constraints read.
+pub(crate) struct Shared {
+    pub robot: HandArm,
+    pub scene: SceneModel,
+    pub model: Arc<GraspModel>,
+    pub encoding: Encoding,
+    pub mixture: Mixture,
+    /// Lowest prior log-density a grasp may have.
+    pub prior_floor: f64,
+    pub cost: Arc<dyn PlaceCost>,
+    pub opts: PlannerOptions,
+}
+
+/// Index ranges of z.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Layout {
+    pub n: usize,
+}
+
+impl Layout {
+    pub fn len(&self) -> usize {
+        2 * self.n + 1
+    }
+    pub fn qg<'a>(&self, z: &'a [f64]) -> &'a [f64] {
+        &z[..self.n]
+    }
+    pub fn s(&self, z: &[f64]) -> f64 {
+        z[self.n]
+    }
+    pub fn qp<'a>(&self, z: &'a [f64]) -> &'a [f64] {
+        &z[self.n + 1..]
+    }
+    pub fn join(&self, qg: &[f64], s: f64, qp: &[f64]) -> Vec<f64> {
+        let mut z = qg.to_vec();
+        z.push(s);
+        z.extend_from_slice(qp);
+        z
+    }
+}
+
+/// Grasp and place frames at z, and the placed object's motion Jacobians.
+pub(crate) struct Kin {
+    pub xg: Isometry3<f64>,
+    pub xp: Isometry3<f64>,
+    /// Place transform T (seen → placed).
+    pub t: Isometry3<f64>,
+    /// Object pose at the place.
+    pub pose: Isometry3<f64>,
+    /// ∂ω/∂z (3 × N).
+    pub jw: Matrix3xX<f64>,
+    /// ∂c'/∂z (3 × N).
+    pub jc: Matrix3xX<f64>,
+}
+
+impl Shared {
+    pub fn layout(&self) -> Layout {
+        Layout { n: self.robot.dof() }
+    }
+
+    pub fn kin(&self, z: &[f64]) -> Result<Kin> {
+        let l = self.layout();
+        let n = l.n;
+        let (xg, lin_g, ang_g) = self.robot.palm_jacobian(l.qg(z))?;
+        let (xp, lin_p, ang_p) = self.robot.palm_jacobian(l.qp(z))?;
+        let t = xp * xg.inverse();
+        let seen = self.scene.object.frame.pose;
+        let pose = t * seen;
+        let rt = t.rotation.to_rotation_matrix();
+        let (c, cp) = (seen.translation.vector, pose.translation.vector);
+        let (tg, tp) = (xg.translation.vector, xp.translation.vector);
+        let mut jw = Matrix3xX::zeros(l.len());
+        let mut jc = Matrix3xX::zeros(l.len());
+        for j in 0..n {
+            let (wg, vg): (Vector3<f64>, Vector3<f64>) = (ang_g.column(j).into(), lin_g.column(j).into());
+            let (wp, vp): (Vector3<f64>, Vector3<f64>) = (ang_p.column(j).into(), lin_p.column(j).into());
+            jw.set_column(j, &(-(rt * wg)));
+            jw.set_column(n + 1 + j, &wp);
+            jc.set_column(j, &(-(rt * (vg - (c - tg).cross(&wg)))));
+            jc.set_column(n + 1 + j, &(vp - (cp - tp).cross(&wp)));
+        }
+        Ok(Kin { xg, xp, t, pose, jw, jc })
+    }
+
+    /// Placed collision points of the object.
+    pub fn placed_points(&self, t: &Isometry3<f64>) -> Vec<Point3<f64>> {
+        self.scene.object.points.iter().map(|p| t * p).collect()
+    }
+
+    /// The grasp configuration vector at q_g, s.
+    pub fn grasp_config(&self, xg: &Isometry3<f64>, s: f64) -> [f64; CONFIG_DIM] {
+        GraspConfig::from_world(&self.scene.object.frame, xg, s).to_vector()
+    }
+}
+
+impl Kin {
+    /// Adds `coef · ∂(value at placed point x)/∂z` to `row`, for `∂value/∂x = g`.
+    fn point_row(&self, x: &Point3<f64>, g: &Vector3<f64>, coef: f64, row: &mut [f64]) {
+        let r = (x.coords - self.pose.translation.vector).cross(g);
+        for (k, out) in row.iter_mut().enumerate() {
+            *out += coef * (g.dot(&self.jc.column(k)) + r.dot(&self.jw.column(k)));
+        }
+    }
+
+    fn pose_row(&self, grad: &PoseGradient, coef: f64, row: &mut [f64]) {
+        for (k, out) in row.iter_mut().enumerate() {
+            *out += coef * (grad.force.dot(&self.jc.column(k)) + grad.torque.dot(&self.jw.column(k)));
+        }
+    }
+}
+
+/// `coef · ∂f/∂z` into `grad` for a function f of the grasp configuration
+/// with `∂f/∂v = g`, through FK(q_g); returns the configuration.
+fn grasp_chain(
+    sh: &Shared,
+    z: &[f64],
+    coef: f64,
+    grad_of: impl FnOnce(&[f64; CONFIG_DIM]) -> Option<(f64, [f64; CONFIG_DIM])>,
+    grad: &mut [f64],
+) -> f64 {
+    let l = sh.layout();
+    grad.fill(0.0);
+    let Ok((xg, lin, ang)) = sh.robot.palm_jacobian(l.qg(z)) else { return f64::NAN };
+    let v = sh.grasp_config(&xg, l.s(z));
+    let Some((value, g)) = grad_of(&v) else { return f64::NAN };
+    let ro = sh.scene.object.frame.pose.rotation.to_rotation_matrix();
+    let rot = xg.rotation.to_rotation_matrix();
+    let (a, nn) = (rot * Vector3::x(), rot * Vector3::z());
+    // In the world: d p_O = R_Oᵀ v, d a_O = R_Oᵀ (ω × a), d n_O = R_Oᵀ (ω × n).
+    let (gp, ga, gn) =
+        (ro * Vector3::new(g[0], g[1], g[2]), ro * Vector3::new(g[3], g[4], g[5]), ro * Vector3::new(g[6], g[7], g[8]));
+    for (j, out) in grad.iter_mut().enumerate().take(l.n) {
+        let (vj, wj): (Vector3<f64>, Vector3<f64>) = (lin.column(j).into(), ang.column(j).into());
+        *out = coef * (gp.dot(&vj) + ga.dot(&wj.cross(&a)) + gn.dot(&wj.cross(&nn)));
+    }
+    grad[l.n] = coef * g[9];
+    coef * value
+}
+
+/// −w ln F(grasp) through FK(q_g).
+struct GraspCost(Arc<Shared>);
+
+impl Cost for GraspCost {
+    fn num_vars(&self) -> usize {
+        self.0.layout().len()
+    }
+    fn eval(&self, z: &[f64], grad: &mut [f64]) -> f64 {
+        let sh = &self.0;
+        grasp_chain(
+            sh,
+            z,
+            -sh.opts.grasp_weight,
+            |v| sh.model.head(&sh.encoding, &[*v]).ok().map(|o| (o[0].log_success(), o[0].log_success_grad())),
+            grad,
+        )
+    }
+}
+
+/// −w ln p(grasp) under the MDN prior: the grasp method's MAP objective
+/// (Lu et al. 2020) adds the prior to the classifier's log-likelihood.
+struct GraspPriorCost(Arc<Shared>);
+
+impl Cost for GraspPriorCost {
+    fn num_vars(&self) -> usize {
+        self.0.layout().len()
+    }
+    fn eval(&self, z: &[f64], grad: &mut [f64]) -> f64 {
+        let sh = &self.0;
+        grasp_chain(sh, z, -sh.opts.prior_weight, |v| Some(sh.mixture.log_density_grad(v)), grad)
+    }
+}
+
+/// The grasp stays where the MDN prior has mass: its log-density, kept
+/// above the level that holds `prior_mass` of the prior's samples. The
+/// classifier is trustworthy only where it was trained, near such grasps.
+struct GraspPrior(Arc<Shared>);
+
+impl Constraint for GraspPrior {
+    fn num_vars(&self) -> usize {
+        self.0.layout().len()
+    }
+    fn num_outputs(&self) -> usize {
+        1
+    }
+    fn eval(&self, z: &[f64], values: &mut [f64], jac: &mut [f64]) {
+        let sh = &self.0;
+        values[0] = grasp_chain(sh, z, 1.0, |v| Some(sh.mixture.log_density_grad(v)), jac);
+    }
+}
+
+/// w · α · H(place pose).
+struct PlaceTermCost(Arc<Shared>);
+
+impl Cost for PlaceTermCost {
+    fn num_vars(&self) -> usize {
+        self.0.layout().len()
+    }
+    fn eval(&self, z: &[f64], grad: &mut [f64]) -> f64 {
+        let sh = &self.0;
+        grad.fill(0.0);
+        let Ok(k) = sh.kin(z) else { return f64::NAN };
+        let pts = sh.placed_points(&k.t);
+        let mut g = PoseGradient::default();
+        let h = sh.cost.eval(&k.pose, &pts, &mut g);
+        let w = sh.opts.place_weight * sh.cost.alpha();
+        k.pose_row(&g, w, grad);
+        w * h
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum PointKind {
+    /// x and y of each placed point.
+    Footprint,
+    /// z of each placed point.
+    AboveTable,
+    /// Place-SDF distance of each placed point.
+    Clearance,
+}
+
+struct PlacedPoints(Arc<Shared>, PointKind);
+
+impl Constraint for PlacedPoints {
+    fn num_vars(&self) -> usize {
+        self.0.layout().len()
+    }
+    fn num_outputs(&self) -> usize {
+        let m = self.0.scene.object.points.len();
+        if self.1 == PointKind::Footprint { 2 * m } else { m }
+    }
+    fn eval(&self, z: &[f64], values: &mut [f64], jac: &mut [f64]) {
+        let sh = &self.0;
+        let nv = self.num_vars();
+        jac.fill(0.0);
+        let Ok(k) = sh.kin(z) else {
+            values.fill(f64::NAN);
+            return;
+        };
+        for (i, p) in sh.placed_points(&k.t).iter().enumerate() {
+            match self.1 {
+                PointKind::Footprint => {
+                    for a in 0..2 {
+                        let r = 2 * i + a;
+                        values[r] = p[a];
+                        let mut g = Vector3::zeros();
+                        g[a] = 1.0;
+                        k.point_row(p, &g, 1.0, &mut jac[r * nv..(r + 1) * nv]);
+                    }
+                }
+                PointKind::AboveTable => {
+                    values[i] = p.z;
+                    k.point_row(p, &Vector3::z(), 1.0, &mut jac[i * nv..(i + 1) * nv]);
+                }
+                PointKind::Clearance => {
+                    let (d, g) = scene_distance(sh.scene.place_sdf.as_ref(), p, sh.scene.options.truncation);
+                    values[i] = d;
+                    k.point_row(p, &g, 1.0, &mut jac[i * nv..(i + 1) * nv]);
+                }
+            }
+        }
+    }
+}
+
+/// Roll and pitch of the placed object unchanged: the x and y components of `R_T e_z`.
+struct Upright(Arc<Shared>);
+
+impl Constraint for Upright {
+    fn num_vars(&self) -> usize {
+        self.0.layout().len()
+    }
+    fn num_outputs(&self) -> usize {
+        2
+    }
+    fn eval(&self, z: &[f64], values: &mut [f64], jac: &mut [f64]) {
+        let nv = self.num_vars();
+        let Ok(k) = self.0.kin(z) else {
+            values.fill(f64::NAN);
+            return;
+        };
+        let u = k.t.rotation * Vector3::z();
+        values[0] = u.x;
+        values[1] = u.y;
+        for c in 0..nv {
+            // d u = ω × u
+            jac[c] = u.z * k.jw[(1, c)] - u.y * k.jw[(2, c)];
+            jac[nv + c] = u.x * k.jw[(2, c)] - u.z * k.jw[(0, c)];
+        }
+    }
+}
+
+/// Height of the placed object's origin above the table, for upright tasks.
+struct RestHeight(Arc<Shared>);
+
+impl Constraint for RestHeight {
+    fn num_vars(&self) -> usize {
+        self.0.layout().len()
+    }
+    fn num_outputs(&self) -> usize {
+        1
+    }
+    fn eval(&self, z: &[f64], values: &mut [f64], jac: &mut [f64]) {
+        let Ok(k) = self.0.kin(z) else {
+            values.fill(f64::NAN);
+            return;
+        };
+        values[0] = k.pose.translation.z;
+        for (c, out) in jac.iter_mut().enumerate() {
+            *out = k.jc[(2, c)];
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum At {
+    Grasp,
+    Place,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Against {
+    PlaceScene,
+    GraspScene,
+    Table,
+    /// The plane the object stands on at the pick (hand spheres only).
+    Support,
+}
+
+/// Robot spheres against an obstacle: distance − radius per sphere.
+struct Spheres {
+    shared: Arc<Shared>,
+    at: At,
+    against: Against,
+    /// Which spheres (indices into the robot's).
+    which: Vec<usize>,
+}
+
+impl Constraint for Spheres {
+    fn num_vars(&self) -> usize {
+        self.shared.layout().len()
+    }
+    fn num_outputs(&self) -> usize {
+        self.which.len()
+    }
+    fn eval(&self, z: &[f64], values: &mut [f64], jac: &mut [f64]) {
+        let sh = &self.shared;
+        let l = sh.layout();
+        let nv = l.len();
+        jac.fill(0.0);
+        let (q, offset) = match self.at {
+            At::Grasp => (l.qg(z), 0),
+            At::Place => (l.qp(z), l.n + 1),
+        };
+        let mut sp = SpherePoses::default();
+        if sh.robot.spheres(q, l.s(z), &mut sp).is_err() {
+            values.fill(f64::NAN);
+            return;
+        }
+        let w = l.n + 1;
+        let free = sh.scene.options.truncation;
+        let sdf = |s: &Option<Sdf>, p: &Point3<f64>| scene_distance(s.as_ref(), p, free);
+        for (r, &i) in self.which.iter().enumerate() {
+            let p = &sp.centers[i];
+            let (d, g) = match self.against {
+                Against::PlaceScene => sdf(&sh.scene.place_sdf, p),
+                Against::GraspScene => sdf(&sh.scene.grasp_sdf, p),
+                Against::Table => sh.scene.table.distance(p),
+                Against::Support => (p.z - sh.scene.object.support_z, Vector3::z()),
+            };
+            values[r] = d - sh.robot.radii()[i];
+            let jr = &sp.jacobians[i * 3 * w..(i + 1) * 3 * w];
+            let row = &mut jac[r * nv..(r + 1) * nv];
+            for c in 0..w {
+                let dz = g.x * jr[c] + g.y * jr[w + c] + g.z * jr[2 * w + c];
+                let col = if c == l.n { l.n } else { offset + c };
+                row[col] += dz;
+            }
+        }
+    }
+}
+
+/// Which parts of the problem to include.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Parts {
+    /// Everything: the joint problem.
+    Joint,
+    /// The grasp cost and the grasp-side constraints only (q_p unused).
+    GraspOnly,
+}
+
+/// Builds the problem. `fixed` pins variables to values (bounds equal).
+pub(crate) fn build(shared: &Arc<Shared>, parts: Parts, fixed: &[(usize, f64)]) -> Result<Problem> {
+    let l = shared.layout();
+    let n = l.n;
+    let nv = l.len();
+    let all: Vec<usize> = (0..nv).collect();
+    let robot = &shared.robot;
+    let o = &shared.opts;
+    let mut lower = Vec::with_capacity(nv);
+    let mut upper = Vec::with_capacity(nv);
+    lower.extend_from_slice(robot.arm().lower());
+    upper.extend_from_slice(robot.arm().upper());
+    lower.push(robot.preshape_limits[0]);
+    upper.push(robot.preshape_limits[1]);
+    lower.extend_from_slice(robot.arm().lower());
+    upper.extend_from_slice(robot.arm().upper());
+    for &(i, v) in fixed {
+        if i >= nv || !v.is_finite() {
+            return Err(Error::InvalidInput(format!("cannot fix variable {i} to {v}")));
+        }
+        let v = v.clamp(lower[i], upper[i]);
+        lower[i] = v;
+        upper[i] = v;
+    }
+    let mut p = Problem::new(nv);
+    p.set_bounds(&lower, &upper)?;
+    let inf = f64::INFINITY;
+    let rep = |v: f64, m: usize| vec![v; m];
+    let sph = robot.radii().len();
+    let every: Vec<usize> = (0..sph).collect();
+    let hand: Vec<usize> = (0..sph).filter(|&i| robot.on_hand[i]).collect();
+    let spheres =
+        |at, against, which: &Vec<usize>| Spheres { shared: shared.clone(), at, against, which: which.clone() };
+
+    p.add_cost("grasp", GraspCost(shared.clone()), &all)?;
+    if o.prior_weight > 0.0 {
+        p.add_cost("grasp_prior", GraspPriorCost(shared.clone()), &all)?;
+    }
+    p.add_constraint("grasp_prior", GraspPrior(shared.clone()), &all, &[shared.prior_floor], &[inf])?;
+    if shared.scene.grasp_sdf.is_some() {
+        p.add_constraint(
+            "robot_grasp_clearance",
+            spheres(At::Grasp, Against::GraspScene, &every),
+            &all,
+            &rep(o.hand_clearance, sph),
+            &rep(inf, sph),
+        )?;
+    }
+    p.add_constraint(
+        "hand_above_pick_surface",
+        spheres(At::Grasp, Against::Support, &hand),
+        &all,
+        &rep(o.table_margin, hand.len()),
+        &rep(inf, hand.len()),
+    )?;
+    p.add_constraint(
+        "robot_table_grasp",
+        spheres(At::Grasp, Against::Table, &every),
+        &all,
+        &rep(o.table_margin, sph),
+        &rep(inf, sph),
+    )?;
+    if parts == Parts::GraspOnly {
+        return Ok(p);
+    }
+
+    p.add_cost("place", PlaceTermCost(shared.clone()), &all)?;
+    let m = shared.scene.object.points.len();
+    let t = shared.scene.table;
+    let fm = o.footprint_margin;
+    let (mut flo, mut fhi) = (Vec::with_capacity(2 * m), Vec::with_capacity(2 * m));
+    for _ in 0..m {
+        flo.extend([t.min[0] + fm, t.min[1] + fm]);
+        fhi.extend([t.max[0] - fm, t.max[1] - fm]);
+    }
+    p.add_constraint("footprint", PlacedPoints(shared.clone(), PointKind::Footprint), &all, &flo, &fhi)?;
+    p.add_constraint(
+        "above_table",
+        PlacedPoints(shared.clone(), PointKind::AboveTable),
+        &all,
+        &rep(t.z, m),
+        &rep(inf, m),
+    )?;
+    if shared.scene.place_sdf.is_some() {
+        p.add_constraint(
+            "object_clearance",
+            PlacedPoints(shared.clone(), PointKind::Clearance),
+            &all,
+            &rep(o.object_clearance, m),
+            &rep(inf, m),
+        )?;
+        p.add_constraint(
+            "robot_place_clearance",
+            spheres(At::Place, Against::PlaceScene, &every),
+            &all,
+            &rep(o.hand_clearance, sph),
+            &rep(inf, sph),
+        )?;
+    }
+    p.add_constraint(
+        "robot_table_place",
+        spheres(At::Place, Against::Table, &every),
+        &all,
+        &rep(o.table_margin, sph),
+        &rep(inf, sph),
+    )?;
+    if !shared.cost.free_orientation() {
+        let u = o.upright_tolerance;
+        p.add_constraint("upright", Upright(shared.clone()), &all, &[-u, -u], &[u, u])?;
+        let obj = &shared.scene.object;
+        let base = t.z + (obj.frame.pose.translation.z - obj.support_z);
+        p.add_constraint(
+            "rest_height",
+            RestHeight(shared.clone()),
+            &all,
+            &[base + o.rest_gap[0]],
+            &[base + o.rest_gap[1]],
+        )?;
+    }
+    let _ = n;
+    Ok(p)
+}

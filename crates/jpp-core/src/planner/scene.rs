@@ -1,0 +1,390 @@
+//! What the planner is given (clouds and the table) and what it builds from
+//! it once per request: the place and grasp SDFs, the object's collision
+//! points from its filled occupancy, and its voxel grid.
+
+use std::time::Instant;
+
+use nalgebra::{Point3, Vector3};
+
+use crate::grasp::{ObjectFrame, VoxelGrid, voxelize};
+use crate::sdf::{Fill, Grid, Sdf};
+use crate::{Error, Result};
+
+/// The placement surface: a horizontal rectangle at height `z`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Table {
+    /// Lower x, y corner of the footprint (world, metres).
+    pub min: [f64; 2],
+    /// Upper x, y corner.
+    pub max: [f64; 2],
+    /// Height of the top surface.
+    pub z: f64,
+}
+
+impl Table {
+    /// Checks the corners are ordered and everything is finite.
+    pub fn validate(&self) -> Result<()> {
+        let all = [self.min[0], self.min[1], self.max[0], self.max[1], self.z];
+        if all.iter().any(|v| !v.is_finite()) || self.min[0] >= self.max[0] || self.min[1] >= self.max[1] {
+            return Err(Error::InvalidInput(format!(
+                "table must be finite with min < max, got min {:?} max {:?} z {}",
+                self.min, self.max, self.z
+            )));
+        }
+        Ok(())
+    }
+
+    /// Signed distance of `p` to the table as a solid (the rectangle at the
+    /// top, unbounded below) and its gradient.
+    pub fn distance(&self, p: &Point3<f64>) -> (f64, Vector3<f64>) {
+        let lo = Vector3::new(self.min[0], self.min[1], f64::NEG_INFINITY);
+        let hi = Vector3::new(self.max[0], self.max[1], self.z);
+        let outside = Vector3::from_fn(|i, _| {
+            if p[i] < lo[i] {
+                p[i] - lo[i]
+            } else if p[i] > hi[i] {
+                p[i] - hi[i]
+            } else {
+                0.0
+            }
+        });
+        let n = outside.norm();
+        if n > 0.0 {
+            return (n, outside / n);
+        }
+        // Inside: the nearest face (the bottom is at −∞).
+        let faces = [
+            (p.x - lo.x, -Vector3::x()),
+            (hi.x - p.x, Vector3::x()),
+            (p.y - lo.y, -Vector3::y()),
+            (hi.y - p.y, Vector3::y()),
+            (hi.z - p.z, Vector3::z()),
+        ];
+        let (d, g) = faces.iter().min_by(|a, b| a.0.total_cmp(&b.0)).copied().unwrap_or((0.0, Vector3::z()));
+        (-d, g)
+    }
+}
+
+/// A planning request's geometry, in the world frame (metres).
+#[derive(Clone, Debug)]
+pub struct Scene {
+    /// The object to pick, segmented.
+    pub object: Vec<Point3<f64>>,
+    /// Everything on and around the placement table (the table itself may be included).
+    pub place: Vec<Point3<f64>>,
+    /// Clutter around the object at the pick (without the object), if any.
+    pub grasp: Option<Vec<Point3<f64>>>,
+    /// The placement table.
+    pub table: Table,
+    /// Camera origin of the clouds, if known: scene voxels are then filled
+    /// behind what the camera saw (`occlusion`); else down to the table (`support`).
+    pub camera: Option<Point3<f64>>,
+}
+
+/// Sizes used to build a [`SceneModel`].
+#[derive(Clone, Copy, Debug)]
+pub struct SceneOptions {
+    /// Voxel size of the place and grasp SDFs (metres).
+    pub voxel_size: f64,
+    /// Truncation of the SDFs (metres): clearances beyond it read as this.
+    pub truncation: f64,
+    /// Points at most this far above a supporting plane belong to the plane (metres).
+    pub plane_band: f64,
+    /// Occlusion fill depth behind seen surfaces, with a camera (metres).
+    pub occlusion_thickness: f64,
+    /// Voxel size of the object's collision points (metres).
+    pub object_voxel: f64,
+    /// Most object collision points (the voxel grows until they fit).
+    pub max_object_points: usize,
+}
+
+impl Default for SceneOptions {
+    fn default() -> Self {
+        Self {
+            voxel_size: 0.005,
+            truncation: 0.1,
+            plane_band: 0.01,
+            occlusion_thickness: 0.06,
+            object_voxel: 0.01,
+            max_object_points: 160,
+        }
+    }
+}
+
+/// The object to pick, as the planner uses it.
+#[derive(Clone, Debug)]
+pub struct ObjectModel {
+    /// The cloud as seen (world).
+    pub cloud: Vec<Point3<f64>>,
+    /// Its object frame (centroid, z up, principal axis).
+    pub frame: ObjectFrame,
+    /// Height of the surface it stands on: its lowest seen point.
+    pub support_z: f64,
+    /// Collision points (world, as seen): the surface voxels of its
+    /// occupancy filled down to `support_z`, so its unseen back counts.
+    pub points: Vec<Point3<f64>>,
+    /// The 32³ grid the grasp network reads.
+    pub voxels: VoxelGrid,
+}
+
+/// A scene made ready for planning.
+#[derive(Clone, Debug)]
+pub struct SceneModel {
+    /// The table.
+    pub table: Table,
+    /// The object.
+    pub object: ObjectModel,
+    /// Place-scene points above the table plane (the clutter).
+    pub clutter: Vec<Point3<f64>>,
+    /// SDF of the clutter (None when there is none: everything is free).
+    pub place_sdf: Option<Sdf>,
+    /// Grasp-scene points above the object's support plane.
+    pub grasp_clutter: Vec<Point3<f64>>,
+    /// SDF of the grasp scene, if one was given and is not empty.
+    pub grasp_sdf: Option<Sdf>,
+    /// Seconds spent building the SDFs and the object model.
+    pub build_seconds: f64,
+    /// The options used.
+    pub options: SceneOptions,
+}
+
+fn check_cloud(name: &str, points: &[Point3<f64>], allow_empty: bool) -> Result<()> {
+    if points.is_empty() && !allow_empty {
+        return Err(Error::InvalidInput(format!("{name} cloud is empty")));
+    }
+    if let Some(i) = points.iter().position(|p| !p.coords.iter().all(|c| c.is_finite())) {
+        return Err(Error::InvalidInput(format!(
+            "{name} cloud has a non-finite point at index {i} ({} points in all); drop invalid pixels before planning",
+            points.len()
+        )));
+    }
+    Ok(())
+}
+
+/// The SDF of `points`, on a grid around them (None for no points).
+fn scene_sdf(points: &[Point3<f64>], fill: Fill, opts: &SceneOptions) -> Result<Option<Sdf>> {
+    if points.is_empty() {
+        return Ok(None);
+    }
+    let mut lo = Vector3::repeat(f64::INFINITY);
+    let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+    for p in points {
+        lo = lo.inf(&p.coords);
+        hi = hi.sup(&p.coords);
+    }
+    if let Fill::Support { table_z } = fill {
+        lo.z = lo.z.min(table_z);
+    }
+    let pad = Vector3::repeat(opts.truncation * 0.5 + 2.0 * opts.voxel_size);
+    let grid = Grid::from_bounds(Point3::from(lo - pad), Point3::from(hi + pad), opts.voxel_size)?;
+    Ok(Some(Sdf::from_points(grid, opts.truncation, points, &fill)?.0))
+}
+
+fn fill_for(camera: Option<Point3<f64>>, support_z: f64, opts: &SceneOptions) -> Fill {
+    match camera {
+        Some(camera) => Fill::Occlusion { camera, thickness: opts.occlusion_thickness },
+        None => Fill::Support { table_z: support_z },
+    }
+}
+
+/// Surface voxels (those with an empty 6-neighbour) of the object's
+/// occupancy, filled down to its support plane, at voxel size `h`.
+fn object_points(cloud: &[Point3<f64>], support_z: f64, h: f64) -> Result<Vec<Point3<f64>>> {
+    let mut lo = Vector3::repeat(f64::INFINITY);
+    let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+    for p in cloud {
+        lo = lo.inf(&p.coords);
+        hi = hi.sup(&p.coords);
+    }
+    lo.z = lo.z.min(support_z);
+    let grid = Grid::from_bounds(Point3::from(lo.add_scalar(-h)), Point3::from(hi.add_scalar(h)), h)?;
+    let (sdf, _) = Sdf::from_points(grid, 2.0 * h, cloud, &Fill::Support { table_z: support_z })?;
+    let grid = sdf.grid().clone();
+    let d = grid.dims();
+    let occupied = |i: isize, j: isize, k: isize| {
+        i >= 0
+            && j >= 0
+            && k >= 0
+            && (i as usize) < d[0]
+            && (j as usize) < d[1]
+            && (k as usize) < d[2]
+            && sdf.is_occupied([i as usize, j as usize, k as usize])
+    };
+    let mut out = Vec::new();
+    for i in 0..d[0] {
+        for j in 0..d[1] {
+            for k in 0..d[2] {
+                let (a, b, c) = (i as isize, j as isize, k as isize);
+                if !occupied(a, b, c) {
+                    continue;
+                }
+                let shell = [(1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1)]
+                    .iter()
+                    .any(|(x, y, z)| !occupied(a + x, b + y, c + z));
+                if shell {
+                    out.push(grid.voxel_center([i, j, k]));
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
+impl SceneModel {
+    /// Checks the clouds and builds the SDFs and the object model.
+    pub fn build(scene: &Scene, opts: &SceneOptions) -> Result<Self> {
+        let start = Instant::now();
+        scene.table.validate()?;
+        check_cloud("object", &scene.object, false)?;
+        check_cloud("place", &scene.place, true)?;
+        if let Some(g) = &scene.grasp {
+            check_cloud("grasp", g, true)?;
+        }
+        if let Some(c) = scene.camera
+            && !c.coords.iter().all(|v| v.is_finite())
+        {
+            return Err(Error::InvalidInput("camera origin is not finite".into()));
+        }
+        for (name, v) in [
+            ("voxel_size", opts.voxel_size),
+            ("truncation", opts.truncation),
+            ("object_voxel", opts.object_voxel),
+            ("plane_band", opts.plane_band),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::InvalidInput(format!("scene option {name} must be > 0, got {v}")));
+            }
+        }
+        let frame = ObjectFrame::from_cloud(&scene.object)?;
+        let voxels = voxelize(&scene.object)?;
+        let support_z = scene.object.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
+        let mut h = opts.object_voxel;
+        let points = loop {
+            let pts = object_points(&scene.object, support_z, h)?;
+            if pts.len() <= opts.max_object_points.max(8) {
+                break pts;
+            }
+            h *= 1.25;
+        };
+        let object = ObjectModel { cloud: scene.object.clone(), frame, support_z, points, voxels };
+
+        let table = scene.table;
+        let clutter: Vec<Point3<f64>> =
+            scene.place.iter().filter(|p| p.z > table.z + opts.plane_band).copied().collect();
+        let place_sdf = scene_sdf(&clutter, fill_for(scene.camera, table.z, opts), opts)?;
+        let grasp_clutter: Vec<Point3<f64>> =
+            scene.grasp.iter().flatten().filter(|p| p.z > support_z + opts.plane_band).copied().collect();
+        let grasp_sdf = scene_sdf(&grasp_clutter, fill_for(scene.camera, support_z, opts), opts)?;
+        Ok(Self {
+            table,
+            object,
+            clutter,
+            place_sdf,
+            grasp_clutter,
+            grasp_sdf,
+            build_seconds: start.elapsed().as_secs_f64(),
+            options: *opts,
+        })
+    }
+
+    /// Adds a placed object's points to the place scene (incrementally).
+    pub fn add_placed(&mut self, points: &[Point3<f64>]) -> Result<()> {
+        let table = self.table;
+        let above: Vec<Point3<f64>> =
+            points.iter().filter(|p| p.z > table.z + self.options.plane_band).copied().collect();
+        self.clutter.extend(&above);
+        match &mut self.place_sdf {
+            Some(sdf) if above.iter().all(|p| sdf.grid().voxel_of(p).is_some()) => {
+                sdf.add_points(&above, &Fill::Support { table_z: table.z })?;
+            }
+            _ => self.place_sdf = scene_sdf(&self.clutter, Fill::Support { table_z: table.z }, &self.options)?,
+        }
+        Ok(())
+    }
+}
+
+/// Distance of `p` to a scene SDF (its truncation when there is none) and its gradient.
+pub(crate) fn scene_distance(sdf: Option<&Sdf>, p: &Point3<f64>, free: f64) -> (f64, Vector3<f64>) {
+    match sdf {
+        Some(s) => {
+            let x = s.field().sample(p);
+            (x.distance, x.gradient)
+        }
+        None => (free, Vector3::zeros()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn can(cx: f64, cy: f64, r: f64, h: f64) -> Vec<Point3<f64>> {
+        // The camera-facing half of a cylinder's side and its top.
+        let mut v = Vec::new();
+        for i in 0..24 {
+            let a = std::f64::consts::PI * (i as f64 / 23.0) - std::f64::consts::FRAC_PI_2 + std::f64::consts::PI;
+            for k in 0..20 {
+                v.push(Point3::new(cx + r * a.cos(), cy + r * a.sin(), h * k as f64 / 19.0));
+            }
+        }
+        for i in 0..8 {
+            for j in 0..8 {
+                let (x, y) = (-r + 2.0 * r * i as f64 / 7.0, -r + 2.0 * r * j as f64 / 7.0);
+                if x * x + y * y < r * r {
+                    v.push(Point3::new(cx + x, cy + y, h));
+                }
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn table_distance_is_a_box_distance() {
+        let t = Table { min: [0.0, 0.0], max: [1.0, 1.0], z: 0.0 };
+        assert!((t.distance(&Point3::new(0.5, 0.5, 0.2)).0 - 0.2).abs() < 1e-12);
+        assert!((t.distance(&Point3::new(-0.3, 0.5, -1.0)).0 - 0.3).abs() < 1e-12);
+        assert!((t.distance(&Point3::new(1.3, 1.4, 0.0)).0 - 0.5).abs() < 1e-12);
+        let (d, g) = t.distance(&Point3::new(0.5, 0.9, -0.05));
+        assert!((d + 0.05).abs() < 1e-12 && (g - Vector3::z()).norm() < 1e-12);
+    }
+
+    #[test]
+    fn object_points_cover_the_unseen_back_and_sdfs_exclude_the_table() {
+        let object = can(0.5, -0.4, 0.033, 0.1);
+        let mut place = can(0.5, 0.35, 0.04, 0.12);
+        for i in 0..40 {
+            for j in 0..40 {
+                place.push(Point3::new(0.25 + i as f64 * 0.0125, 0.1 + j as f64 * 0.0125, 0.001));
+            }
+        }
+        let scene = Scene {
+            object,
+            place,
+            grasp: None,
+            table: Table { min: [0.25, 0.1], max: [0.75, 0.6], z: 0.0 },
+            camera: None,
+        };
+        let m = SceneModel::build(&scene, &SceneOptions::default()).unwrap();
+        // The back half (x > centre) was never seen; the filled shell covers it.
+        assert!(m.object.points.iter().any(|p| p.y > -0.4 + 0.02));
+        assert!(m.object.points.len() <= 160);
+        // The table points are not obstacles: above the table, far from the can, it is free.
+        let sdf = m.place_sdf.as_ref().unwrap();
+        let free = sdf.field().sample(&Point3::new(0.3, 0.15, 0.02)).distance;
+        assert!(free > 0.05, "{free}");
+        let inside = sdf.field().sample(&Point3::new(0.5, 0.35, 0.05)).distance;
+        assert!(inside < 0.0, "{inside}");
+    }
+
+    #[test]
+    fn bad_clouds_are_errors() {
+        let t = Table { min: [0.0, 0.0], max: [1.0, 1.0], z: 0.0 };
+        let empty = Scene { object: vec![], place: vec![], grasp: None, table: t, camera: None };
+        let e = SceneModel::build(&empty, &SceneOptions::default()).unwrap_err();
+        assert!(e.to_string().contains("object cloud is empty"), "{e}");
+        let mut nan = Scene { object: can(0.5, 0.5, 0.03, 0.1), ..empty.clone() };
+        nan.place.push(Point3::new(f64::NAN, 0.0, 0.0));
+        let e = SceneModel::build(&nan, &SceneOptions::default()).unwrap_err();
+        assert!(e.to_string().contains("place cloud has a non-finite point at index 0"), "{e}");
+    }
+}

@@ -1,0 +1,83 @@
+//! From a simulated scene to the planner's inputs, and from a plan back to
+//! something to execute: what a robot's perception and controller do.
+//!
+//! One depth camera looks at each table from the robot's side, above it
+//! (like a head camera); the pick view gives the segmented object cloud and
+//! the grasp-scene cloud (everything else it sees), the place view the
+//! place-scene cloud. The planner never sees the simulator's geometry.
+
+use jpp_core::planner::{self, Plan};
+use nalgebra::Point3;
+
+use crate::camera::{Camera, render};
+use crate::exec::{ExecPlan, Waypoint};
+use crate::scene::{Scene, Table};
+use crate::{Error, Result};
+
+/// Image size of the bridge's cameras.
+pub const IMAGE: [usize; 2] = [320, 240];
+
+/// The camera looking at `table` from the robot's side.
+pub fn table_camera(table: &Table) -> Camera {
+    let [cx, cy] = table.centre;
+    // From the robot (at the origin) towards the table, 0.45 m short of its
+    // centre and 0.6 m above it.
+    let d = (cx * cx + cy * cy).sqrt().max(1e-9);
+    let (ux, uy) = (cx / d, cy / d);
+    let eye = [cx - 0.45 * ux, cy - 0.45 * uy, table.height + 0.6];
+    Camera::looking_at(eye, [cx, cy, table.height + 0.05], IMAGE[0], IMAGE[1], 60.0)
+}
+
+/// What the planner is given for moving `object` (a scene id) to the table
+/// named `place_table`: clouds rendered with `seed`'s noise.
+pub fn observe(scene: &Scene, object: &str, place_table: &str, seed: u64) -> Result<planner::Scene> {
+    scene.validate()?;
+    let i = scene.object_index(object).ok_or_else(|| Error::Invalid(format!("no object {object:?} in the scene")))?;
+    let pick = scene
+        .table(&scene.objects[i].table)
+        .ok_or_else(|| Error::Invalid(format!("object {object:?} stands on no table")))?;
+    let place = scene.table(place_table).ok_or_else(|| Error::Invalid(format!("no table named {place_table:?}")))?;
+    let pick_view = render(scene, &table_camera(pick), seed)?;
+    let place_view = render(scene, &table_camera(place), seed ^ 0x9e37_79b9)?;
+    let object_cloud = pick_view.object_cloud(i);
+    let grasp_cloud: Vec<Point3<f64>> = pick_view.environment_cloud(Some(i));
+    let place_cloud = place_view.environment_cloud(Some(i));
+    let (hx, hy) = (place.size[0] / 2.0, place.size[1] / 2.0);
+    Ok(planner::Scene {
+        object: object_cloud,
+        place: place_cloud,
+        grasp: Some(grasp_cloud),
+        table: planner::Table {
+            min: [place.centre[0] - hx, place.centre[1] - hy],
+            max: [place.centre[0] + hx, place.centre[1] + hy],
+            z: place.height,
+        },
+        camera: None,
+    })
+}
+
+/// The plan as jpp-sim executes it: grasp and place at the planned joint
+/// configurations, the transfer through the interior waypoints of the
+/// planned transfer segment (none when it is a straight palm path).
+pub fn exec_plan(plan: &Plan, object: &str) -> Result<ExecPlan> {
+    if !plan.succeeded() {
+        return Err(Error::Invalid(format!("plan did not succeed: {} ({})", plan.status.name(), plan.reason)));
+    }
+    let transfer = plan
+        .trajectory
+        .iter()
+        .find(|s| s.name == "transfer")
+        .map(|s| {
+            let n = s.waypoints.len();
+            s.waypoints.iter().take(n.saturating_sub(1)).skip(1).map(|q| Waypoint::Joints { q: q.clone() }).collect()
+        })
+        .unwrap_or_default();
+    Ok(ExecPlan {
+        object: object.to_string(),
+        preshape: plan.preshape,
+        grasp: Waypoint::Joints { q: plan.q_grasp.clone() },
+        place: Waypoint::Joints { q: plan.q_place.clone() },
+        transfer,
+        object_pose: None,
+    })
+}
