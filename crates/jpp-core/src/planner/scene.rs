@@ -327,9 +327,9 @@ mod tests {
                 v.push(Point3::new(cx + r * a.cos(), cy + r * a.sin(), h * k as f64 / 19.0));
             }
         }
-        for i in 0..8 {
-            for j in 0..8 {
-                let (x, y) = (-r + 2.0 * r * i as f64 / 7.0, -r + 2.0 * r * j as f64 / 7.0);
+        for i in 0..24 {
+            for j in 0..24 {
+                let (x, y) = (-r + 2.0 * r * i as f64 / 23.0, -r + 2.0 * r * j as f64 / 23.0);
                 if x * x + y * y < r * r {
                     v.push(Point3::new(cx + x, cy + y, h));
                 }
