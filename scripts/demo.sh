@@ -1,29 +1,42 @@
 #!/usr/bin/env bash
-# The main job: build jpp and compute the exact signed distance field of the
-# bundled tabletop scene (a partial-view depth cloud, see
-# assets/scenes/tabletop/scene.json for its camera and workspace), with an
-# occlusion fill, writing out/tabletop_sdf.{npy,json} and a PNG slice.
+# The main job: plan a pick and place of the bundled scene end to end (jpp
+# demo: the clouds in assets/scenes/pick_place/ → SDFs, grasp networks,
+# priors, joint solve, motion → out/demo/plan.{json,png}), then execute the
+# plan in jpp-sim's physics and judge it as the paper does. Before that, the
+# parts on their own: the exact SDF of a tabletop cloud, and jpp-sim
+# rendering the scene.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 mkdir -p out
+cargo run --locked --quiet -p jpp-server --bin jpp -- demo --out out/demo
+cargo run --locked --quiet -p jpp-sim --bin jpp-sim -- execute \
+    --scene assets/scenes/pick_place/scene.json --jpp-plan out/demo/plan.json \
+    > out/demo/outcome.json
+summary() {
+python3 - "$1" "$2" <<'PY' 2>/dev/null || grep -m1 '"success"' "$2"
+import json, sys
+o = json.load(open(sys.argv[2]))
+p = o["place"] or {}
+print(f"{sys.argv[1]} in jpp-sim: success={o['success']} grasp={o['grasp']['success']} "
+      f"place={p.get('success')} error={p.get('position_error', float('nan')):.3f} m "
+      f"arm collisions={len(o['arm']['collisions'])}")
+PY
+}
+summary "jpp demo plan executed" out/demo/outcome.json
+# The exact signed distance field of the bundled tabletop scene (a
+# partial-view depth cloud, see assets/scenes/tabletop/scene.json for its
+# camera and workspace), with an occlusion fill: out/tabletop_sdf.{npy,json}
+# and a PNG slice.
 cargo run --locked --quiet -p jpp-server --bin jpp -- sdf \
     --cloud assets/scenes/tabletop/cloud.ply \
     --voxel-size 0.005 --min 0,-0.3,-0.05 --max 0.8,0.3,0.35 \
     --fill occlusion --camera -0.2,0.05,0.8 --thickness 0.03 --truncation 0.1 \
     --out out/tabletop_sdf.npy --png out/tabletop_slice.png --slice-z 0.02
-# The physics stand-in for the robot: render the bundled pick-and-place
-# scene's depth views and clouds (out/pick_place/{pick,place}/), then
-# execute its hand-made plan in rapier and judge it as the paper does.
+# jpp-sim alone: render the bundled pick-and-place scene's depth views and
+# clouds (out/pick_place/{pick,place}/), and execute its hand-made plan.
 cargo run --locked --quiet -p jpp-sim --bin jpp-sim -- render \
     --scene assets/scenes/pick_place/scene.json --out out/pick_place > out/pick_place_render.json
 cargo run --locked --quiet -p jpp-sim --bin jpp-sim -- execute \
     --scene assets/scenes/pick_place/scene.json --plan assets/scenes/pick_place/plan.json \
     > out/pick_place_outcome.json
-python3 - <<'PY' 2>/dev/null || grep -m1 '"success"' out/pick_place_outcome.json
-import json
-o = json.load(open("out/pick_place_outcome.json"))
-p = o["place"] or {}
-print(f"pick-and-place in jpp-sim: success={o['success']} grasp={o['grasp']['success']} "
-      f"place={p.get('success')} error={p.get('position_error', float('nan')):.3f} m "
-      f"arm collisions={len(o['arm']['collisions'])}")
-PY
+summary "hand-made plan" out/pick_place_outcome.json

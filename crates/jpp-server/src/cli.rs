@@ -4,6 +4,7 @@ use clap::{Parser, Subcommand};
 
 use crate::grasp_cmd::GraspArgs;
 use crate::kin_cmd::{FkArgs, IkArgs};
+use crate::plan_cmd::{DemoArgs, PlanArgs};
 use crate::sdf_cmd::SdfArgs;
 
 /// jpp: joint pick-and-place planning.
@@ -26,6 +27,10 @@ pub enum Command {
     Ik(IkArgs),
     /// Grasps for an object's partial-view cloud from the grasp networks, best first, as JSON.
     Grasp(GraspArgs),
+    /// Plan a pick and place from cloud files: the plan as JSON (its status says if it failed).
+    Plan(PlanArgs),
+    /// Plan the bundled scene end to end: writes the plan JSON and a top-view PNG.
+    Demo(DemoArgs),
 }
 
 /// Runs a parsed command line; returns the line to print on success.
@@ -38,5 +43,7 @@ pub fn run(cli: &Cli) -> anyhow::Result<String> {
         Command::Fk(args) => crate::kin_cmd::fk(args),
         Command::Ik(args) => crate::kin_cmd::ik(args),
         Command::Grasp(args) => crate::grasp_cmd::run(args),
+        Command::Plan(args) => crate::plan_cmd::run(args).map(|(_, text)| text),
+        Command::Demo(args) => crate::plan_cmd::demo(args),
     }
 }

@@ -8,14 +8,18 @@
 //! - `jpp fk`, `jpp ik`: kinematics of a URDF chain ([`kin_cmd`]).
 //! - `jpp grasp`: ranked grasps for an object cloud from the grasp
 //!   networks ([`grasp_cmd`]).
+//! - `jpp plan`, `jpp demo`: a pick-and-place plan from cloud files, or
+//!   of the bundled scene, as JSON with a top-view PNG ([`plan_cmd`]).
 //!
-//! The planning daemon (`serve`), one-shot `plan`, `demo`, `replay` and
-//! `bench` arrive with the planner; see ARCHITECTURE.md.
+//! The planning daemon (`serve`), `replay` and `bench` are to come; see
+//! ARCHITECTURE.md.
 #![warn(missing_docs)]
 
 pub mod cli;
 pub mod cloud_io;
 pub mod grasp_cmd;
 pub mod kin_cmd;
+pub mod plan_cmd;
+mod plan_png;
 pub mod sdf_cmd;
 mod slice_png;

@@ -1,6 +1,7 @@
 //! Writes `assets/scenes/pick_place/{scene,plan}.json`: a sugar box on the
 //! pick table, three clutter objects on the place table, and a hand-made
-//! top-grasp plan that the demo executes in jpp-sim.
+//! top-grasp plan that jpp-sim's own demo executes; and the clouds the
+//! planner sees of it, with `planning.json` (table and task), for `jpp demo`.
 //! `cargo run -p jpp-sim --example make_pick_place_asset`
 #![allow(clippy::unwrap_used)]
 
@@ -49,5 +50,17 @@ fn main() {
     std::fs::create_dir_all(&dir).unwrap();
     std::fs::write(dir.join("scene.json"), scene.to_json()).unwrap();
     std::fs::write(dir.join("plan.json"), serde_json::to_string_pretty(&plan).unwrap()).unwrap();
+    // What the planner sees of it (`jpp demo`): the clouds of one camera per table.
+    let seen = jpp_sim::bridge::observe(&scene, "target", "place", 7).unwrap();
+    jpp_sim::cloud::write_ply(&dir.join("object.ply"), &seen.object).unwrap();
+    jpp_sim::cloud::write_ply(&dir.join("place.ply"), &seen.place).unwrap();
+    jpp_sim::cloud::write_ply(&dir.join("grasp.ply"), seen.grasp.as_ref().unwrap()).unwrap();
+    let t = seen.table;
+    let planning = serde_json::json!({
+        "about": "jpp demo: move the sugar box (object.ply) to the place table; clouds rendered by jpp-sim from scene.json",
+        "table": [t.min[0], t.min[1], t.max[0], t.max[1], t.z],
+        "task": "target:0.45,0.30,0.0875,0",
+    });
+    std::fs::write(dir.join("planning.json"), serde_json::to_string_pretty(&planning).unwrap()).unwrap();
     println!("wrote {}", dir.display());
 }

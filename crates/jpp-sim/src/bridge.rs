@@ -81,3 +81,41 @@ pub fn exec_plan(plan: &Plan, object: &str) -> Result<ExecPlan> {
         object_pose: None,
     })
 }
+
+/// [`exec_plan`] from a plan's JSON (as `jpp plan` writes it).
+pub fn exec_plan_json(plan: &serde_json::Value, object: &str) -> Result<ExecPlan> {
+    let status = plan["status"].as_str().unwrap_or("missing");
+    if status != "success" {
+        return Err(Error::Invalid(format!(
+            "plan did not succeed: {status} ({})",
+            plan["reason"].as_str().unwrap_or("no reason given")
+        )));
+    }
+    let joints = |v: &serde_json::Value, what: &str| -> Result<Vec<f64>> {
+        v.as_array()
+            .and_then(|a| a.iter().map(|x| x.as_f64()).collect::<Option<Vec<f64>>>())
+            .ok_or_else(|| Error::Invalid(format!("plan: '{what}' must be an array of numbers")))
+    };
+    let transfer = match plan["trajectory"].as_array().and_then(|t| t.iter().find(|s| s["segment"] == "transfer")) {
+        Some(seg) => {
+            let w = seg["waypoints"].as_array().cloned().unwrap_or_default();
+            let n = w.len();
+            w.iter()
+                .take(n.saturating_sub(1))
+                .skip(1)
+                .map(|q| joints(q, "transfer waypoint").map(|q| Waypoint::Joints { q }))
+                .collect::<Result<_>>()?
+        }
+        None => vec![],
+    };
+    Ok(ExecPlan {
+        object: object.to_string(),
+        preshape: plan["preshape"]
+            .as_f64()
+            .ok_or_else(|| Error::Invalid("plan: 'preshape' must be a number".into()))?,
+        grasp: Waypoint::Joints { q: joints(&plan["q_grasp"], "q_grasp")? },
+        place: Waypoint::Joints { q: joints(&plan["q_place"], "q_place")? },
+        transfer,
+        object_pose: None,
+    })
+}

@@ -6,7 +6,8 @@
 //!   depth images and PLY clouds (one view per table by default);
 //! - `jpp-sim label REQUEST.json`: grasp outcomes;
 //! - `jpp-sim dataset --out DIR [...]`: the grasp network's training data;
-//! - `jpp-sim execute --scene scene.json --plan plan.json`: a plan's outcome.
+//! - `jpp-sim execute --scene scene.json --plan plan.json` (or `--jpp-plan`
+//!   for a plan written by `jpp plan`): a plan's outcome.
 
 use std::path::{Path, PathBuf};
 
@@ -130,9 +131,15 @@ pub enum Command {
         /// Scene file.
         #[arg(long)]
         scene: PathBuf,
-        /// Plan file.
+        /// Plan file (jpp-sim's plan format).
+        #[arg(long, required_unless_present = "jpp_plan", conflicts_with = "jpp_plan")]
+        plan: Option<PathBuf>,
+        /// A plan written by `jpp plan` / `jpp demo` instead.
         #[arg(long)]
-        plan: PathBuf,
+        jpp_plan: Option<PathBuf>,
+        /// The object the jpp plan moves (default: the scene's target).
+        #[arg(long)]
+        object: Option<String>,
         /// Thresholds file (defaults otherwise).
         #[arg(long)]
         thresholds: Option<PathBuf>,
@@ -305,9 +312,20 @@ pub fn run(cli: &Cli) -> anyhow::Result<String> {
             dataset::write(out, &data, &summary)?;
             Ok(summary.to_string())
         }
-        Command::Execute { scene, plan, thresholds } => {
+        Command::Execute { scene, plan, jpp_plan, object, thresholds } => {
             let scene = Scene::from_json(&read(scene)?).with_context(|| format!("scene {}", scene.display()))?;
-            let plan: ExecPlan = parse(plan, "plan")?;
+            let plan: ExecPlan = match (plan, jpp_plan) {
+                (Some(p), _) => parse(p, "plan")?,
+                (None, Some(p)) => {
+                    let json: serde_json::Value = parse(p, "jpp plan")?;
+                    let object = object
+                        .clone()
+                        .or_else(|| scene.target.clone())
+                        .context("--object is needed: the scene names no target")?;
+                    crate::bridge::exec_plan_json(&json, &object)?
+                }
+                (None, None) => anyhow::bail!("--plan or --jpp-plan is needed"),
+            };
             let th: Thresholds = match thresholds {
                 Some(p) => parse(p, "thresholds")?,
                 None => Thresholds::default(),

@@ -61,6 +61,8 @@ pub struct PlannerOptions {
     pub hand_clearance: f64,
     /// Clearance of the robot's spheres from the table and the pick surface (metres).
     pub table_margin: f64,
+    /// Grasp and place configurations stay this far inside the joint limits (radians).
+    pub joint_margin: f64,
     /// The placed object stays this far inside the table's edges (metres).
     pub footprint_margin: f64,
     /// Largest x, y component of the placed object's up axis (upright tasks; ≈ radians of tilt).
@@ -121,6 +123,7 @@ impl Default for PlannerOptions {
             object_clearance: 0.01,
             hand_clearance: 0.01,
             table_margin: 0.005,
+            joint_margin: 0.15,
             footprint_margin: 0.01,
             upright_tolerance: 0.01,
             rest_gap: [0.002, 0.012],
@@ -264,6 +267,7 @@ impl Planner {
         let floor_at = ((1.0 - opts.prior_mass.clamp(0.0, 1.0)) * dens.len() as f64).floor() as usize;
         let prior_floor = dens.get(floor_at.min(dens.len().saturating_sub(1))).copied().unwrap_or(f64::NEG_INFINITY);
         let sh = Arc::new(Shared {
+            id: problem::next_id(),
             robot: self.robot.clone(),
             scene,
             model: self.model.clone(),
@@ -623,8 +627,9 @@ impl Planner {
     }
 
     /// A straight palm path from the pose at `from` to `to` (position
-    /// linear, orientation slerped) by IK every centimetre; None if IK fails,
-    /// a joint jumps, or a configuration is not clear.
+    /// linear, orientation slerped) by IK every centimetre, seeded by the
+    /// previous step; with `end`, the last configuration must be `end`.
+    /// None if IK fails, a joint jumps, or a configuration is not clear.
     fn cartesian(
         &self,
         from: &[f64],
@@ -639,22 +644,36 @@ impl Planner {
         let mut path = vec![from.to_vec()];
         for k in 1..=steps {
             let t = k as f64 / steps as f64;
-            let q = match end {
-                Some(e) if k == steps => e.to_vec(),
-                _ => {
-                    let p = x0.translation.vector.lerp(&to.translation.vector, t);
-                    let r = x0.rotation.slerp(&to.rotation, t);
-                    let x = Isometry3::from_parts(Translation3::from(p), r);
-                    self.robot.ik(&x, path.last()?, 0, 0)?
-                }
-            };
+            let p = x0.translation.vector.lerp(&to.translation.vector, t);
+            let r = x0.rotation.slerp(&to.rotation, t);
+            let x = Isometry3::from_parts(Translation3::from(p), r);
+            let q = self.robot.ik(&x, path.last()?, 3, k as u64)?;
             let prev = path.last()?;
-            let jump = q.iter().zip(prev).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-            if jump > 0.3 || !edge_is_valid(prev, &q, 0.02, valid) {
+            if max_jump(prev, &q) > 0.3 || !edge_is_valid(prev, &q, 0.02, valid) {
                 return None;
             }
             path.push(q);
         }
+        if let Some(e) = end {
+            let last = path.last()?;
+            if max_jump(last, e) > 0.05 || !edge_is_valid(last, e, 0.02, valid) {
+                return None;
+            }
+            path.push(e.to_vec());
+        }
+        Some(path)
+    }
+
+    /// A straight palm path from pose `from` to the configuration `end`:
+    /// planned backwards from `end`, so it arrives exactly there.
+    fn cartesian_to(
+        &self,
+        from: &Isometry3<f64>,
+        end: &[f64],
+        valid: &dyn Fn(&[f64]) -> bool,
+    ) -> Option<Vec<Vec<f64>>> {
+        let mut path = self.cartesian(end, from, None, valid)?;
+        path.reverse();
         Some(path)
     }
 
@@ -685,13 +704,10 @@ impl Planner {
         let mut paths: Vec<(&str, bool, bool, Vec<Vec<f64>>)> = Vec::new();
         // Pre-grasp by IK, reached by RRT-Connect with the object as an obstacle.
         let pre = back(&xg, opts.pregrasp_distance);
-        let Some(q_pre) = self.robot.ik(&pre, qg, 4, opts.seed) else {
-            return Ok(Err("to_pregrasp: the pre-grasp pose is not reachable".into()));
+        let Some(approach) = self.cartesian_to(&pre, qg, &free) else {
+            return Ok(Err("approach: no straight, reachable, collision-free approach to the grasp".into()));
         };
-        let approach = match self.cartesian(&q_pre, &xg, Some(qg), &free) {
-            Some(p) => p,
-            None => return Ok(Err("approach: no straight collision-free approach to the grasp".into())),
-        };
+        let q_pre = approach[0].clone();
         match crate::motion::plan(home, &q_pre, &lo, &hi, &free_with_object, &opts.motion)? {
             Ok(p) => paths.push(("to_pregrasp", false, false, p)),
             Err(e) => return Ok(Err(format!("to_pregrasp: {e}"))),
@@ -700,18 +716,16 @@ impl Planner {
         // Lift straight up, carrying.
         let lifted = up(&xg, opts.lift_height);
         let Some(lift) = self.cartesian(qg, &lifted, None, &carrying) else {
-            return Ok(Err("lift: no straight collision-free lift".into()));
+            return Ok(Err("lift: no straight, reachable, collision-free lift".into()));
         };
         let q_lift = lift.last().cloned().unwrap_or_else(|| qg.to_vec());
         paths.push(("lift", true, true, lift));
         // Descend is planned backwards from the place: pre-place above it.
         let preplace = up(&xp, opts.lift_height);
-        let Some(q_preplace) = self.robot.ik(&preplace, qp, 4, opts.seed) else {
-            return Ok(Err("descend: the pre-place pose is not reachable".into()));
+        let Some(descend) = self.cartesian_to(&preplace, qp, &carrying) else {
+            return Ok(Err("descend: no straight, reachable, collision-free descent to the place".into()));
         };
-        let Some(descend) = self.cartesian(&q_preplace, &xp, Some(qp), &carrying) else {
-            return Ok(Err("descend: no straight collision-free descent to the place".into()));
-        };
+        let q_preplace = descend[0].clone();
         // Transfer: a straight palm path (the object stays upright), else RRT-Connect.
         match self.cartesian(&q_lift, &preplace, Some(&q_preplace), &carrying) {
             Some(p) => paths.push(("transfer", true, true, p)),
@@ -722,7 +736,7 @@ impl Planner {
         }
         paths.push(("descend", true, true, descend));
         let Some(retreat) = self.cartesian(qp, &back(&xp, opts.pregrasp_distance), None, &released) else {
-            return Ok(Err("retreat: no straight collision-free retreat".into()));
+            return Ok(Err("retreat: no straight, reachable, collision-free retreat".into()));
         };
         paths.push(("retreat", false, true, retreat));
 
@@ -749,6 +763,11 @@ impl Planner {
         }
         Ok(Ok(out))
     }
+}
+
+/// Largest joint difference.
+fn max_jump(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
 }
 
 fn no_place_reason(grasps: usize) -> String {

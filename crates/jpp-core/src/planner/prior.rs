@@ -40,8 +40,15 @@ pub(crate) fn upright_transform(sh: &Shared, x: f64, y: f64, yaw: f64) -> Isomet
 }
 
 /// Collision-free upright placements for the grasp at `q_g` with preshape
-/// `s`, best task cost first, at most `max`.
+/// `s`, best task cost first, at most `max`. When there is none, the
+/// placements on the table ignoring the clutter (so that the solver, not
+/// the prior, says what is in the way).
 pub(crate) fn footprint_candidates(sh: &Shared, q_g: &[f64], s: f64, max: usize) -> Vec<PlaceCandidate> {
+    let free = candidates(sh, q_g, s, max, true);
+    if free.is_empty() { candidates(sh, q_g, s, max, false) } else { free }
+}
+
+fn candidates(sh: &Shared, q_g: &[f64], s: f64, max: usize, avoid_clutter: bool) -> Vec<PlaceCandidate> {
     let t = sh.scene.table;
     let cell = sh.opts.prior_cell;
     let nx = ((t.max[0] - t.min[0]) / cell).floor() as usize;
@@ -125,10 +132,11 @@ pub(crate) fn footprint_candidates(sh: &Shared, q_g: &[f64], s: f64, max: usize)
                 {
                     continue;
                 }
-                let free = cells.iter().all(|&(di, dj, _)| {
-                    let (a, b) = (i as isize + di, j as isize + dj);
-                    a < 0 || b < 0 || a as usize >= nx || b as usize >= ny || !blocked[a as usize * ny + b as usize]
-                });
+                let free = !avoid_clutter
+                    || cells.iter().all(|&(di, dj, _)| {
+                        let (a, b) = (i as isize + di, j as isize + dj);
+                        a < 0 || b < 0 || a as usize >= nx || b as usize >= ny || !blocked[a as usize * ny + b as usize]
+                    });
                 if free {
                     let tr = upright_transform(sh, x, y, yaw);
                     let pose = tr * obj.frame.pose;

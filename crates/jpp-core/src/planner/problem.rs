@@ -12,7 +12,10 @@
 //! `dc' + ω × (x' − c')`, which is how each placement cost and constraint
 //! gets its gradient.
 
+use std::cell::RefCell;
+use std::rc::Rc;
 use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use nalgebra::{Isometry3, Matrix3xX, Point3, Vector3};
 
@@ -25,8 +28,26 @@ use crate::sdf::Sdf;
 use crate::solver::{Constraint, Cost, Problem};
 use crate::{Error, Result};
 
+/// Source of [`Shared::id`]s.
+static NEXT_ID: AtomicU64 = AtomicU64::new(1);
+
+/// A fresh id for a [`Shared`].
+pub(crate) fn next_id() -> u64 {
+    NEXT_ID.fetch_add(1, Ordering::Relaxed)
+}
+
+thread_local! {
+    /// The last kinematics computed on this thread: the solver evaluates
+    /// every cost and constraint at the same z in a row.
+    static KIN: RefCell<Option<(u64, Vec<f64>, Rc<Kin>)>> = const { RefCell::new(None) };
+    /// The last two sphere evaluations (at the grasp and at the place).
+    static SPHERES: RefCell<Vec<(u64, Vec<f64>, Rc<SpherePoses>)>> = const { RefCell::new(Vec::new()) };
+}
+
 /// Everything the costs and constraints read.
 pub(crate) struct Shared {
+    /// Unique per request: the key of the per-thread caches.
+    pub id: u64,
     pub robot: HandArm,
     pub scene: SceneModel,
     pub model: Arc<GraspModel>,
@@ -84,7 +105,40 @@ impl Shared {
         Layout { n: self.robot.dof() }
     }
 
-    pub fn kin(&self, z: &[f64]) -> Result<Kin> {
+    /// [`Kin`] at z, from this thread's cache when z was the last point.
+    pub fn kin(&self, z: &[f64]) -> Result<Rc<Kin>> {
+        if let Some(k) =
+            KIN.with_borrow(|c| c.as_ref().filter(|(id, x, _)| *id == self.id && x == z).map(|c| c.2.clone()))
+        {
+            return Ok(k);
+        }
+        let k = Rc::new(self.kin_uncached(z)?);
+        KIN.with_borrow_mut(|c| *c = Some((self.id, z.to_vec(), k.clone())));
+        Ok(k)
+    }
+
+    /// The robot's spheres at (q, s), cached per thread.
+    pub fn spheres(&self, q: &[f64], s: f64) -> Result<Rc<SpherePoses>> {
+        let mut key = q.to_vec();
+        key.push(s);
+        if let Some(p) =
+            SPHERES.with_borrow(|c| c.iter().find(|(id, x, _)| *id == self.id && *x == key).map(|c| c.2.clone()))
+        {
+            return Ok(p);
+        }
+        let mut sp = SpherePoses::default();
+        self.robot.spheres(q, s, &mut sp)?;
+        let sp = Rc::new(sp);
+        SPHERES.with_borrow_mut(|c| {
+            if c.len() >= 2 {
+                c.remove(0);
+            }
+            c.push((self.id, key, sp.clone()));
+        });
+        Ok(sp)
+    }
+
+    fn kin_uncached(&self, z: &[f64]) -> Result<Kin> {
         let l = self.layout();
         let n = l.n;
         let (xg, lin_g, ang_g) = self.robot.palm_jacobian(l.qg(z))?;
@@ -376,11 +430,10 @@ impl Constraint for Spheres {
             At::Grasp => (l.qg(z), 0),
             At::Place => (l.qp(z), l.n + 1),
         };
-        let mut sp = SpherePoses::default();
-        if sh.robot.spheres(q, l.s(z), &mut sp).is_err() {
+        let Ok(sp) = sh.spheres(q, l.s(z)) else {
             values.fill(f64::NAN);
             return;
-        }
+        };
         let w = l.n + 1;
         let free = sh.scene.options.truncation;
         let sdf = |s: &Option<Sdf>, p: &Point3<f64>| scene_distance(s.as_ref(), p, free);
@@ -421,14 +474,24 @@ pub(crate) fn build(shared: &Arc<Shared>, parts: Parts, fixed: &[(usize, f64)]) 
     let all: Vec<usize> = (0..nv).collect();
     let robot = &shared.robot;
     let o = &shared.opts;
+    // Joint limits less a margin, so that the motions in and out of the
+    // grasp and the place have room.
+    let m = o.joint_margin;
+    let (alo, ahi): (Vec<f64>, Vec<f64>) = robot
+        .arm()
+        .lower()
+        .iter()
+        .zip(robot.arm().upper())
+        .map(|(&l, &h)| if h - l > 4.0 * m { (l + m, h - m) } else { (l, h) })
+        .unzip();
     let mut lower = Vec::with_capacity(nv);
     let mut upper = Vec::with_capacity(nv);
-    lower.extend_from_slice(robot.arm().lower());
-    upper.extend_from_slice(robot.arm().upper());
+    lower.extend_from_slice(&alo);
+    upper.extend_from_slice(&ahi);
     lower.push(robot.preshape_limits[0]);
     upper.push(robot.preshape_limits[1]);
-    lower.extend_from_slice(robot.arm().lower());
-    upper.extend_from_slice(robot.arm().upper());
+    lower.extend_from_slice(&alo);
+    upper.extend_from_slice(&ahi);
     for &(i, v) in fixed {
         if i >= nv || !v.is_finite() {
             return Err(Error::InvalidInput(format!("cannot fix variable {i} to {v}")));
