@@ -36,12 +36,15 @@ pub(crate) fn next_id() -> u64 {
     NEXT_ID.fetch_add(1, Ordering::Relaxed)
 }
 
+/// A cached value: (Shared id, the point it was computed at, the value).
+type Cached<T> = (u64, Vec<f64>, Rc<T>);
+
 thread_local! {
     /// The last kinematics computed on this thread: the solver evaluates
     /// every cost and constraint at the same z in a row.
-    static KIN: RefCell<Option<(u64, Vec<f64>, Rc<Kin>)>> = const { RefCell::new(None) };
+    static KIN: RefCell<Option<Cached<Kin>>> = const { RefCell::new(None) };
     /// The last two sphere evaluations (at the grasp and at the place).
-    static SPHERES: RefCell<Vec<(u64, Vec<f64>, Rc<SpherePoses>)>> = const { RefCell::new(Vec::new()) };
+    static SPHERES: RefCell<Vec<Cached<SpherePoses>>> = const { RefCell::new(Vec::new()) };
 }
 
 /// Everything the costs and constraints read.
