@@ -5,12 +5,8 @@
 use std::path::Path;
 
 use jpp_core::planner::{Planner, PlannerKind, PlannerOptions, Task};
-use jpp_sim::arm::ArmModel;
-use jpp_sim::bridge::{exec_plan, observe};
-use jpp_sim::exec::{Thresholds, execute};
-use jpp_sim::hand::HandModel;
+use jpp_sim::bridge::observe;
 use jpp_sim::scene::Scene;
-use jpp_sim::world::SimParams;
 use nalgebra::Point3;
 
 fn bundled_scene() -> Scene {
@@ -22,58 +18,15 @@ fn bundled_scene() -> Scene {
 fn smoke() {
     let scene = bundled_scene();
     let input = observe(&scene, "target", "place", 1).unwrap();
-    println!("object {} place {} grasp {}", input.object.len(), input.place.len(), input.grasp.as_ref().unwrap().len());
     let planner = Planner::bundled().unwrap();
-    let task = Task::Target { position: Point3::new(0.45, 0.3, 0.09), yaw: 0.0, yaw_weight: 0.01 };
-    for kind in PlannerKind::ALL {
-        let plan = planner.plan(&input, &task, kind, &PlannerOptions::default()).unwrap();
-        println!(
-            "{}: {} {} F={:.3} H={:.4} G={:.3} starts {}/{} t={:?}",
-            kind.name(),
-            plan.status.name(),
-            plan.reason,
-            plan.grasp_probability,
-            plan.place_cost,
-            plan.place_likelihood,
-            plan.feasible_starts,
-            plan.starts,
-            plan.timings
-        );
-        let frame = jpp_core::grasp::ObjectFrame::from_cloud(&input.object).unwrap();
-        let v = jpp_core::grasp::GraspConfig::from_world(&frame, &plan.grasp_palm, plan.preshape).to_vector();
-        println!("   grasp in O: {:?}", v.map(|x| (x * 1000.0).round() / 1000.0));
-        if plan.succeeded() {
-            let ex = exec_plan(&plan, "target").unwrap();
-            let out = execute(
-                &scene,
-                &ex,
-                &HandModel::bundled().unwrap(),
-                &ArmModel::bundled().unwrap(),
-                &SimParams::default(),
-                &Thresholds::default(),
-            )
-            .unwrap();
-            for ph in &out.phases {
-                println!(
-                    "     {} t={:.2} palm {:?} obj {:?}",
-                    ph.phase,
-                    ph.time,
-                    ph.palm.position.map(|x| (x * 1000.0).round() / 1000.0),
-                    ph.object.position.map(|x| (x * 1000.0).round() / 1000.0)
-                );
-            }
-            println!(
-                "     planned obj {:?} palm {:?}",
-                (plan.place_transform * scene.objects[0].pose.iso()).translation.vector.as_slice(),
-                plan.place_palm.translation.vector.as_slice()
-            );
-            println!(
-                "   exec success={} grasp={} place={:?} arm={:?}",
-                out.success,
-                out.grasp.reason,
-                out.place.as_ref().map(|p| (&p.reason, p.position_error)),
-                out.arm.collisions
-            );
+    for t in [[0.9, 0.7], [0.75, 0.1], [0.3, 0.7], [0.6, 0.6]] {
+        let task = Task::Target { position: Point3::new(t[0], t[1], 0.09), yaw: 0.0, yaw_weight: 0.01 };
+        for kind in PlannerKind::ALL {
+            let plan = planner.plan(&input, &task, kind, &PlannerOptions::default()).unwrap();
+            let frame = jpp_core::grasp::ObjectFrame::from_cloud(&input.object).unwrap();
+            let v = jpp_core::grasp::GraspConfig::from_world(&frame, &plan.grasp_palm, plan.preshape).to_vector();
+            let c = plan.object_pose.translation.vector;
+            println!("{t:?} {}: {} [{}] H={:.4} dist {:.3} F={:.2} a=({:.2},{:.2},{:.2}) t={:.2}", kind.name(), plan.status.name(), plan.reason, plan.place_cost, ((c.x-t[0]).powi(2)+(c.y-t[1]).powi(2)).sqrt(), plan.grasp_probability, v[3], v[4], v[5], plan.timings.total);
         }
     }
 }

@@ -78,6 +78,8 @@ pub struct PlannerOptions {
     pub grasp_starts: usize,
     /// Placements per grasp used as starts (joint).
     pub places_per_grasp: usize,
+    /// Best grasps whose placements the joint planner pairs and ranks.
+    pub joint_grasp_pool: usize,
     /// Grasps × placements paired by the sampling planner.
     pub sampling_grasps: usize,
     /// Placements per grasp of the sampling planner.
@@ -92,8 +94,13 @@ pub struct PlannerOptions {
     pub feasibility_tolerance: f64,
     /// Plan the motion after the solve.
     pub plan_motion: bool,
+    /// Feasible solutions (best first, distinct) whose motion is tried.
+    pub motion_attempts: usize,
     /// RRT-Connect settings.
     pub motion: MotionOptions,
+    /// The pre-grasp and pre-place configurations may miss their poses by
+    /// this much: [position (metres), orientation (≈ radians)].
+    pub pre_pose_tolerance: [f64; 2],
     /// Pre-grasp and retreat distance along the palm's −x (metres).
     pub pregrasp_distance: f64,
     /// Lift and pre-place height (metres).
@@ -131,22 +138,25 @@ impl Default for PlannerOptions {
             prior_mass: 0.9,
             grasp_starts: 4,
             places_per_grasp: 2,
+            joint_grasp_pool: 12,
             sampling_grasps: 30,
             sampling_places: 15,
             sampling_refine: 4,
             prior_cell: 0.015,
             solver: SolverOptions {
-                opt_tol: 1e-3,
-                feas_tol: 1e-4,
+                opt_tol: 1e-2,
+                feas_tol: 3e-4,
                 max_outer: 20,
                 max_inner: 150,
-                inner_ftol: 1e-9,
+                inner_ftol: 1e-7,
                 penalty_initial: 100.0,
                 ..SolverOptions::default()
             },
             feasibility_tolerance: 1e-3,
             plan_motion: true,
+            motion_attempts: 3,
             motion: MotionOptions { max_iterations: 3000, ..MotionOptions::default() },
+            pre_pose_tolerance: [0.002, 0.01],
             pregrasp_distance: 0.12,
             lift_height: 0.1,
             motion_clearance: 0.002,
@@ -177,7 +187,7 @@ struct GraspStart {
 
 /// A stage's result: the solution with (starts, feasible starts), or why
 /// there is none with the starts tried.
-type Outcome = std::result::Result<(Solved, (usize, usize)), (PlanStatus, String, usize)>;
+type Outcome = std::result::Result<(Vec<Solved>, (usize, usize)), (PlanStatus, String, usize)>;
 
 /// A finished optimisation: the point and how good it is.
 struct Solved {
@@ -277,7 +287,6 @@ impl Planner {
             cost,
             opts: opts.clone(),
         });
-        let layout = sh.layout();
         let full = problem::build(&sh, Parts::Joint, &[])?;
         let grasps = self.grasp_starts(&sh, &samples, &home, opts)?;
         let mut timings = Timings { sdf: sdf_seconds, priors: t_prior.elapsed().as_secs_f64(), ..Timings::default() };
@@ -308,7 +317,7 @@ impl Planner {
         };
         timings.solve = t_solve.elapsed().as_secs_f64();
         plan.timings = timings;
-        let (solved, starts) = match outcome {
+        let (solutions, starts) = match outcome {
             Err((status, reason, starts)) => {
                 plan.status = status;
                 plan.reason = reason;
@@ -320,8 +329,9 @@ impl Planner {
         };
         plan.starts = starts.0;
         plan.feasible_starts = starts.1;
-        self.fill_solution(&sh, &full, &solved, &mut plan)?;
-        if solved.violation > opts.feasibility_tolerance {
+        let best = &solutions[0];
+        self.fill_solution(&sh, &full, best, &mut plan)?;
+        if best.violation > opts.feasibility_tolerance {
             plan.status = PlanStatus::Infeasible;
             let mut missed: Vec<&Margin> =
                 plan.margins.iter().filter(|m| m.margin < -opts.feasibility_tolerance).collect();
@@ -337,17 +347,41 @@ impl Planner {
             return Ok(plan);
         }
         if opts.plan_motion {
+            // The motion of the best feasible solution, else of the next
+            // distinct ones (Eq. 4g is checked after the solve).
             let t_motion = Instant::now();
-            let motion = self.motion(&sh, &home, layout.qg(&solved.z), layout.s(&solved.z), layout.qp(&solved.z), opts);
-            plan.timings.motion = t_motion.elapsed().as_secs_f64();
-            match motion? {
-                Ok(segments) => plan.trajectory = segments,
-                Err(reason) => {
-                    plan.status = PlanStatus::NoPath;
-                    plan.reason = reason;
-                    plan.timings.total = start.elapsed().as_secs_f64();
-                    return Ok(plan);
+            let mut tried: Vec<&Vec<f64>> = Vec::new();
+            let mut first_failure = None;
+            for sol in solutions.iter().filter(|s| s.violation <= opts.feasibility_tolerance) {
+                if tried.len() >= opts.motion_attempts.max(1) {
+                    break;
                 }
+                if tried.iter().any(|z| max_jump(z, &sol.z) < 1e-3) {
+                    continue;
+                }
+                tried.push(&sol.z);
+                match self.motion(&sh, &home, &sol.z, opts)? {
+                    Ok(segments) => {
+                        self.fill_solution(&sh, &full, sol, &mut plan)?;
+                        plan.trajectory = segments;
+                        first_failure = None;
+                        break;
+                    }
+                    Err(reason) => {
+                        first_failure.get_or_insert(reason);
+                    }
+                }
+            }
+            plan.timings.motion = t_motion.elapsed().as_secs_f64();
+            if let Some(reason) = first_failure {
+                plan.status = PlanStatus::NoPath;
+                plan.reason = if tried.len() > 1 {
+                    format!("{reason} (and for the {} next feasible solutions)", tried.len() - 1)
+                } else {
+                    reason
+                };
+                plan.timings.total = start.elapsed().as_secs_f64();
+                return Ok(plan);
             }
         }
         plan.status = PlanStatus::Success;
@@ -411,7 +445,7 @@ impl Planner {
             .into_iter()
             .zip(heads)
             .map(|((q, s), h)| {
-                let z = l.join(&q, s, &q);
+                let z = self.with_pre(&sh, l.join(&q, s, &q, &q, &q), opts.seed);
                 let violation = margins(&grasp_side, &z).map(|m| worst(&m)).unwrap_or(f64::INFINITY);
                 GraspStart { q, s, cost: -h.log_success(), violation }
             })
@@ -419,6 +453,21 @@ impl Planner {
         let tol = opts.feasibility_tolerance;
         out.sort_by(|a, b| (a.violation > tol).cmp(&(b.violation > tol)).then(a.cost.total_cmp(&b.cost)));
         Ok(out)
+    }
+
+    /// `z` with its pre-grasp and pre-place blocks set by IK from the grasp
+    /// and place configurations (left as they are where IK fails).
+    fn with_pre(&self, sh: &Shared, mut z: Vec<f64>, seed: u64) -> Vec<f64> {
+        let l = sh.layout();
+        for place in [false, true] {
+            let q = if place { l.qp(&z) } else { l.qg(&z) }.to_vec();
+            let Ok(x) = self.robot.palm(&q) else { continue };
+            if let Some(pre) = self.robot.ik(&problem::pre_pose(sh, &x, place), &q, 2, seed) {
+                let o = l.pre_offset(place);
+                z[o..o + l.n].copy_from_slice(&pre);
+            }
+        }
+        z
     }
 
     /// Upright placements for a grasp, turned into place configurations by IK.
@@ -430,7 +479,7 @@ impl Planner {
                 break;
             }
             if let Some(qp) = self.robot.ik(&(c.t * xg), &g.q, 2, seed ^ (i as u64) << 8) {
-                out.push(sh.layout().join(&g.q, g.s, &qp));
+                out.push(self.with_pre(sh, sh.layout().join(&g.q, g.s, &qp, &g.q, &qp), seed));
             }
         }
         out
@@ -444,8 +493,20 @@ impl Planner {
         starts: &[Vec<f64>],
         solver: &SolverOptions,
         tol: f64,
-    ) -> Result<(Solved, (usize, usize))> {
+    ) -> Result<(Vec<Solved>, (usize, usize))> {
+        if starts.is_empty() {
+            return Err(Error::InvalidInput("no solver starts".into()));
+        }
         let results = solve_multistart(problem, starts, solver)?.results;
+        if std::env::var_os("JPP_DEBUG").is_some() {
+            for r in &results {
+                eprintln!(
+                    "DBG {:?} f {:.3} viol {:.1e} evals {} inner {} outer {} {:.3} s",
+                    r.status, r.objective, r.max_violation, r.evaluations, r.inner_iterations, r.outer_iterations,
+                    r.time.as_secs_f64()
+                );
+            }
+        }
         let solved: Vec<Solved> = results
             .into_iter()
             .map(|r: SolveResult| {
@@ -455,38 +516,45 @@ impl Planner {
             })
             .collect();
         let feasible = solved.iter().filter(|s| s.violation <= tol).count();
-        let best = solved
-            .into_iter()
-            .min_by(|a, b| {
-                (a.violation > tol).cmp(&(b.violation > tol)).then(if a.violation > tol {
-                    a.violation.total_cmp(&b.violation)
-                } else {
-                    a.objective.total_cmp(&b.objective)
-                })
+        let mut solved = solved;
+        solved.sort_by(|a, b| {
+            (a.violation > tol).cmp(&(b.violation > tol)).then(if a.violation > tol {
+                a.violation.total_cmp(&b.violation)
+            } else {
+                a.objective.total_cmp(&b.objective)
             })
-            .ok_or_else(|| Error::InvalidInput("no solver starts".into()))?;
-        Ok((best, (starts.len(), feasible)))
+        });
+        Ok((solved, (starts.len(), feasible)))
     }
 
-    fn solve_joint(
-        &self,
-        sh: &Arc<Shared>,
-        full: &Problem,
-        grasps: &[GraspStart],
-        opts: &PlannerOptions,
-    ) -> Result<Outcome> {
-        let starts: Vec<Vec<f64>> = grasps
-            .iter()
-            .take(opts.grasp_starts)
+    fn solve_joint(&self, sh: &Arc<Shared>, full: &Problem, grasps: &[GraspStart], opts: &PlannerOptions) -> Result<Outcome> {
+        // Starts paired by the joint objective: for each of the best grasps,
+        // its best reachable footprint placements; the pairs with the
+        // lowest objective (at most `places_per_grasp` per grasp) win.
+        let pool = grasps.len().min(opts.joint_grasp_pool.max(opts.grasp_starts));
+        let tol = opts.feasibility_tolerance;
+        let mut pairs: Vec<(bool, f64, usize, Vec<f64>)> = grasps[..pool]
+            .par_iter()
             .enumerate()
-            .flat_map(|(i, g)| {
+            .flat_map_iter(|(i, g)| {
                 self.place_starts(sh, g, opts.places_per_grasp, 4 * opts.places_per_grasp, opts.seed ^ i as u64)
+                    .into_iter()
+                    .map(move |z| (i, z))
+            })
+            .map(|(i, z)| {
+                let mut grad = vec![0.0; z.len()];
+                let f = full.eval_cost(&z, &mut grad).unwrap_or(f64::INFINITY);
+                let v = margins(full, &z).map(|m| worst(&m)).unwrap_or(f64::INFINITY);
+                (v > tol, if f.is_finite() { f } else { f64::INFINITY }, i, z)
             })
             .collect();
-        if starts.is_empty() {
-            return Ok(Err((PlanStatus::Unreachable, no_place_reason(opts.grasp_starts.min(grasps.len())), 0)));
+        if pairs.is_empty() {
+            return Ok(Err((PlanStatus::Unreachable, no_place_reason(pool), 0)));
         }
-        Ok(Ok(self.best_of(full, &starts, &opts.solver, opts.feasibility_tolerance)?))
+        pairs.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2)));
+        let starts: Vec<Vec<f64>> =
+            pairs.into_iter().take(opts.grasp_starts * opts.places_per_grasp).map(|p| p.3).collect();
+        Ok(Ok(self.best_of(full, &starts, &opts.solver, tol)?))
     }
 
     fn solve_sequential(
@@ -498,16 +566,23 @@ impl Planner {
     ) -> Result<Outcome> {
         let l = sh.layout();
         // 1. The grasp alone (q_p pinned: it does not enter the grasp problem).
-        let pin_place: Vec<(usize, f64)> = (0..l.n).map(|j| (l.n + 1 + j, home[j])).collect();
+        let mut pin_place: Vec<(usize, f64)> = (0..l.n).map(|j| (l.n + 1 + j, home[j])).collect();
+        pin_place.extend((0..l.n).map(|j| (l.pre_offset(true) + j, home[j])));
         let grasp_problem = problem::build(sh, Parts::GraspOnly, &pin_place)?;
-        let starts: Vec<Vec<f64>> = grasps.iter().take(opts.grasp_starts).map(|g| l.join(&g.q, g.s, home)).collect();
-        let (g, counts) = self.best_of(&grasp_problem, &starts, &opts.solver, opts.feasibility_tolerance)?;
+        let starts: Vec<Vec<f64>> = grasps
+            .iter()
+            .take(opts.grasp_starts)
+            .map(|g| self.with_pre(sh, l.join(&g.q, g.s, home, &g.q, home), opts.seed))
+            .collect();
+        let (ranked, counts) = self.best_of(&grasp_problem, &starts, &opts.solver, opts.feasibility_tolerance)?;
+        let g = &ranked[0];
         if g.violation > opts.feasibility_tolerance {
             return Ok(Err((PlanStatus::Infeasible, "no grasp met the grasp-side constraints".into(), counts.0)));
         }
         let grasp = GraspStart { q: l.qg(&g.z).to_vec(), s: l.s(&g.z), cost: g.objective, violation: g.violation };
+        let pregrasp = l.qpg(&g.z).to_vec();
         // 2. The placement for that grasp.
-        let starts = self.place_starts(
+        let mut starts = self.place_starts(
             sh,
             &grasp,
             opts.grasp_starts * opts.places_per_grasp,
@@ -519,6 +594,10 @@ impl Planner {
         }
         let mut pin_grasp: Vec<(usize, f64)> = (0..l.n).map(|j| (j, grasp.q[j])).collect();
         pin_grasp.push((l.n, grasp.s));
+        pin_grasp.extend((0..l.n).map(|j| (l.pre_offset(false) + j, pregrasp[j])));
+        for z in &mut starts {
+            z[l.pre_offset(false)..l.pre_offset(true)].copy_from_slice(&pregrasp);
+        }
         let place_problem = problem::build(sh, Parts::Joint, &pin_grasp)?;
         let (best, c2) = self.best_of(&place_problem, &starts, &opts.solver, opts.feasibility_tolerance)?;
         Ok(Ok((best, (counts.0 + c2.0, c2.1))))
@@ -642,21 +721,24 @@ impl Planner {
         let angle = x0.rotation.angle_to(&to.rotation);
         let steps = ((dist / 0.01).max(angle / 0.05).ceil() as usize).max(1);
         let mut path = vec![from.to_vec()];
-        for k in 1..=steps {
+        // With a known end, the last step is the end itself.
+        let ik_steps = if end.is_some() { steps - 1 } else { steps };
+        for k in 1..=ik_steps {
             let t = k as f64 / steps as f64;
             let p = x0.translation.vector.lerp(&to.translation.vector, t);
             let r = x0.rotation.slerp(&to.rotation, t);
             let x = Isometry3::from_parts(Translation3::from(p), r);
-            let q = self.robot.ik(&x, path.last()?, 3, k as u64)?;
+            let Some(q) = self.robot.ik(&x, path.last()?, 3, k as u64) else { eprintln!("DBG ik {k}/{steps} at {:?}", x.translation.vector.as_slice()); return None };
             let prev = path.last()?;
             if max_jump(prev, &q) > 0.3 || !edge_is_valid(prev, &q, 0.02, valid) {
+                eprintln!("DBG jump {} valid {} {k}/{steps}", max_jump(prev, &q), valid(&q));
                 return None;
             }
             path.push(q);
         }
         if let Some(e) = end {
             let last = path.last()?;
-            if max_jump(last, e) > 0.05 || !edge_is_valid(last, e, 0.02, valid) {
+            if max_jump(last, e) > 0.3 || !edge_is_valid(last, e, 0.02, valid) {
                 return None;
             }
             path.push(e.to_vec());
@@ -683,11 +765,11 @@ impl Planner {
         &self,
         sh: &Shared,
         home: &[f64],
-        qg: &[f64],
-        s: f64,
-        qp: &[f64],
+        z: &[f64],
         opts: &PlannerOptions,
     ) -> Result<std::result::Result<Vec<Segment>, String>> {
+        let l = sh.layout();
+        let (qg, s, qp) = (l.qg(z), l.s(z), l.qp(z));
         let xg = self.robot.palm(qg)?;
         let xp = self.robot.palm(qp)?;
         let in_palm: Vec<Point3<f64>> = sh.scene.object.points.iter().map(|p| xg.inverse() * p).collect();
@@ -704,7 +786,8 @@ impl Planner {
         let mut paths: Vec<(&str, bool, bool, Vec<Vec<f64>>)> = Vec::new();
         // Pre-grasp by IK, reached by RRT-Connect with the object as an obstacle.
         let pre = back(&xg, opts.pregrasp_distance);
-        let Some(approach) = self.cartesian_to(&pre, qg, &free) else {
+        let approach = self.cartesian(l.qpg(z), &xg, Some(qg), &free).or_else(|| self.cartesian_to(&pre, qg, &free));
+        let Some(approach) = approach else {
             return Ok(Err("approach: no straight, reachable, collision-free approach to the grasp".into()));
         };
         let q_pre = approach[0].clone();
@@ -722,7 +805,9 @@ impl Planner {
         paths.push(("lift", true, true, lift));
         // Descend is planned backwards from the place: pre-place above it.
         let preplace = up(&xp, opts.lift_height);
-        let Some(descend) = self.cartesian_to(&preplace, qp, &carrying) else {
+        let descend =
+            self.cartesian(l.qpp(z), &xp, Some(qp), &carrying).or_else(|| self.cartesian_to(&preplace, qp, &carrying));
+        let Some(descend) = descend else {
             return Ok(Err("descend: no straight, reachable, collision-free descent to the place".into()));
         };
         let q_preplace = descend[0].clone();

@@ -70,7 +70,7 @@ pub(crate) struct Layout {
 
 impl Layout {
     pub fn len(&self) -> usize {
-        2 * self.n + 1
+        4 * self.n + 1
     }
     pub fn qg<'a>(&self, z: &'a [f64]) -> &'a [f64] {
         &z[..self.n]
@@ -79,12 +79,34 @@ impl Layout {
         z[self.n]
     }
     pub fn qp<'a>(&self, z: &'a [f64]) -> &'a [f64] {
-        &z[self.n + 1..]
+        &z[self.n + 1..2 * self.n + 1]
     }
-    pub fn join(&self, qg: &[f64], s: f64, qp: &[f64]) -> Vec<f64> {
+    /// The pre-grasp configuration.
+    pub fn qpg<'a>(&self, z: &'a [f64]) -> &'a [f64] {
+        &z[2 * self.n + 1..3 * self.n + 1]
+    }
+    /// The pre-place configuration.
+    pub fn qpp<'a>(&self, z: &'a [f64]) -> &'a [f64] {
+        &z[3 * self.n + 1..]
+    }
+    /// Variables of the grasp side: [q_g | s].
+    pub fn grasp_span(&self) -> usize {
+        self.n + 1
+    }
+    /// Variables that place the object: [q_g | s | q_p].
+    pub fn pair_span(&self) -> usize {
+        2 * self.n + 1
+    }
+    /// First index of the pre-grasp and pre-place blocks.
+    pub fn pre_offset(&self, place: bool) -> usize {
+        if place { 3 * self.n + 1 } else { 2 * self.n + 1 }
+    }
+    pub fn join(&self, qg: &[f64], s: f64, qp: &[f64], qpg: &[f64], qpp: &[f64]) -> Vec<f64> {
         let mut z = qg.to_vec();
         z.push(s);
         z.extend_from_slice(qp);
+        z.extend_from_slice(qpg);
+        z.extend_from_slice(qpp);
         z
     }
 }
@@ -101,6 +123,8 @@ pub(crate) struct Kin {
     pub jw: Matrix3xX<f64>,
     /// ∂c'/∂z (3 × N).
     pub jc: Matrix3xX<f64>,
+    /// Columns that move the object (q_g, s, q_p: the first 2n + 1).
+    pub moving: usize,
 }
 
 impl Shared {
@@ -152,8 +176,8 @@ impl Shared {
         let rt = t.rotation.to_rotation_matrix();
         let (c, cp) = (seen.translation.vector, pose.translation.vector);
         let (tg, tp) = (xg.translation.vector, xp.translation.vector);
-        let mut jw = Matrix3xX::zeros(l.len());
-        let mut jc = Matrix3xX::zeros(l.len());
+        let mut jw = Matrix3xX::zeros(l.pair_span());
+        let mut jc = Matrix3xX::zeros(l.pair_span());
         for j in 0..n {
             let (wg, vg): (Vector3<f64>, Vector3<f64>) = (ang_g.column(j).into(), lin_g.column(j).into());
             let (wp, vp): (Vector3<f64>, Vector3<f64>) = (ang_p.column(j).into(), lin_p.column(j).into());
@@ -162,7 +186,7 @@ impl Shared {
             jc.set_column(j, &(-(rt * (vg - (c - tg).cross(&wg)))));
             jc.set_column(n + 1 + j, &(vp - (cp - tp).cross(&wp)));
         }
-        Ok(Kin { xg, xp, t, pose, jw, jc })
+        Ok(Kin { xg, xp, t, pose, jw, jc, moving: 2 * n + 1 })
     }
 
     /// Placed collision points of the object.
@@ -180,13 +204,14 @@ impl Kin {
     /// Adds `coef · ∂(value at placed point x)/∂z` to `row`, for `∂value/∂x = g`.
     fn point_row(&self, x: &Point3<f64>, g: &Vector3<f64>, coef: f64, row: &mut [f64]) {
         let r = (x.coords - self.pose.translation.vector).cross(g);
-        for (k, out) in row.iter_mut().enumerate() {
+        // Only q_g, s and q_p move the placed object.
+        for (k, out) in row.iter_mut().enumerate().take(self.moving) {
             *out += coef * (g.dot(&self.jc.column(k)) + r.dot(&self.jw.column(k)));
         }
     }
 
     fn pose_row(&self, grad: &PoseGradient, coef: f64, row: &mut [f64]) {
-        for (k, out) in row.iter_mut().enumerate() {
+        for (k, out) in row.iter_mut().enumerate().take(self.moving) {
             *out += coef * (grad.force.dot(&self.jc.column(k)) + grad.torque.dot(&self.jw.column(k)));
         }
     }
@@ -225,7 +250,7 @@ struct GraspCost(Arc<Shared>);
 
 impl Cost for GraspCost {
     fn num_vars(&self) -> usize {
-        self.0.layout().len()
+        self.0.layout().grasp_span()
     }
     fn eval(&self, z: &[f64], grad: &mut [f64]) -> f64 {
         let sh = &self.0;
@@ -245,7 +270,7 @@ struct GraspPriorCost(Arc<Shared>);
 
 impl Cost for GraspPriorCost {
     fn num_vars(&self) -> usize {
-        self.0.layout().len()
+        self.0.layout().grasp_span()
     }
     fn eval(&self, z: &[f64], grad: &mut [f64]) -> f64 {
         let sh = &self.0;
@@ -260,7 +285,7 @@ struct GraspPrior(Arc<Shared>);
 
 impl Constraint for GraspPrior {
     fn num_vars(&self) -> usize {
-        self.0.layout().len()
+        self.0.layout().grasp_span()
     }
     fn num_outputs(&self) -> usize {
         1
@@ -276,7 +301,7 @@ struct PlaceTermCost(Arc<Shared>);
 
 impl Cost for PlaceTermCost {
     fn num_vars(&self) -> usize {
-        self.0.layout().len()
+        self.0.layout().pair_span()
     }
     fn eval(&self, z: &[f64], grad: &mut [f64]) -> f64 {
         let sh = &self.0;
@@ -305,7 +330,7 @@ struct PlacedPoints(Arc<Shared>, PointKind);
 
 impl Constraint for PlacedPoints {
     fn num_vars(&self) -> usize {
-        self.0.layout().len()
+        self.0.layout().pair_span()
     }
     fn num_outputs(&self) -> usize {
         let m = self.0.scene.object.points.len();
@@ -349,7 +374,7 @@ struct Upright(Arc<Shared>);
 
 impl Constraint for Upright {
     fn num_vars(&self) -> usize {
-        self.0.layout().len()
+        self.0.layout().pair_span()
     }
     fn num_outputs(&self) -> usize {
         2
@@ -376,7 +401,7 @@ struct RestHeight(Arc<Shared>);
 
 impl Constraint for RestHeight {
     fn num_vars(&self) -> usize {
-        self.0.layout().len()
+        self.0.layout().pair_span()
     }
     fn num_outputs(&self) -> usize {
         1
@@ -419,7 +444,10 @@ struct Spheres {
 
 impl Constraint for Spheres {
     fn num_vars(&self) -> usize {
-        self.shared.layout().len()
+        match self.at {
+            At::Grasp => self.shared.layout().grasp_span(),
+            At::Place => self.shared.layout().pair_span(),
+        }
     }
     fn num_outputs(&self) -> usize {
         self.which.len()
@@ -427,7 +455,7 @@ impl Constraint for Spheres {
     fn eval(&self, z: &[f64], values: &mut [f64], jac: &mut [f64]) {
         let sh = &self.shared;
         let l = sh.layout();
-        let nv = l.len();
+        let nv = self.num_vars();
         jac.fill(0.0);
         let (q, offset) = match self.at {
             At::Grasp => (l.qg(z), 0),
@@ -460,6 +488,73 @@ impl Constraint for Spheres {
     }
 }
 
+/// Where the hand must also be reachable: backed off from the grasp along
+/// the palm's −x (pre-grasp), or raised above the place (pre-place).
+pub(crate) fn pre_pose(sh: &Shared, palm: &Isometry3<f64>, place: bool) -> Isometry3<f64> {
+    if place {
+        Isometry3::from_parts((palm.translation.vector + Vector3::z() * sh.opts.lift_height).into(), palm.rotation)
+    } else {
+        palm * Isometry3::translation(-sh.opts.pregrasp_distance, 0.0, 0.0)
+    }
+}
+
+/// `½ (tr R · I − R)`: how `½ vee(R − Rᵀ)` changes when R turns by ω on the left.
+fn left_rate(r: &nalgebra::Matrix3<f64>) -> nalgebra::Matrix3<f64> {
+    0.5 * (nalgebra::Matrix3::identity() * r.trace() - r)
+}
+
+/// The pre-grasp (or pre-place) configuration puts the palm at its pose:
+/// position difference (3 rows) and `½ vee(R − Rᵀ)` of `R = R_pre R_targetᵀ` (3 rows).
+struct PrePose(Arc<Shared>, bool);
+
+impl Constraint for PrePose {
+    fn num_vars(&self) -> usize {
+        2 * self.0.layout().n
+    }
+    fn num_outputs(&self) -> usize {
+        6
+    }
+    fn eval(&self, z: &[f64], values: &mut [f64], jac: &mut [f64]) {
+        // z = [q (grasp or place) | q_pre]
+        let sh = &self.0;
+        let n = sh.layout().n;
+        let nv = 2 * n;
+        let place = self.1;
+        jac.fill(0.0);
+        let (base_col, pre_col) = (0, n);
+        let (Ok((x, lin, ang)), Ok((xr, lin_r, ang_r))) =
+            (sh.robot.palm_jacobian(&z[..n]), sh.robot.palm_jacobian(&z[n..]))
+        else {
+            values.fill(f64::NAN);
+            return;
+        };
+        let target = pre_pose(sh, &x, place);
+        let dp = xr.translation.vector - target.translation.vector;
+        let r = (xr.rotation * target.rotation.inverse()).to_rotation_matrix().into_inner();
+        let e = 0.5 * Vector3::new(r[(2, 1)] - r[(1, 2)], r[(0, 2)] - r[(2, 0)], r[(1, 0)] - r[(0, 1)]);
+        values[..3].copy_from_slice(dp.as_slice());
+        values[3..].copy_from_slice(e.as_slice());
+        let m_pre = left_rate(&r);
+        let m_target = 0.5 * (nalgebra::Matrix3::identity() * r.trace() - r.transpose());
+        // The pre-grasp point is fixed on the palm; the pre-place one is the
+        // palm's position raised in the world, which turns with nothing.
+        let lever = if place { Vector3::zeros() } else { target.translation.vector - x.translation.vector };
+        for j in 0..n {
+            let (v, w): (Vector3<f64>, Vector3<f64>) = (lin_r.column(j).into(), ang_r.column(j).into());
+            let de = m_pre * w;
+            let (vb, wb): (Vector3<f64>, Vector3<f64>) = (lin.column(j).into(), ang.column(j).into());
+            let dt = vb + wb.cross(&lever);
+            let de_t = m_target * wb;
+            for k in 0..3 {
+                jac[k * nv + pre_col + j] = v[k];
+                jac[(3 + k) * nv + pre_col + j] = de[k];
+                jac[k * nv + base_col + j] -= dt[k];
+                jac[(3 + k) * nv + base_col + j] -= de_t[k];
+            }
+        }
+    }
+}
+
 /// Which parts of the problem to include.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum Parts {
@@ -474,7 +569,12 @@ pub(crate) fn build(shared: &Arc<Shared>, parts: Parts, fixed: &[(usize, f64)]) 
     let l = shared.layout();
     let n = l.n;
     let nv = l.len();
-    let all: Vec<usize> = (0..nv).collect();
+    let grasp_vars: Vec<usize> = (0..l.grasp_span()).collect();
+    let pair_vars: Vec<usize> = (0..l.pair_span()).collect();
+    let pre_vars = |place: bool| -> Vec<usize> {
+        let base = if place { n + 1 } else { 0 };
+        (base..base + n).chain(l.pre_offset(place)..l.pre_offset(place) + n).collect()
+    };
     let robot = &shared.robot;
     let o = &shared.opts;
     // Joint limits less a margin, so that the motions in and out of the
@@ -495,6 +595,10 @@ pub(crate) fn build(shared: &Arc<Shared>, parts: Parts, fixed: &[(usize, f64)]) 
     upper.push(robot.preshape_limits[1]);
     lower.extend_from_slice(&alo);
     upper.extend_from_slice(&ahi);
+    for _ in 0..2 {
+        lower.extend_from_slice(robot.arm().lower());
+        upper.extend_from_slice(robot.arm().upper());
+    }
     for &(i, v) in fixed {
         if i >= nv || !v.is_finite() {
             return Err(Error::InvalidInput(format!("cannot fix variable {i} to {v}")));
@@ -512,32 +616,36 @@ pub(crate) fn build(shared: &Arc<Shared>, parts: Parts, fixed: &[(usize, f64)]) 
     let hand: Vec<usize> = (0..sph).filter(|&i| robot.on_hand[i]).collect();
     let spheres =
         |at, against, which: &Vec<usize>| Spheres { shared: shared.clone(), at, against, which: which.clone() };
+    let span = |at| if at == At::Grasp { &grasp_vars } else { &pair_vars };
 
-    p.add_cost("grasp", GraspCost(shared.clone()), &all)?;
+    p.add_cost("grasp", GraspCost(shared.clone()), &grasp_vars)?;
     if o.prior_weight > 0.0 {
-        p.add_cost("grasp_prior", GraspPriorCost(shared.clone()), &all)?;
+        p.add_cost("grasp_prior", GraspPriorCost(shared.clone()), &grasp_vars)?;
     }
-    p.add_constraint("grasp_prior", GraspPrior(shared.clone()), &all, &[shared.prior_floor], &[inf])?;
+    p.add_constraint("grasp_prior", GraspPrior(shared.clone()), &grasp_vars, &[shared.prior_floor], &[inf])?;
     if shared.scene.grasp_sdf.is_some() {
         p.add_constraint(
             "robot_grasp_clearance",
             spheres(At::Grasp, Against::GraspScene, &every),
-            &all,
+            span(At::Grasp),
             &rep(o.hand_clearance, sph),
             &rep(inf, sph),
         )?;
     }
+    let (pt, ot) = (o.pre_pose_tolerance[0], o.pre_pose_tolerance[1]);
+    let (pre_lo, pre_hi) = ([-pt, -pt, -pt, -ot, -ot, -ot], [pt, pt, pt, ot, ot, ot]);
+    p.add_constraint("pregrasp_reachable", PrePose(shared.clone(), false), &pre_vars(false), &pre_lo, &pre_hi)?;
     p.add_constraint(
         "hand_above_pick_surface",
         spheres(At::Grasp, Against::Support, &hand),
-        &all,
+        span(At::Grasp),
         &rep(o.table_margin, hand.len()),
         &rep(inf, hand.len()),
     )?;
     p.add_constraint(
         "robot_table_grasp",
         spheres(At::Grasp, Against::Table, &every),
-        &all,
+        span(At::Grasp),
         &rep(o.table_margin, sph),
         &rep(inf, sph),
     )?;
@@ -545,7 +653,7 @@ pub(crate) fn build(shared: &Arc<Shared>, parts: Parts, fixed: &[(usize, f64)]) 
         return Ok(p);
     }
 
-    p.add_cost("place", PlaceTermCost(shared.clone()), &all)?;
+    p.add_cost("place", PlaceTermCost(shared.clone()), &pair_vars)?;
     let m = shared.scene.object.points.len();
     let t = shared.scene.table;
     let fm = o.footprint_margin;
@@ -554,11 +662,12 @@ pub(crate) fn build(shared: &Arc<Shared>, parts: Parts, fixed: &[(usize, f64)]) 
         flo.extend([t.min[0] + fm, t.min[1] + fm]);
         fhi.extend([t.max[0] - fm, t.max[1] - fm]);
     }
-    p.add_constraint("footprint", PlacedPoints(shared.clone(), PointKind::Footprint), &all, &flo, &fhi)?;
+    p.add_constraint("preplace_reachable", PrePose(shared.clone(), true), &pre_vars(true), &pre_lo, &pre_hi)?;
+    p.add_constraint("footprint", PlacedPoints(shared.clone(), PointKind::Footprint), &pair_vars, &flo, &fhi)?;
     p.add_constraint(
         "above_table",
         PlacedPoints(shared.clone(), PointKind::AboveTable),
-        &all,
+        &pair_vars,
         &rep(t.z, m),
         &rep(inf, m),
     )?;
@@ -566,14 +675,14 @@ pub(crate) fn build(shared: &Arc<Shared>, parts: Parts, fixed: &[(usize, f64)]) 
         p.add_constraint(
             "object_clearance",
             PlacedPoints(shared.clone(), PointKind::Clearance),
-            &all,
+            &pair_vars,
             &rep(o.object_clearance, m),
             &rep(inf, m),
         )?;
         p.add_constraint(
             "robot_place_clearance",
             spheres(At::Place, Against::PlaceScene, &every),
-            &all,
+            span(At::Place),
             &rep(o.hand_clearance, sph),
             &rep(inf, sph),
         )?;
@@ -581,23 +690,157 @@ pub(crate) fn build(shared: &Arc<Shared>, parts: Parts, fixed: &[(usize, f64)]) 
     p.add_constraint(
         "robot_table_place",
         spheres(At::Place, Against::Table, &every),
-        &all,
+        span(At::Place),
         &rep(o.table_margin, sph),
         &rep(inf, sph),
     )?;
     if !shared.cost.free_orientation() {
         let u = o.upright_tolerance;
-        p.add_constraint("upright", Upright(shared.clone()), &all, &[-u, -u], &[u, u])?;
+        p.add_constraint("upright", Upright(shared.clone()), &pair_vars, &[-u, -u], &[u, u])?;
         let obj = &shared.scene.object;
         let base = t.z + (obj.frame.pose.translation.z - obj.support_z);
         p.add_constraint(
             "rest_height",
             RestHeight(shared.clone()),
-            &all,
+            &pair_vars,
             &[base + o.rest_gap[0]],
             &[base + o.rest_gap[1]],
         )?;
     }
     let _ = n;
     Ok(p)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::planner::Task;
+    use crate::planner::scene::{Scene, SceneOptions, Table};
+    use rand::{RngExt, SeedableRng};
+
+    /// A box's visible faces (x < cx side and top), as a camera would see it.
+    fn box_cloud(c: [f64; 3], h: [f64; 3]) -> Vec<Point3<f64>> {
+        let mut v = Vec::new();
+        let n = 12;
+        for i in 0..=n {
+            for j in 0..=n {
+                let (a, b) = (i as f64 / n as f64 * 2.0 - 1.0, j as f64 / n as f64 * 2.0 - 1.0);
+                v.push(Point3::new(c[0] - h[0], c[1] + a * h[1], c[2] + (b + 1.0) * h[2]));
+                v.push(Point3::new(c[0] + a * h[0], c[1] + b * h[1], c[2] + 2.0 * h[2]));
+                v.push(Point3::new(c[0] + a * h[0], c[1] - h[1], c[2] + (b + 1.0) * h[2]));
+            }
+        }
+        v
+    }
+
+    fn shared(task: &Task) -> Arc<Shared> {
+        shared_with(task, super::super::PlannerOptions::default())
+    }
+
+    fn shared_with(task: &Task, opts: super::super::PlannerOptions) -> Arc<Shared> {
+        let scene = Scene {
+            object: box_cloud([0.5, -0.4, 0.0], [0.02, 0.045, 0.0875]),
+            place: [box_cloud([0.45, 0.4, 0.0], [0.04, 0.04, 0.06]), box_cloud([0.62, 0.25, 0.0], [0.03, 0.05, 0.1])]
+                .concat(),
+            grasp: Some(box_cloud([0.58, -0.45, 0.0], [0.03, 0.03, 0.05])),
+            table: Table { min: [0.25, 0.1], max: [0.75, 0.6], z: 0.0 },
+            camera: None,
+        };
+        let scene = SceneModel::build(&scene, &SceneOptions::default()).unwrap();
+        let model = Arc::new(GraspModel::bundled().unwrap());
+        let encoding = model.encode(&scene.object.voxels).unwrap();
+        let mixture = model.prior(&encoding).unwrap();
+        let cost = task.cost(&scene);
+        Arc::new(Shared {
+            id: next_id(),
+            robot: HandArm::bundled(Isometry3::identity()).unwrap(),
+            scene,
+            model,
+            encoding,
+            mixture,
+            prior_floor: -50.0,
+            cost,
+            opts,
+        })
+    }
+
+    /// Central differences of every cost and constraint row; rows read
+    /// from an SDF (whose gradient is the interpolated finite-difference
+    /// gradient, not the derivative of the interpolation) get a looser check.
+    fn check_gradients(task: &Task) {
+        // Without the f32 network term (checked on its own above).
+        let sh = shared_with(task, super::super::PlannerOptions { grasp_weight: 0.0, ..Default::default() });
+        let p = build(&sh, Parts::Joint, &[]).unwrap();
+        let n = p.num_vars();
+        let mut rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(3);
+        let (lo, hi) = (p.lower().to_vec(), p.upper().to_vec());
+        for trial in 0..3 {
+            let z: Vec<f64> = (0..n).map(|i| rng.random_range(lo[i] * 0.5..hi[i] * 0.5)).collect();
+            let mut g = vec![0.0; n];
+            p.eval_cost(&z, &mut g).unwrap();
+            let rows = p.num_constraint_rows();
+            let mut v = vec![0.0; rows];
+            let mut jac = faer::Mat::zeros(rows, n);
+            p.eval_constraints(&z, &mut v, &mut jac).unwrap();
+            let h = 1e-6;
+            let (mut va, mut vb, mut sink) = (vec![0.0; rows], vec![0.0; rows], faer::Mat::zeros(rows, n));
+            for i in 0..n {
+                let (mut a, mut b) = (z.clone(), z.clone());
+                a[i] += h;
+                b[i] -= h;
+                let mut gs = vec![0.0; n];
+                let fd = (p.eval_cost(&a, &mut gs).unwrap() - p.eval_cost(&b, &mut gs).unwrap()) / (2.0 * h);
+                assert!((fd - g[i]).abs() < 1e-5 * (1.0 + fd.abs()), "{task:?} trial {trial} cost d/dz{i}: fd {fd} vs {}", g[i]);
+                p.eval_constraints(&a, &mut va, &mut sink).unwrap();
+                p.eval_constraints(&b, &mut vb, &mut sink).unwrap();
+                for r in 0..rows {
+                    let fd = (va[r] - vb[r]) / (2.0 * h);
+                    let an = jac[(r, i)];
+                    let (name, k) = p.row_name(r).unwrap();
+                    let sdf = name.contains("clearance");
+                    let tol = if sdf { 0.3 * an.abs().max(fd.abs()) + 0.1 } else { 1e-5 * (1.0 + fd.abs()) };
+                    assert!((fd - an).abs() <= tol, "{task:?} trial {trial} {name}[{k}] d/dz{i}: fd {fd} vs {an}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn each_cost_gradient_matches_central_differences() {
+        let sh = shared(&Task::Target { position: Point3::new(0.5, 0.3, 0.09), yaw: 0.3, yaw_weight: 0.05 });
+        let l = sh.layout();
+        let mut rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(5);
+        let q: Vec<f64> = (0..l.pair_span()).map(|_| rng.random_range(-0.8..0.8)).collect();
+        let costs: Vec<(&str, Box<dyn Cost>)> = vec![
+            ("grasp", Box::new(GraspCost(sh.clone()))),
+            ("prior", Box::new(GraspPriorCost(sh.clone()))),
+            ("place", Box::new(PlaceTermCost(sh.clone()))),
+        ];
+        for (name, c) in costs {
+            let m = c.num_vars();
+            let x = &q[..m];
+            let mut g = vec![0.0; m];
+            c.eval(x, &mut g);
+            // The grasp network computes in f32: a larger step, a looser check
+            // (its own gradient is checked in tests/grasp_model.rs; the chain
+            // rule through FK is the prior's, checked tightly here).
+            let (h, rel, abs) = if name == "grasp" { (1e-3, 0.05, 0.05) } else { (1e-6, 1e-6, 1e-6) };
+            for i in 0..m {
+                let (mut a, mut b) = (x.to_vec(), x.to_vec());
+                a[i] += h;
+                b[i] -= h;
+                let mut s = vec![0.0; m];
+                let fd = (c.eval(&a, &mut s) - c.eval(&b, &mut s)) / (2.0 * h);
+                assert!((fd - g[i]).abs() <= rel * fd.abs().max(g[i].abs()) + abs, "{name} d/dz{i}: fd {fd} vs {}", g[i]);
+            }
+        }
+    }
+
+    #[test]
+    fn gradients_of_every_term_match_central_differences() {
+        check_gradients(&Task::Target { position: Point3::new(0.5, 0.3, 0.09), yaw: 0.3, yaw_weight: 0.05 });
+        check_gradients(&Task::Pack);
+        check_gradients(&Task::Stack { xy: [0.45, 0.4] });
+        check_gradients(&Task::Inline { point: [0.4, 0.2], angle: 0.5 });
+    }
 }

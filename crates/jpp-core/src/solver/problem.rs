@@ -286,9 +286,11 @@ impl Problem {
             js.clear();
             js.resize(m * k, 0.0);
             b.constraint.eval(&xs, &mut values[b.row..b.row + m], &mut js);
-            for r in 0..m {
-                for (c, &v) in b.vars.iter().enumerate() {
-                    jacobian[(b.row + r, v)] += js[r * k + c];
+            // Column by column: the Jacobian is column-major.
+            for (c, &v) in b.vars.iter().enumerate() {
+                let col = &mut jacobian.col_as_slice_mut(v)[b.row..b.row + m];
+                for (r, out) in col.iter_mut().enumerate() {
+                    *out += js[r * k + c];
                 }
             }
         }
