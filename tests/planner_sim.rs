@@ -26,7 +26,19 @@ fn smoke() {
             let frame = jpp_core::grasp::ObjectFrame::from_cloud(&input.object).unwrap();
             let v = jpp_core::grasp::GraspConfig::from_world(&frame, &plan.grasp_palm, plan.preshape).to_vector();
             let c = plan.object_pose.translation.vector;
-            println!("{t:?} {}: {} [{}] H={:.4} dist {:.3} F={:.2} a=({:.2},{:.2},{:.2}) t={:.2}", kind.name(), plan.status.name(), plan.reason, plan.place_cost, ((c.x-t[0]).powi(2)+(c.y-t[1]).powi(2)).sqrt(), plan.grasp_probability, v[3], v[4], v[5], plan.timings.total);
+            println!(
+                "{t:?} {}: {} [{}] H={:.4} dist {:.3} F={:.2} a=({:.2},{:.2},{:.2}) t={:.2}",
+                kind.name(),
+                plan.status.name(),
+                plan.reason,
+                plan.place_cost,
+                ((c.x - t[0]).powi(2) + (c.y - t[1]).powi(2)).sqrt(),
+                plan.grasp_probability,
+                v[3],
+                v[4],
+                v[5],
+                plan.timings.total
+            );
         }
     }
 }

@@ -101,10 +101,19 @@ pub struct PlannerOptions {
     /// The pre-grasp and pre-place configurations may miss their poses by
     /// this much: [position (metres), orientation (≈ radians)].
     pub pre_pose_tolerance: [f64; 2],
-    /// Pre-grasp and retreat distance along the palm's −x (metres).
+    /// Weight of `½ |q_pre − q|²`, which keeps the pre-grasp and pre-place
+    /// configurations on the IK branch of the grasp and the place.
+    pub pre_near_weight: f64,
+    /// Pre-grasp distance along the palm's −x (metres).
     pub pregrasp_distance: f64,
+    /// Retreat distance after the release, along the palm's −x (metres).
+    pub retreat_distance: f64,
     /// Lift and pre-place height (metres).
     pub lift_height: f64,
+    /// The solve asks the pre-grasp and pre-place to be reachable this much
+    /// farther out than the motion goes (metres), so that the straight
+    /// segments stay inside the workspace.
+    pub reach_slack: f64,
     /// Clearance of spheres and carried points during motion (metres).
     pub motion_clearance: f64,
     /// Joint velocity limit for the time parametrisation (rad/s).
@@ -157,8 +166,11 @@ impl Default for PlannerOptions {
             motion_attempts: 3,
             motion: MotionOptions { max_iterations: 3000, ..MotionOptions::default() },
             pre_pose_tolerance: [0.002, 0.01],
-            pregrasp_distance: 0.12,
+            pre_near_weight: 0.1,
+            pregrasp_distance: 0.10,
+            retreat_distance: 0.10,
             lift_height: 0.1,
+            reach_slack: 0.03,
             motion_clearance: 0.002,
             max_velocity: 1.0,
             max_acceleration: 2.0,
@@ -502,7 +514,12 @@ impl Planner {
             for r in &results {
                 eprintln!(
                     "DBG {:?} f {:.3} viol {:.1e} evals {} inner {} outer {} {:.3} s",
-                    r.status, r.objective, r.max_violation, r.evaluations, r.inner_iterations, r.outer_iterations,
+                    r.status,
+                    r.objective,
+                    r.max_violation,
+                    r.evaluations,
+                    r.inner_iterations,
+                    r.outer_iterations,
                     r.time.as_secs_f64()
                 );
             }
@@ -527,7 +544,13 @@ impl Planner {
         Ok((solved, (starts.len(), feasible)))
     }
 
-    fn solve_joint(&self, sh: &Arc<Shared>, full: &Problem, grasps: &[GraspStart], opts: &PlannerOptions) -> Result<Outcome> {
+    fn solve_joint(
+        &self,
+        sh: &Arc<Shared>,
+        full: &Problem,
+        grasps: &[GraspStart],
+        opts: &PlannerOptions,
+    ) -> Result<Outcome> {
         // Starts paired by the joint objective: for each of the best grasps,
         // its best reachable footprint placements; the pairs with the
         // lowest objective (at most `places_per_grasp` per grasp) win.
@@ -728,10 +751,9 @@ impl Planner {
             let p = x0.translation.vector.lerp(&to.translation.vector, t);
             let r = x0.rotation.slerp(&to.rotation, t);
             let x = Isometry3::from_parts(Translation3::from(p), r);
-            let Some(q) = self.robot.ik(&x, path.last()?, 3, k as u64) else { eprintln!("DBG ik {k}/{steps} at {:?}", x.translation.vector.as_slice()); return None };
+            let q = self.robot.ik(&x, path.last()?, 3, k as u64)?;
             let prev = path.last()?;
             if max_jump(prev, &q) > 0.3 || !edge_is_valid(prev, &q, 0.02, valid) {
-                eprintln!("DBG jump {} valid {} {k}/{steps}", max_jump(prev, &q), valid(&q));
                 return None;
             }
             path.push(q);
@@ -786,7 +808,8 @@ impl Planner {
         let mut paths: Vec<(&str, bool, bool, Vec<Vec<f64>>)> = Vec::new();
         // Pre-grasp by IK, reached by RRT-Connect with the object as an obstacle.
         let pre = back(&xg, opts.pregrasp_distance);
-        let approach = self.cartesian(l.qpg(z), &xg, Some(qg), &free).or_else(|| self.cartesian_to(&pre, qg, &free));
+        // Backwards from the grasp, else from the solved pre-grasp (a little farther out).
+        let approach = self.cartesian_to(&pre, qg, &free).or_else(|| self.cartesian(l.qpg(z), &xg, Some(qg), &free));
         let Some(approach) = approach else {
             return Ok(Err("approach: no straight, reachable, collision-free approach to the grasp".into()));
         };
@@ -806,7 +829,7 @@ impl Planner {
         // Descend is planned backwards from the place: pre-place above it.
         let preplace = up(&xp, opts.lift_height);
         let descend =
-            self.cartesian(l.qpp(z), &xp, Some(qp), &carrying).or_else(|| self.cartesian_to(&preplace, qp, &carrying));
+            self.cartesian_to(&preplace, qp, &carrying).or_else(|| self.cartesian(l.qpp(z), &xp, Some(qp), &carrying));
         let Some(descend) = descend else {
             return Ok(Err("descend: no straight, reachable, collision-free descent to the place".into()));
         };
@@ -820,7 +843,7 @@ impl Planner {
             },
         }
         paths.push(("descend", true, true, descend));
-        let Some(retreat) = self.cartesian(qp, &back(&xp, opts.pregrasp_distance), None, &released) else {
+        let Some(retreat) = self.cartesian(qp, &back(&xp, opts.retreat_distance), None, &released) else {
             return Ok(Err("retreat: no straight, reachable, collision-free retreat".into()));
         };
         paths.push(("retreat", false, true, retreat));

@@ -490,11 +490,16 @@ impl Constraint for Spheres {
 
 /// Where the hand must also be reachable: backed off from the grasp along
 /// the palm's −x (pre-grasp), or raised above the place (pre-place).
+/// The optimisation asks for `reach_slack` more than the motion uses, so
+/// that the straight segment to the grasp (place) lies inside the reachable
+/// workspace, away from the stretched-arm singularity at its boundary.
 pub(crate) fn pre_pose(sh: &Shared, palm: &Isometry3<f64>, place: bool) -> Isometry3<f64> {
+    let slack = sh.opts.reach_slack;
     if place {
-        Isometry3::from_parts((palm.translation.vector + Vector3::z() * sh.opts.lift_height).into(), palm.rotation)
+        let up = Vector3::z() * (sh.opts.lift_height + slack);
+        Isometry3::from_parts((palm.translation.vector + up).into(), palm.rotation)
     } else {
-        palm * Isometry3::translation(-sh.opts.pregrasp_distance, 0.0, 0.0)
+        palm * Isometry3::translation(-(sh.opts.pregrasp_distance + slack), 0.0, 0.0)
     }
 }
 
@@ -552,6 +557,28 @@ impl Constraint for PrePose {
                 jac[(3 + k) * nv + base_col + j] -= de_t[k];
             }
         }
+    }
+}
+
+/// `½ w |q_pre − q|²`: the pre-grasp (pre-place) configuration stays on
+/// the grasp's (place's) IK branch, so the straight approach (descent)
+/// between them exists. z = [q | q_pre].
+struct PreNear(f64, usize);
+
+impl Cost for PreNear {
+    fn num_vars(&self) -> usize {
+        2 * self.1
+    }
+    fn eval(&self, z: &[f64], grad: &mut [f64]) -> f64 {
+        let n = z.len() / 2;
+        let mut f = 0.0;
+        for j in 0..n {
+            let d = z[n + j] - z[j];
+            f += 0.5 * self.0 * d * d;
+            grad[j] = -self.0 * d;
+            grad[n + j] = self.0 * d;
+        }
+        f
     }
 }
 
@@ -635,6 +662,7 @@ pub(crate) fn build(shared: &Arc<Shared>, parts: Parts, fixed: &[(usize, f64)]) 
     let (pt, ot) = (o.pre_pose_tolerance[0], o.pre_pose_tolerance[1]);
     let (pre_lo, pre_hi) = ([-pt, -pt, -pt, -ot, -ot, -ot], [pt, pt, pt, ot, ot, ot]);
     p.add_constraint("pregrasp_reachable", PrePose(shared.clone(), false), &pre_vars(false), &pre_lo, &pre_hi)?;
+    p.add_cost("pregrasp_near", PreNear(o.pre_near_weight, n), &pre_vars(false))?;
     p.add_constraint(
         "hand_above_pick_surface",
         spheres(At::Grasp, Against::Support, &hand),
@@ -663,6 +691,7 @@ pub(crate) fn build(shared: &Arc<Shared>, parts: Parts, fixed: &[(usize, f64)]) 
         fhi.extend([t.max[0] - fm, t.max[1] - fm]);
     }
     p.add_constraint("preplace_reachable", PrePose(shared.clone(), true), &pre_vars(true), &pre_lo, &pre_hi)?;
+    p.add_cost("preplace_near", PreNear(o.pre_near_weight, n), &pre_vars(true))?;
     p.add_constraint("footprint", PlacedPoints(shared.clone(), PointKind::Footprint), &pair_vars, &flo, &fhi)?;
     p.add_constraint(
         "above_table",
@@ -790,7 +819,11 @@ mod tests {
                 b[i] -= h;
                 let mut gs = vec![0.0; n];
                 let fd = (p.eval_cost(&a, &mut gs).unwrap() - p.eval_cost(&b, &mut gs).unwrap()) / (2.0 * h);
-                assert!((fd - g[i]).abs() < 1e-5 * (1.0 + fd.abs()), "{task:?} trial {trial} cost d/dz{i}: fd {fd} vs {}", g[i]);
+                assert!(
+                    (fd - g[i]).abs() < 1e-5 * (1.0 + fd.abs()),
+                    "{task:?} trial {trial} cost d/dz{i}: fd {fd} vs {}",
+                    g[i]
+                );
                 p.eval_constraints(&a, &mut va, &mut sink).unwrap();
                 p.eval_constraints(&b, &mut vb, &mut sink).unwrap();
                 for r in 0..rows {
@@ -831,7 +864,11 @@ mod tests {
                 b[i] -= h;
                 let mut s = vec![0.0; m];
                 let fd = (c.eval(&a, &mut s) - c.eval(&b, &mut s)) / (2.0 * h);
-                assert!((fd - g[i]).abs() <= rel * fd.abs().max(g[i].abs()) + abs, "{name} d/dz{i}: fd {fd} vs {}", g[i]);
+                assert!(
+                    (fd - g[i]).abs() <= rel * fd.abs().max(g[i].abs()) + abs,
+                    "{name} d/dz{i}: fd {fd} vs {}",
+                    g[i]
+                );
             }
         }
     }

@@ -208,6 +208,7 @@ impl HandArm {
     pub fn ik(&self, palm: &Isometry3<f64>, seed: &[f64], restarts: usize, rng_seed: u64) -> Option<Vec<f64>> {
         let target = IkTarget::pose(&(self.base.inverse() * palm));
         let opts = IkOptions {
+            max_iterations: 200,
             restarts,
             position_tolerance: 1e-3,
             orientation_tolerance: 1e-2,
