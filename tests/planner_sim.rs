@@ -27,7 +27,7 @@ fn smoke() {
             let v = jpp_core::grasp::GraspConfig::from_world(&frame, &plan.grasp_palm, plan.preshape).to_vector();
             let c = plan.object_pose.translation.vector;
             println!(
-                "{t:?} {}: {} [{}] H={:.4} dist {:.3} F={:.2} a=({:.2},{:.2},{:.2}) t={:.2}",
+                "{t:?} {}: {} [{}] H={:.4} dist {:.3} F={:.2} a=({:.2},{:.2},{:.2}) t={:.2} {:?}",
                 kind.name(),
                 plan.status.name(),
                 plan.reason,
@@ -37,7 +37,8 @@ fn smoke() {
                 v[3],
                 v[4],
                 v[5],
-                plan.timings.total
+                plan.timings.total,
+                plan.timings
             );
         }
     }

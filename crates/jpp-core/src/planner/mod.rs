@@ -145,7 +145,7 @@ impl Default for PlannerOptions {
             rest_gap: [0.002, 0.012],
             grasp_samples: 64,
             prior_mass: 0.9,
-            grasp_starts: 4,
+            grasp_starts: 3,
             places_per_grasp: 2,
             joint_grasp_pool: 12,
             sampling_grasps: 30,
@@ -153,10 +153,10 @@ impl Default for PlannerOptions {
             sampling_refine: 4,
             prior_cell: 0.015,
             solver: SolverOptions {
-                opt_tol: 1e-2,
+                opt_tol: 1e-1,
                 feas_tol: 3e-4,
-                max_outer: 20,
-                max_inner: 150,
+                max_outer: 15,
+                max_inner: 40,
                 inner_ftol: 1e-7,
                 penalty_initial: 100.0,
                 ..SolverOptions::default()
@@ -687,8 +687,9 @@ impl Planner {
 
     /// Whether the robot at `q` (preshape `s`) is clear of the scene;
     /// `carried` are the object's points in the palm frame when it is in the
-    /// hand; `object` makes the unpicked object an obstacle; `support`
-    /// keeps the hand above the pick surface.
+    /// hand; `object` makes the unpicked object an obstacle for the arm (the
+    /// open hand near the pre-grasp straddles it, as on the approach);
+    /// `support` keeps the hand above the pick surface.
     fn clear(
         &self,
         sh: &Shared,
@@ -704,6 +705,11 @@ impl Planner {
         if self.robot.spheres(q, s, &mut sp).is_err() {
             return false;
         }
+        // The object's bounding sphere, to skip the exact check when far.
+        let pts = &sh.scene.object.points;
+        let centre = pts.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / pts.len().max(1) as f64;
+        let radius = pts.iter().map(|p| (p.coords - centre).norm()).fold(0.0, f64::max);
+        let bound = (Point3::from(centre), radius);
         let sdf_ok = |p: &Point3<f64>, r: f64| {
             scene::scene_distance(sh.scene.place_sdf.as_ref(), p, free).0 - r >= margin
                 && scene::scene_distance(sh.scene.grasp_sdf.as_ref(), p, free).0 - r >= margin
@@ -717,7 +723,11 @@ impl Planner {
             if support && self.robot.on_hand[i] && c.z - r < sh.scene.object.support_z {
                 return false;
             }
-            if object && sh.scene.object.points.iter().any(|p| (p - c).norm() < r + margin) {
+            if object
+                && !self.robot.on_hand[i]
+                && (c - bound.0).norm() < bound.1 + r + margin
+                && sh.scene.object.points.iter().any(|p| (p - c).norm() < r + margin)
+            {
                 return false;
             }
         }
