@@ -1,45 +1,273 @@
-//! The planner end to end: clouds rendered by jpp-sim, a plan, its
-//! independent re-check, and its execution in physics.
+//! The planner end to end: clouds rendered by jpp-sim from a scene the
+//! planner never sees, plans from every planner, an independent re-check
+//! of each plan, the tasks' costs, joint against sequential, failures, and
+//! a plan executed in physics.
 #![allow(clippy::unwrap_used)]
 
 use std::path::Path;
 
-use jpp_core::planner::{Planner, PlannerKind, PlannerOptions, Task};
-use jpp_sim::bridge::observe;
-use jpp_sim::scene::Scene;
-use nalgebra::Point3;
+use jpp_core::planner::{Plan, PlanStatus, Planner, PlannerKind, PlannerOptions, Scene as Clouds, Table, Task};
+use jpp_core::robot::{Chain, RobotModel};
+use jpp_sim::arm::ArmModel;
+use jpp_sim::bridge::{exec_plan, observe};
+use jpp_sim::exec::{Thresholds, execute};
+use jpp_sim::hand::HandModel;
+use jpp_sim::object::ycb_like;
+use jpp_sim::pose::Pose;
+use jpp_sim::scene::{Scene, SceneObject, default_tables};
+use jpp_sim::world::SimParams;
+use nalgebra::{Isometry3, Point3, Vector3};
 
 fn bundled_scene() -> Scene {
     let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/scenes/pick_place/scene.json");
     Scene::from_json(&std::fs::read_to_string(p).unwrap()).unwrap()
 }
 
-#[test]
-fn smoke() {
-    let scene = bundled_scene();
-    let input = observe(&scene, "target", "place", 1).unwrap();
-    let planner = Planner::bundled().unwrap();
-    for t in [[0.9, 0.7], [0.75, 0.1], [0.3, 0.7], [0.6, 0.6]] {
-        let task = Task::Target { position: Point3::new(t[0], t[1], 0.09), yaw: 0.0, yaw_weight: 0.01 };
-        for kind in PlannerKind::ALL {
-            let plan = planner.plan(&input, &task, kind, &PlannerOptions::default()).unwrap();
-            let frame = jpp_core::grasp::ObjectFrame::from_cloud(&input.object).unwrap();
-            let v = jpp_core::grasp::GraspConfig::from_world(&frame, &plan.grasp_palm, plan.preshape).to_vector();
-            let c = plan.object_pose.translation.vector;
-            println!(
-                "{t:?} {}: {} [{}] H={:.4} dist {:.3} F={:.2} a=({:.2},{:.2},{:.2}) t={:.2} {:?}",
-                kind.name(),
-                plan.status.name(),
-                plan.reason,
-                plan.place_cost,
-                ((c.x - t[0]).powi(2) + (c.y - t[1]).powi(2)).sqrt(),
-                plan.grasp_probability,
-                v[3],
-                v[4],
-                v[5],
-                plan.timings.total,
-                plan.timings
-            );
+/// A scene with `object` on the pick table and `place` objects (name, x, y) on the place table.
+fn scene_with(object: &str, place: &[(&str, f64, f64)]) -> Scene {
+    let lib = ycb_like();
+    let obj = |id: String, table: &str, name: &str, x: f64, y: f64| SceneObject {
+        id,
+        table: table.into(),
+        object: lib.iter().find(|o| o.name == name).unwrap().clone(),
+        pose: Pose::from_iso(&Isometry3::new(Vector3::new(x, y, 0.0), Vector3::zeros())),
+    };
+    let mut objects = vec![obj("target".into(), "pick", object, 0.5, -0.4)];
+    for (k, (name, x, y)) in place.iter().enumerate() {
+        objects.push(obj(format!("clutter{k}"), "place", name, *x, *y));
+    }
+    Scene { robot_base: Pose::default(), tables: default_tables(), objects, target: Some("target".into()) }
+}
+
+fn target(x: f64, y: f64) -> Task {
+    Task::Target { position: Point3::new(x, y, 0.09), yaw: 0.0, yaw_weight: 0.01 }
+}
+
+fn plan(clouds: &Clouds, task: &Task, kind: PlannerKind) -> Plan {
+    Planner::bundled().unwrap().plan(clouds, task, kind, &PlannerOptions::default()).unwrap()
+}
+
+/// Points of the clouds above the table: what the placed object must miss.
+fn clutter(points: &[Point3<f64>], table: &Table) -> Vec<Point3<f64>> {
+    points.iter().filter(|p| p.z > table.z + 0.01).copied().collect()
+}
+
+fn nearest(p: &Point3<f64>, cloud: &[Point3<f64>]) -> f64 {
+    cloud.iter().map(|q| (p - q).norm()).fold(f64::INFINITY, f64::min)
+}
+
+/// Checks what a plan claims with code the planner does not use: FK from
+/// a freshly parsed URDF, joint limits, the object's points against the
+/// table and, by brute force, against the place cloud; the motion's ends.
+fn recheck(plan: &Plan, clouds: &Clouds) {
+    assert_eq!(plan.status, PlanStatus::Success, "{}", plan.reason);
+    let urdf = Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/robots/iiwa7_reflex/iiwa7_reflex.urdf");
+    let chain = Chain::new(&RobotModel::from_urdf_file(&urdf, &[]).unwrap(), "iiwa_link_0", "reflex_palm").unwrap();
+    for (q, palm) in [(&plan.q_grasp, &plan.grasp_palm), (&plan.q_place, &plan.place_palm)] {
+        let x = chain.tip_pose(q).unwrap();
+        assert!((x.translation.vector - palm.translation.vector).norm() < 1e-9);
+        assert!(x.rotation.angle_to(&palm.rotation) < 1e-9);
+        for (i, v) in q.iter().enumerate() {
+            assert!(*v >= chain.lower()[i] - 1e-9 && *v <= chain.upper()[i] + 1e-9, "joint {i} = {v}");
         }
     }
+    let t = plan.place_palm * plan.grasp_palm.inverse();
+    assert!((t.translation.vector - plan.place_transform.translation.vector).norm() < 1e-9);
+    // The object's collision points (its filled occupancy), placed.
+    let model = jpp_core::planner::SceneModel::build(clouds, &Default::default()).unwrap();
+    let table = clouds.table;
+    let scene_points = clutter(&clouds.place, &table);
+    let opts = PlannerOptions::default();
+    // SDF voxels are 5 mm: distances are exact to within half a diagonal.
+    let slack = 0.005;
+    for p in model.object.points.iter().map(|p| plan.place_transform * p) {
+        assert!(p.x >= table.min[0] && p.x <= table.max[0] && p.y >= table.min[1] && p.y <= table.max[1], "{p:?}");
+        assert!(p.z >= table.z - 1e-3, "{p:?} below the table");
+        let d = nearest(&p, &scene_points);
+        assert!(d >= opts.object_clearance - slack, "placed point {p:?} is {d:.4} m from the place cloud");
+    }
+    // The placed object stays upright for an upright task.
+    let up = plan.place_transform.rotation * Vector3::z();
+    assert!(up.z > 0.999, "{up:?}");
+    for m in &plan.margins {
+        assert!(m.margin >= -opts.feasibility_tolerance, "{} missed by {}", m.name, -m.margin);
+    }
+    // The motion: the named segments in order, continuous, starting at
+    // home, through the grasp and the place, within the velocity limit.
+    let names: Vec<&str> = plan.trajectory.iter().map(|s| s.name.as_str()).collect();
+    assert_eq!(names, ["to_pregrasp", "approach", "lift", "transfer", "descend", "retreat"]);
+    let home = Planner::bundled().unwrap().robot().home.clone();
+    let first = &plan.trajectory[0].positions[0];
+    assert!(first.iter().zip(&home).all(|(a, b)| (a - b).abs() < 1e-9));
+    let end_of = |name: &str| plan.trajectory.iter().find(|s| s.name == name).unwrap().positions.last().unwrap();
+    assert!(end_of("approach").iter().zip(&plan.q_grasp).all(|(a, b)| (a - b).abs() < 1e-9));
+    assert!(end_of("descend").iter().zip(&plan.q_place).all(|(a, b)| (a - b).abs() < 1e-9));
+    let mut last: Option<(f64, &Vec<f64>)> = None;
+    for s in &plan.trajectory {
+        for (t, q) in s.times.iter().zip(&s.positions) {
+            if let Some((t0, q0)) = last {
+                assert!(*t >= t0);
+                let dq = q.iter().zip(q0).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+                assert!(dq <= opts.max_velocity * (t - t0) + 1e-9, "{}: {dq} rad in {} s", s.name, t - t0);
+            }
+            last = Some((*t, q));
+        }
+    }
+}
+
+#[test]
+fn every_planner_plans_the_bundled_scene_and_the_plans_recheck() {
+    let scene = bundled_scene();
+    let clouds = observe(&scene, "target", "place", 1).unwrap();
+    let task = target(0.45, 0.3);
+    for kind in PlannerKind::ALL {
+        let p = plan(&clouds, &task, kind);
+        recheck(&p, &clouds);
+        assert!(p.grasp_probability > 0.0 && p.grasp_probability <= 1.0);
+        assert!(p.place_likelihood > 0.0 && p.place_likelihood <= 1.0);
+        let t = p.timings;
+        assert!(t.total >= t.sdf + t.priors + t.solve + t.motion - 1e-6);
+        // The JSON carries the same numbers, poses as in `jpp fk`.
+        let j = p.to_json();
+        assert_eq!(j["status"], "success");
+        assert_eq!(j["planner"], kind.name());
+        assert_eq!(j["q_grasp"].as_array().unwrap().len(), 7);
+        assert_eq!(j["place_transform"]["quaternion"].as_array().unwrap().len(), 4);
+    }
+}
+
+#[test]
+fn a_joint_plan_executes_in_physics() {
+    let scene = bundled_scene();
+    let clouds = observe(&scene, "target", "place", 1).unwrap();
+    let p = plan(&clouds, &target(0.45, 0.3), PlannerKind::Joint);
+    let ex = exec_plan(&p, "target").unwrap();
+    let out = execute(
+        &scene,
+        &ex,
+        &HandModel::bundled().unwrap(),
+        &ArmModel::bundled().unwrap(),
+        &SimParams::default(),
+        &Thresholds::default(),
+    )
+    .unwrap();
+    assert!(out.grasp.success, "grasp: {}", out.grasp.reason);
+    let place = out.place.unwrap();
+    assert!(place.success, "place: {} ({:.3} m off)", place.reason, place.position_error);
+    assert!(out.arm.collisions.is_empty() && out.arm.unreachable == 0, "{:?}", out.arm);
+}
+
+#[test]
+fn joint_planning_places_closer_than_sequential_when_the_target_is_out_of_reach() {
+    // The target lies beyond the place table's far corner. The grasp that
+    // scores best alone (a top grasp) leaves the arm short; planning both
+    // together trades some grasp score for reach.
+    let scene = bundled_scene();
+    let clouds = observe(&scene, "target", "place", 1).unwrap();
+    let task = target(0.9, 0.7);
+    let dist = |p: &Plan| (p.object_pose.translation.vector.xy() - nalgebra::Vector2::new(0.9, 0.7)).norm();
+    let joint = plan(&clouds, &task, PlannerKind::Joint);
+    let sequential = plan(&clouds, &task, PlannerKind::Sequential);
+    assert_eq!(joint.status, PlanStatus::Success, "{}", joint.reason);
+    let seq = if sequential.succeeded() { dist(&sequential) } else { f64::INFINITY };
+    println!("target distance: joint {:.3} m, sequential {seq:.3} m", dist(&joint));
+    assert!(dist(&joint) < seq - 0.05, "joint {:.3} vs sequential {seq:.3}", dist(&joint));
+    assert!(joint.place_likelihood > sequential.place_likelihood);
+    recheck(&joint, &clouds);
+}
+
+#[test]
+fn each_task_cost_moves_the_placement_its_way() {
+    let scene = bundled_scene();
+    let clouds = observe(&scene, "target", "place", 1).unwrap();
+    let xy = |p: &Plan| p.object_pose.translation.vector.xy();
+    // Target: two targets in free space, each plan ends nearer its own.
+    let (a, b) = (nalgebra::Vector2::new(0.33, 0.2), nalgebra::Vector2::new(0.5, 0.33));
+    let pa = plan(&clouds, &target(a.x, a.y), PlannerKind::Joint);
+    let pb = plan(&clouds, &target(b.x, b.y), PlannerKind::Joint);
+    assert!(pa.succeeded() && pb.succeeded(), "{} / {}", pa.reason, pb.reason);
+    assert!((xy(&pa) - a).norm() < 0.05 && (xy(&pb) - b).norm() < 0.05, "{:?} {:?}", xy(&pa), xy(&pb));
+    // Packing: the bounding box of the table's objects with the placed one
+    // is smaller than with the object at the far free corner.
+    let table = clouds.table;
+    let scene_points = clutter(&clouds.place, &table);
+    let model = jpp_core::planner::SceneModel::build(&clouds, &Default::default()).unwrap();
+    let area = |p: &Plan| {
+        let pts: Vec<Point3<f64>> = model.object.points.iter().map(|q| p.place_transform * q).collect();
+        let all: Vec<&Point3<f64>> = scene_points.iter().chain(&pts).collect();
+        let (x0, x1) = all.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| (l.min(p.x), h.max(p.x)));
+        let (y0, y1) = all.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| (l.min(p.y), h.max(p.y)));
+        (x1 - x0) * (y1 - y0)
+    };
+    let packed = plan(&clouds, &Task::Pack, PlannerKind::Joint);
+    let corner = plan(&clouds, &target(0.3, 0.12), PlannerKind::Joint);
+    assert!(packed.succeeded() && corner.succeeded(), "{} / {}", packed.reason, corner.reason);
+    println!("bounding box: packed {:.4} m², corner {:.4} m²", area(&packed), area(&corner));
+    assert!(area(&packed) < area(&corner) - 0.005);
+    // Inline: onto the line y = 0.3 (angle 0 through (0.5, 0.3)).
+    let inline = plan(&clouds, &Task::Inline { point: [0.5, 0.3], angle: 0.0 }, PlannerKind::Joint);
+    assert!(inline.succeeded(), "{}", inline.reason);
+    assert!((xy(&inline).y - 0.3).abs() < 0.01, "{:?}", xy(&inline));
+}
+
+#[test]
+fn stacking_puts_the_object_on_top() {
+    // A Rubik's cube onto the coffee can (0.139 m tall) at (0.5, 0.35).
+    let scene = scene_with("rubiks_cube", &[("coffee_can", 0.5, 0.35)]);
+    let clouds = observe(&scene, "target", "place", 2).unwrap();
+    let p = plan(&clouds, &Task::Stack { xy: [0.5, 0.35] }, PlannerKind::Joint);
+    assert!(p.succeeded(), "{}", p.reason);
+    let model = jpp_core::planner::SceneModel::build(&clouds, &Default::default()).unwrap();
+    let placed: Vec<Point3<f64>> = model.object.points.iter().map(|q| p.place_transform * q).collect();
+    let bottom = placed.iter().map(|q| q.z).fold(f64::INFINITY, f64::min);
+    let c = p.object_pose.translation.vector;
+    println!("stacked: bottom {bottom:.3} m, centre ({:.3}, {:.3})", c.x, c.y);
+    assert!((bottom - 0.139).abs() < 0.025, "bottom at {bottom}");
+    assert!((c.xy() - nalgebra::Vector2::new(0.5, 0.35)).norm() < 0.03);
+}
+
+#[test]
+fn a_table_with_no_room_is_infeasible_and_says_what_is_in_the_way() {
+    let scene = bundled_scene();
+    let mut clouds = observe(&scene, "target", "place", 1).unwrap();
+    // A crate covering the whole table, 20 cm tall: its top face, seen.
+    let t = clouds.table;
+    clouds.place.clear();
+    for i in 0..=50 {
+        for j in 0..=50 {
+            let (x, y) = (
+                t.min[0] + (t.max[0] - t.min[0]) * i as f64 / 50.0,
+                t.min[1] + (t.max[1] - t.min[1]) * j as f64 / 50.0,
+            );
+            clouds.place.push(Point3::new(x, y, 0.2));
+        }
+    }
+    let p = plan(&clouds, &target(0.5, 0.35), PlannerKind::Joint);
+    assert_eq!(p.status, PlanStatus::Infeasible, "{}", p.reason);
+    assert!(p.reason.contains("clearance"), "{}", p.reason);
+    assert!(p.margins.iter().any(|m| m.margin < 0.0));
+}
+
+#[test]
+fn bad_clouds_are_errors_and_an_object_out_of_reach_is_unreachable() {
+    let scene = bundled_scene();
+    let clouds = observe(&scene, "target", "place", 1).unwrap();
+    let planner = Planner::bundled().unwrap();
+    let opts = PlannerOptions::default();
+    let mut nan = clouds.clone();
+    nan.object[3].x = f64::NAN;
+    let e = planner.plan(&nan, &Task::Pack, PlannerKind::Joint, &opts).unwrap_err();
+    assert!(e.to_string().contains("object cloud has a non-finite point at index 3"), "{e}");
+    let mut empty = clouds.clone();
+    empty.object.clear();
+    let e = planner.plan(&empty, &Task::Pack, PlannerKind::Joint, &opts).unwrap_err();
+    assert!(e.to_string().contains("object cloud is empty"), "{e}");
+    // The object 2 m away: no grasp is reachable, which is a plan status.
+    let mut far = clouds.clone();
+    for p in &mut far.object {
+        p.x += 2.0;
+    }
+    let p = planner.plan(&far, &Task::Pack, PlannerKind::Joint, &opts).unwrap();
+    assert_eq!(p.status, PlanStatus::Unreachable, "{}", p.reason);
+    assert!(p.reason.contains("reachable"), "{}", p.reason);
 }

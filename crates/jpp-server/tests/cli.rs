@@ -229,3 +229,69 @@ fn grasp_errors_are_one_line() {
     );
     assert_fails(&jpp(&["grasp", "--object-cloud", few.to_str().unwrap(), "--samples", "0"]), "--samples");
 }
+
+fn plan_args(task: &str, extra: &[&str]) -> Vec<String> {
+    plan_args_on("0.25,0.1,0.75,0.6,0", task, extra)
+}
+
+fn plan_args_on(table: &str, task: &str, extra: &[&str]) -> Vec<String> {
+    let dir = repo().join("assets/scenes/pick_place");
+    let f = |n: &str| dir.join(n).display().to_string();
+    let mut v: Vec<String> = vec![
+        "plan".into(),
+        "--object-cloud".into(),
+        f("object.ply"),
+        "--place-cloud".into(),
+        f("place.ply"),
+        "--grasp-cloud".into(),
+        f("grasp.ply"),
+        "--table".into(),
+        table.into(),
+        "--task".into(),
+        task.into(),
+    ];
+    v.extend(extra.iter().map(|s| s.to_string()));
+    v
+}
+
+#[test]
+fn plan_prints_a_plan_and_writes_json_and_png() {
+    let dir = tempfile::tempdir().unwrap();
+    let (json_path, png_path) = (dir.path().join("plan.json"), dir.path().join("plan.png"));
+    let args = plan_args(
+        "target:0.45,0.3,0.09,0",
+        &["--out", json_path.to_str().unwrap(), "--png", png_path.to_str().unwrap(), "--planner", "sequential"],
+    );
+    let out = jpp(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let j = json(&out);
+    assert_eq!(j["status"], "success", "{}", j["reason"]);
+    assert_eq!(j["planner"], "sequential");
+    let written: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json_path).unwrap()).unwrap();
+    assert_eq!(written, j);
+    let segments: Vec<&str> =
+        j["trajectory"].as_array().unwrap().iter().map(|s| s["segment"].as_str().unwrap()).collect();
+    assert_eq!(segments, ["to_pregrasp", "approach", "lift", "transfer", "descend", "retreat"]);
+    let png = std::fs::read(&png_path).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+}
+
+#[test]
+fn plan_misuse_exits_non_zero_with_a_reason() {
+    let bad = |task: &str, extra: &[&str], needle: &str| {
+        let args = plan_args(task, extra);
+        assert_fails(&jpp(&args.iter().map(String::as_str).collect::<Vec<_>>()), needle);
+    };
+    bad("target:1,2", &[], "target takes 4 finite numbers, got 2");
+    bad("fly:1", &[], "unknown task \"fly\"");
+    bad("inline:0.5,x,0", &[], "\"x\" is not a number");
+    bad("pack", &["--planner", "greedy"], "unknown planner 'greedy'");
+    let args = plan_args_on("0.75,0.1,0.25,0.6,0", "pack", &[]);
+    assert_fails(&jpp(&args.iter().map(String::as_str).collect::<Vec<_>>()), "table must be finite with min < max");
+    let args = plan_args_on("0.25,0.1,0.75", "pack", &[]);
+    assert_fails(
+        &jpp(&args.iter().map(String::as_str).collect::<Vec<_>>()),
+        "--table takes X0,Y0,X1,Y1,Z (5 numbers), got 3",
+    );
+    bad("pack", &["--base", "1,2"], "--base takes X,Y,Z,YAW");
+}
