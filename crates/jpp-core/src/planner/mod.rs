@@ -80,6 +80,9 @@ pub struct PlannerOptions {
     pub places_per_grasp: usize,
     /// Best grasps whose placements the joint planner pairs and ranks.
     pub joint_grasp_pool: usize,
+    /// Footprint placements tried by IK for the sequential planner's grasp
+    /// (half as many per grasp for the joint planner's pool).
+    pub place_tries: usize,
     /// Grasps × placements paired by the sampling planner.
     pub sampling_grasps: usize,
     /// Placements per grasp of the sampling planner.
@@ -148,6 +151,7 @@ impl Default for PlannerOptions {
             grasp_starts: 3,
             places_per_grasp: 2,
             joint_grasp_pool: 12,
+            place_tries: 32,
             sampling_grasps: 30,
             sampling_places: 15,
             sampling_refine: 4,
@@ -510,20 +514,6 @@ impl Planner {
             return Err(Error::InvalidInput("no solver starts".into()));
         }
         let results = solve_multistart(problem, starts, solver)?.results;
-        if std::env::var_os("JPP_DEBUG").is_some() {
-            for r in &results {
-                eprintln!(
-                    "DBG {:?} f {:.3} viol {:.1e} evals {} inner {} outer {} {:.3} s",
-                    r.status,
-                    r.objective,
-                    r.max_violation,
-                    r.evaluations,
-                    r.inner_iterations,
-                    r.outer_iterations,
-                    r.time.as_secs_f64()
-                );
-            }
-        }
         let solved: Vec<Solved> = results
             .into_iter()
             .map(|r: SolveResult| {
@@ -560,7 +550,7 @@ impl Planner {
             .par_iter()
             .enumerate()
             .flat_map_iter(|(i, g)| {
-                self.place_starts(sh, g, opts.places_per_grasp, 4 * opts.places_per_grasp, opts.seed ^ i as u64)
+                self.place_starts(sh, g, opts.places_per_grasp, opts.place_tries / 2, opts.seed ^ i as u64)
                     .into_iter()
                     .map(move |z| (i, z))
             })
@@ -605,13 +595,8 @@ impl Planner {
         let grasp = GraspStart { q: l.qg(&g.z).to_vec(), s: l.s(&g.z), cost: g.objective, violation: g.violation };
         let pregrasp = l.qpg(&g.z).to_vec();
         // 2. The placement for that grasp.
-        let mut starts = self.place_starts(
-            sh,
-            &grasp,
-            opts.grasp_starts * opts.places_per_grasp,
-            8 * opts.places_per_grasp,
-            opts.seed,
-        );
+        let mut starts =
+            self.place_starts(sh, &grasp, opts.grasp_starts * opts.places_per_grasp, opts.place_tries, opts.seed);
         if starts.is_empty() {
             return Ok(Err((PlanStatus::Unreachable, no_place_reason(1), counts.0)));
         }

@@ -148,14 +148,17 @@ fn candidates(sh: &Shared, q_g: &[f64], s: f64, max: usize, avoid_clutter: bool)
         }
     }
     found.sort_by(|a, b| a.0.total_cmp(&b.0));
-    // Thin: keep candidates at least 3 cells from a kept one of the same yaw.
+    // Thin: keep candidates at least 3 cells from a kept one of the same
+    // yaw, and at most two yaws per cell neighbourhood, so that when the
+    // best spot is out of reach the next ones are elsewhere.
     let mut kept: Vec<(usize, usize, usize)> = Vec::new();
     let mut out = Vec::new();
     for (_, i, j, k, tr) in found {
         if out.len() >= max {
             break;
         }
-        if kept.iter().any(|&(a, b, y)| y == k && a.abs_diff(i) < 3 && b.abs_diff(j) < 3) {
+        let near = |&&(a, b, _): &&(usize, usize, usize)| a.abs_diff(i) < 3 && b.abs_diff(j) < 3;
+        if kept.iter().filter(near).any(|&(_, _, y)| y == k) || kept.iter().filter(near).count() >= 2 {
             continue;
         }
         kept.push((i, j, k));

@@ -1,0 +1,87 @@
+//! Plan time per stage and end to end, for the three planners on the same
+//! generated scenes (held-out objects, 4–7 clutter objects on the place
+//! table, the target at the place table's far corner), measured in one run.
+//!
+//! `cargo bench -p jpp-e2e --bench plan [-- SCENES]` (default 12 scenes).
+//! Prints a Markdown table for docs/benchmarks.md.
+#![allow(clippy::unwrap_used)]
+
+use jpp_core::planner::{Planner, PlannerKind, PlannerOptions, Task, Timings};
+use jpp_sim::bridge::observe;
+use jpp_sim::object::Split;
+use jpp_sim::scene::{SceneConfig, generate};
+use nalgebra::Point3;
+
+fn stats(mut v: Vec<f64>) -> (f64, f64, f64, f64) {
+    v.sort_by(f64::total_cmp);
+    let n = v.len().max(1) as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    let std = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
+    let q = |p: f64| v.get(((p * (v.len() as f64 - 1.0)).round()) as usize).copied().unwrap_or(f64::NAN);
+    (q(0.5), mean, std, q(0.95))
+}
+
+fn main() {
+    let scenes: usize = std::env::args().skip(1).find_map(|a| a.parse().ok()).unwrap_or(12);
+    let planner = Planner::bundled().unwrap();
+    let opts = PlannerOptions::default();
+    let task = Task::Target { position: Point3::new(0.75, 0.6, 0.1), yaw: 0.0, yaw_weight: 0.01 };
+    let mut rows: Vec<(PlannerKind, Vec<Timings>, usize)> = PlannerKind::ALL.iter().map(|&k| (k, vec![], 0)).collect();
+    let mut failures: std::collections::BTreeMap<String, usize> = Default::default();
+    let mut clutter = Vec::new();
+    for s in 0..scenes as u64 {
+        let cfg = SceneConfig {
+            seed: 500 + s,
+            place_clutter: 4 + (s % 4) as usize,
+            split: Split::Test,
+            ..Default::default()
+        };
+        let scene = generate(&cfg).unwrap();
+        let clouds = observe(&scene, "target", "place", s).unwrap();
+        clutter.push(cfg.place_clutter);
+        for (kind, times, ok) in &mut rows {
+            let plan = planner.plan(&clouds, &task, *kind, &opts).unwrap();
+            times.push(plan.timings);
+            *ok += plan.succeeded() as usize;
+            if !plan.succeeded() {
+                let what = plan.reason.split([';', '(']).next().unwrap_or("").trim().to_string();
+                *failures.entry(format!("{}: {}: {what}", kind.name(), plan.status.name())).or_default() += 1;
+            }
+        }
+    }
+    let threads = rayon::current_num_threads();
+    println!(
+        "{scenes} scenes ({}–{} clutter objects), {threads} threads\n",
+        clutter.iter().min().unwrap(),
+        clutter.iter().max().unwrap()
+    );
+    println!("| planner | plans found | total median | mean ± std | p95 | SDF | priors | solve | motion |");
+    println!("|---|---|---|---|---|---|---|---|---|");
+    let mut medians = Vec::new();
+    for (kind, times, ok) in &rows {
+        let total = stats(times.iter().map(|t| t.total).collect());
+        let med = |f: fn(&Timings) -> f64| stats(times.iter().map(f).collect()).0;
+        medians.push(total.0);
+        println!(
+            "| {} | {ok}/{scenes} | {:.3} s | {:.3} ± {:.3} s | {:.3} s | {:.3} | {:.3} | {:.3} | {:.3} |",
+            kind.name(),
+            total.0,
+            total.1,
+            total.2,
+            total.3,
+            med(|t| t.sdf),
+            med(|t| t.priors),
+            med(|t| t.solve),
+            med(|t| t.motion)
+        );
+    }
+    println!();
+    for (what, n) in &failures {
+        println!("- {what} ×{n}");
+    }
+    println!(
+        "\nmedian ratio joint / sequential = {:.2}, joint / sampling = {:.2}",
+        medians[0] / medians[1],
+        medians[0] / medians[2]
+    );
+}
