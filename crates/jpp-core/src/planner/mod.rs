@@ -461,7 +461,7 @@ impl Planner {
             .into_iter()
             .zip(heads)
             .map(|((q, s), h)| {
-                let z = self.with_pre(&sh, l.join(&q, s, &q, &q, &q), opts.seed);
+                let z = self.with_pre(sh, l.join(&q, s, &q, &q, &q), opts.seed);
                 let violation = margins(&grasp_side, &z).map(|m| worst(&m)).unwrap_or(f64::INFINITY);
                 GraspStart { q, s, cost: -h.log_success(), violation }
             })

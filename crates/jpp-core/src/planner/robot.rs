@@ -213,7 +213,6 @@ impl HandArm {
             position_tolerance: 1e-3,
             orientation_tolerance: 1e-2,
             seed: rng_seed,
-            ..IkOptions::default()
         };
         let r = solve_ik(&self.arm, &target, seed, &opts).ok()?;
         (r.status == IkStatus::Converged).then_some(r.q)
