@@ -166,3 +166,46 @@ fn candidates(sh: &Shared, q_g: &[f64], s: f64, max: usize, avoid_clutter: bool)
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::planner::Task;
+    use crate::planner::problem::tests::shared;
+    use crate::planner::robot::HandArm;
+    use nalgebra::Isometry3;
+
+    #[test]
+    fn footprint_candidates_are_on_the_table_clear_of_clutter_and_ranked() {
+        let sh = shared(&Task::Target { position: Point3::new(0.45, 0.2, 0.09), yaw: 0.0, yaw_weight: 0.0 });
+        // A top grasp above the object, by IK.
+        let c = sh.scene.object.frame.pose.translation.vector;
+        let palm = Isometry3::from_parts(
+            Translation3::new(c.x, c.y, c.z + 0.16),
+            crate::grasp::palm_rotation(&-Vector3::z(), &Vector3::y()).unwrap(),
+        );
+        let robot = HandArm::bundled(Isometry3::identity()).unwrap();
+        let q = robot.ik(&palm, &robot.home, 10, 1).unwrap();
+        let found = footprint_candidates(&sh, &q, 0.0, 20);
+        assert!(found.len() >= 10, "{}", found.len());
+        let t = sh.scene.table;
+        let mut last = f64::NEG_INFINITY;
+        for cand in &found {
+            let pose = cand.t * sh.scene.object.frame.pose;
+            let pts: Vec<Point3<f64>> = sh.scene.object.points.iter().map(|p| cand.t * p).collect();
+            let h = sh.cost.eval(&pose, &pts, &mut PoseGradient::default());
+            assert!(h >= last - 1e-12, "not ranked by cost");
+            last = h;
+            // Upright, on the table, not overlapping any clutter point in plan view (brute force).
+            assert!((cand.t.rotation * Vector3::z()).z > 1.0 - 1e-9);
+            for p in &pts {
+                assert!(p.x >= t.min[0] && p.x <= t.max[0] && p.y >= t.min[1] && p.y <= t.max[1]);
+                let d = sh.scene.clutter.iter().map(|q| (p.xy() - q.xy()).norm()).fold(f64::INFINITY, f64::min);
+                assert!(d > 0.005, "placed point {p:?} within {d:.4} m of clutter in plan view");
+            }
+        }
+        // The best is the free cell nearest the target (the target is free here).
+        let best = (found[0].t * sh.scene.object.frame.pose).translation.vector;
+        assert!((best.xy() - nalgebra::Vector2::new(0.45, 0.2)).norm() < 0.03, "{best:?}");
+    }
+}

@@ -741,7 +741,7 @@ pub(crate) fn build(shared: &Arc<Shared>, parts: Parts, fixed: &[(usize, f64)]) 
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::planner::Task;
     use crate::planner::scene::{Scene, SceneOptions, Table};
@@ -762,7 +762,7 @@ mod tests {
         v
     }
 
-    fn shared(task: &Task) -> Arc<Shared> {
+    pub(crate) fn shared(task: &Task) -> Arc<Shared> {
         shared_with(task, super::super::PlannerOptions::default())
     }
 
