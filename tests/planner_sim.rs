@@ -271,3 +271,35 @@ fn bad_clouds_are_errors_and_an_object_out_of_reach_is_unreachable() {
     assert_eq!(p.status, PlanStatus::Unreachable, "{}", p.reason);
     assert!(p.reason.contains("reachable"), "{}", p.reason);
 }
+
+/// A user's placement cost: the object's centroid as far in −x as it goes.
+struct TowardsRobot;
+
+impl jpp_core::planner::PlaceCost for TowardsRobot {
+    fn name(&self) -> &str {
+        "towards_robot"
+    }
+    fn alpha(&self) -> f64 {
+        10.0
+    }
+    fn eval(&self, pose: &Isometry3<f64>, _points: &[Point3<f64>], grad: &mut jpp_core::planner::PoseGradient) -> f64 {
+        grad.force.x += 1.0;
+        pose.translation.x
+    }
+}
+
+#[test]
+fn a_custom_cost_steers_the_placement_and_a_deadline_times_out() {
+    let scene = bundled_scene();
+    let clouds = observe(&scene, "target", "place", 1).unwrap();
+    let custom = plan(&clouds, &Task::Custom(std::sync::Arc::new(TowardsRobot)), PlannerKind::Joint);
+    assert!(custom.succeeded(), "{}", custom.reason);
+    let far = plan(&clouds, &target(0.7, 0.3), PlannerKind::Joint);
+    let (xc, xf) = (custom.object_pose.translation.x, far.object_pose.translation.x);
+    // The table's near edge is at x = 0.25 (+ the object's half depth and the margin).
+    assert!(xc < 0.33 && xc < xf - 0.2, "custom {xc:.3}, far target {xf:.3}");
+    let opts = PlannerOptions { deadline: Some(std::time::Duration::from_nanos(1)), ..Default::default() };
+    let p = Planner::bundled().unwrap().plan(&clouds, &Task::Pack, PlannerKind::Joint, &opts).unwrap();
+    assert_eq!(p.status, PlanStatus::Timeout);
+    assert!(p.reason.contains("deadline"), "{}", p.reason);
+}
