@@ -2,6 +2,7 @@
 
 use clap::{Parser, Subcommand};
 
+use crate::bench_cmd::BenchArgs;
 use crate::grasp_cmd::GraspArgs;
 use crate::kin_cmd::{FkArgs, IkArgs};
 use crate::plan_cmd::{DemoArgs, PlanArgs};
@@ -31,6 +32,8 @@ pub enum Command {
     Plan(PlanArgs),
     /// Plan the bundled scene end to end: writes the plan JSON and a top-view PNG.
     Demo(DemoArgs),
+    /// The paper's experiments in jpp-sim: plan, execute and judge every trial; JSON, plots and a report.
+    Bench(BenchArgs),
 }
 
 /// Runs a parsed command line; returns the line to print on success.
@@ -45,5 +48,6 @@ pub fn run(cli: &Cli) -> anyhow::Result<String> {
         Command::Grasp(args) => crate::grasp_cmd::run(args),
         Command::Plan(args) => crate::plan_cmd::run(args).map(|(_, text)| text),
         Command::Demo(args) => crate::plan_cmd::demo(args),
+        Command::Bench(args) => crate::bench_cmd::run(args),
     }
 }

@@ -11,10 +11,14 @@
 //! - `jpp plan`, `jpp demo`: a pick-and-place plan from cloud files, or
 //!   of the bundled scene, as JSON with a top-view PNG ([`plan_cmd`]).
 //!
-//! The planning daemon (`serve`), `replay` and `bench` are to come; see
+//! - `jpp bench`: the paper's experiments, planned and executed in
+//!   jpp-sim's physics ([`bench_cmd`]).
+//!
+//! The planning daemon (`serve`) and `replay` are to come; see
 //! ARCHITECTURE.md.
 #![warn(missing_docs)]
 
+pub mod bench_cmd;
 pub mod cli;
 pub mod cloud_io;
 pub mod grasp_cmd;

@@ -9,11 +9,16 @@
 //! - [`hand`] and [`world`]: the bundled robot's hand, read from its URDF,
 //!   simulated in rapier (kinematic palm, motor-driven fingers);
 //! - [`exec`]: grasp labelling and plan execution with the paper's
-//!   success criteria; [`arm`]: the arm's collisions along a motion.
+//!   success criteria; [`arm`]: the arm's collisions along a motion;
+//! - [`bridge`]: the planner's inputs from a scene's cameras, and a plan
+//!   as something to execute; [`bench`] and [`report`]: the paper's
+//!   experiments as suites of trials, and their tables and plots.
 //!
-//! The planner (`jpp-core`) does not depend on this crate.
+//! The planner (`jpp-core`) does not depend on this crate; this crate uses
+//! the planner only to run the benchmark suites.
 
 pub mod arm;
+pub mod bench;
 pub mod bridge;
 pub mod camera;
 pub mod cli;
@@ -25,6 +30,7 @@ pub mod grasps;
 pub mod hand;
 pub mod object;
 pub mod pose;
+pub mod report;
 pub mod scene;
 pub mod world;
 

@@ -67,7 +67,8 @@ pub struct PlannerOptions {
     pub footprint_margin: f64,
     /// Largest x, y component of the placed object's up axis (upright tasks; ≈ radians of tilt).
     pub upright_tolerance: f64,
-    /// The placed object's bottom is this far above the table, [min, max] (metres).
+    /// The placed object's bottom is this far above the table, [min, max]
+    /// (metres; the min applies to every task, the max to upright ones).
     pub rest_gap: [f64; 2],
     /// Grasps drawn from the MDN prior.
     pub grasp_samples: usize,
@@ -143,7 +144,7 @@ impl Default for PlannerOptions {
             hand_clearance: 0.01,
             table_margin: 0.005,
             joint_margin: 0.15,
-            footprint_margin: 0.01,
+            footprint_margin: 0.04,
             upright_tolerance: 0.01,
             rest_gap: [0.002, 0.012],
             grasp_samples: 64,
@@ -717,8 +718,15 @@ impl Planner {
             }
         }
         if let Some(points) = carried {
+            // The carried object comes down to the table at the place: its
+            // points need only stay out of the table, not a margin off it.
             let Ok(x) = self.robot.palm(q) else { return false };
-            return points.iter().all(|p| sdf_ok(&(x * p), 0.0));
+            return points.iter().all(|p| {
+                let w = x * p;
+                scene::scene_distance(sh.scene.place_sdf.as_ref(), &w, free).0 >= margin
+                    && scene::scene_distance(sh.scene.grasp_sdf.as_ref(), &w, free).0 >= margin
+                    && sh.scene.table.distance(&w).0 >= 0.0
+            });
         }
         true
     }

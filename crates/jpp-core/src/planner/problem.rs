@@ -697,7 +697,7 @@ pub(crate) fn build(shared: &Arc<Shared>, parts: Parts, fixed: &[(usize, f64)]) 
         "above_table",
         PlacedPoints(shared.clone(), PointKind::AboveTable),
         &pair_vars,
-        &rep(t.z, m),
+        &rep(t.z + o.rest_gap[0], m),
         &rep(inf, m),
     )?;
     if shared.scene.place_sdf.is_some() {

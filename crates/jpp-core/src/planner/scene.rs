@@ -96,6 +96,11 @@ pub struct SceneOptions {
     pub object_voxel: f64,
     /// Most object collision points (the voxel grows until they fit).
     pub max_object_points: usize,
+    /// Complete the object's unseen back by mirroring its cloud through
+    /// the vertical axis at the centre of its bounding box, for its
+    /// collision points (a single view sees only the near side; the grasp
+    /// network still reads the cloud as seen).
+    pub mirror_object: bool,
 }
 
 impl Default for SceneOptions {
@@ -107,6 +112,7 @@ impl Default for SceneOptions {
             occlusion_thickness: 0.06,
             object_voxel: 0.01,
             max_object_points: 160,
+            mirror_object: true,
         }
     }
 }
@@ -258,9 +264,19 @@ impl SceneModel {
         let frame = ObjectFrame::from_cloud(&scene.object)?;
         let voxels = voxelize(&scene.object)?;
         let support_z = scene.object.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
+        let mut solid = scene.object.clone();
+        if opts.mirror_object {
+            let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+            for p in &scene.object {
+                lo = [lo[0].min(p.x), lo[1].min(p.y)];
+                hi = [hi[0].max(p.x), hi[1].max(p.y)];
+            }
+            let c = [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])];
+            solid.extend(scene.object.iter().map(|p| Point3::new(2.0 * c[0] - p.x, 2.0 * c[1] - p.y, p.z)));
+        }
         let mut h = opts.object_voxel;
         let points = loop {
-            let pts = object_points(&scene.object, support_z, h)?;
+            let pts = object_points(&solid, support_z, h)?;
             if pts.len() <= opts.max_object_points.max(8) {
                 break pts;
             }
@@ -285,6 +301,23 @@ impl SceneModel {
             build_seconds: start.elapsed().as_secs_f64(),
             options: *opts,
         })
+    }
+
+    /// Replaces the pick side (the object and the grasp scene) from
+    /// `scene`, keeping the place scene and its SDF as they are: for a
+    /// sequence of picks into one place scene, updated by
+    /// [`add_placed`](Self::add_placed) rather than rebuilt.
+    pub fn replace_pick(&mut self, scene: &Scene) -> Result<()> {
+        let start = Instant::now();
+        let mut fresh = Self::build(
+            &Scene { object: scene.object.clone(), place: vec![], grasp: scene.grasp.clone(), ..scene.clone() },
+            &self.options,
+        )?;
+        self.object = fresh.object;
+        self.grasp_clutter = std::mem::take(&mut fresh.grasp_clutter);
+        self.grasp_sdf = fresh.grasp_sdf.take();
+        self.build_seconds = start.elapsed().as_secs_f64();
+        Ok(())
     }
 
     /// Adds a placed object's points to the place scene (incrementally).

@@ -1,0 +1,97 @@
+//! `jpp bench`: the paper's experiments in jpp-sim's physics — every trial
+//! of a suite planned by each planner, executed and judged — written as a
+//! JSON of every trial, per-suite likelihood plots (PNG) and a Markdown
+//! report (see [`jpp_sim::bench`] for the suites).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use jpp_sim::bench::{Bench, Suite, TrialRecord};
+use jpp_sim::report::{likelihood_png, markdown, summarise};
+
+/// Arguments of `jpp bench`.
+#[derive(Debug, Clone, Args)]
+pub struct BenchArgs {
+    /// `unreachable-target`, `clutter-pack`, `inline`, `stack` or `all`.
+    #[arg(long, default_value = "all")]
+    pub suite: String,
+    /// Trials per suite (default: the suite's own: 30, 16, 3, 3).
+    #[arg(long)]
+    pub trials: Option<usize>,
+    /// Seed of the scenes and cameras.
+    #[arg(long, default_value_t = 2026)]
+    pub seed: u64,
+    /// Directory for `trials.json` and the plots.
+    #[arg(long, default_value = "out/bench")]
+    pub out: PathBuf,
+    /// Where to write the Markdown report (default: `OUT/results.md`).
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+}
+
+fn write(path: &Path, bytes: &[u8]) -> Result<()> {
+    std::fs::write(path, bytes).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// Runs `jpp bench`; returns a one-line summary per suite and planner.
+pub fn run(args: &BenchArgs) -> Result<String> {
+    let suites = if args.suite == "all" { Suite::ALL.to_vec() } else { vec![Suite::parse(&args.suite)?] };
+    if args.trials == Some(0) {
+        bail!("--trials must be at least 1");
+    }
+    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    let bench = Bench::bundled()?;
+    let start = Instant::now();
+    let mut records: Vec<TrialRecord> = Vec::new();
+    for &suite in &suites {
+        for k in 0..args.trials.unwrap_or(suite.default_trials()) {
+            for &kind in suite.planners() {
+                records.push(bench.run_trial(suite, k, args.seed, kind)?);
+            }
+        }
+    }
+    write(&args.out.join("trials.json"), serde_json::to_string_pretty(&records)?.as_bytes())?;
+    let report_path = args.report.clone().unwrap_or_else(|| args.out.join("results.md"));
+    let report_dir = report_path.parent().map(Path::to_path_buf).unwrap_or_default();
+    let mut plots = Vec::new();
+    for &suite in &suites {
+        let rs: Vec<TrialRecord> = records.iter().filter(|r| r.suite == suite.name()).cloned().collect();
+        let file = args.out.join(format!("likelihood_{}.png", suite.name()));
+        write(&file, &likelihood_png(&rs)?)?;
+        let rel = pathdiff(&file, &report_dir);
+        plots.push((suite.name().to_string(), rel));
+    }
+    let summaries = summarise(&records);
+    let header = format!(
+        "# Results: the paper's experiments in jpp-sim\n\n\
+         Written by `jpp bench --suite {} --seed {}{}` in {:.0} s on {} threads. Objects from the held-out \
+         split; every plan from the clouds jpp-sim's cameras see; every plan executed in rapier and judged by \
+         jpp-sim's thresholds (crates/jpp-sim/README.md). A step succeeds when the grasp holds, the object \
+         comes to rest within 5 cm of the planned pose, upright, with no clutter tipped or moved more than \
+         3 cm, and the arm neither collides nor leaves its reach. The paper's numbers are from a real robot.\n",
+        args.suite,
+        args.seed,
+        args.trials.map(|t| format!(" --trials {t}")).unwrap_or_default(),
+        start.elapsed().as_secs_f64(),
+        rayon::current_num_threads()
+    );
+    write(&report_path, markdown(&summaries, &header, &plots).as_bytes())?;
+    Ok(summaries
+        .iter()
+        .map(|s| {
+            format!(
+                "{} {}: place {}/{} grasp {}/{} likelihood {:.2} plan {:.2} s",
+                s.suite, s.planner, s.places, s.steps, s.grasps, s.steps, s.mean_likelihood, s.plan_seconds[0]
+            )
+        })
+        .collect::<Vec<_>>()
+        .join("\n"))
+}
+
+/// `path` relative to `dir` when it lies under it, else as given.
+fn pathdiff(path: &Path, dir: &Path) -> String {
+    let (p, d) = (std::path::absolute(path).unwrap_or(path.into()), std::path::absolute(dir).unwrap_or(dir.into()));
+    p.strip_prefix(&d).map(|r| r.display().to_string()).unwrap_or_else(|_| path.display().to_string())
+}

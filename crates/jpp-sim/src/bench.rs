@@ -1,0 +1,388 @@
+//! The paper's experiments in simulation (Sec. V): suites of trials
+//! generated from seeds with held-out objects, each planned by every
+//! planner from the clouds the cameras see, executed in physics and judged.
+//!
+//! - `unreachable-target`: 10 objects, 4–7 clutter objects on the place
+//!   table, the target at the table's far corner, beyond the arm's reach
+//!   from above; target-pose cost (Eq. 6).
+//! - `clutter-pack`: the object picked from among 3 others and packed next
+//!   to a cluster of 3–4 objects; packing cost (Eq. 7). Joint and
+//!   sequential, as in the paper (its sampler could not grasp in clutter).
+//! - `inline`: 4 cups (held-out cylinders) placed one after another on a line (Eq. 9); the
+//!   place scene's SDF is updated with each planned placement, not rebuilt.
+//! - `stack`: 5 blocks stacked in SE(3), as low as possible (Eq. 8), the
+//!   same way.
+//!
+//! A step's likelihood is the task's G at the pose the object came to rest
+//! in (Eq. 6 and 9: `exp(−α H)`; Eq. 7: `exp(−α ΔH)`, the growth of the
+//! bounding box, so 1 means none), and 0 when the step failed.
+
+use std::time::Instant;
+
+use jpp_core::planner::{
+    PlaceCost, Plan, PlanStatus, Planner, PlannerKind, PlannerOptions, PoseGradient, SceneModel, Task,
+};
+use nalgebra::{Isometry3, Point3};
+use rand::rngs::Xoshiro256PlusPlus;
+use rand::{RngExt, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+use crate::arm::ArmModel;
+use crate::bridge::{exec_plan, observe};
+use crate::exec::{Thresholds, execute};
+use crate::hand::HandModel;
+use crate::object::{ObjectSpec, Split, in_split, standard_library};
+use crate::pose::Pose;
+use crate::scene::{Scene, SceneConfig, default_tables, place_random};
+use crate::world::SimParams;
+use crate::{Error, Result};
+
+/// One of the paper's experiments.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Suite {
+    /// Place at a target the arm cannot reach.
+    UnreachableTarget,
+    /// Pick from clutter, pack next to a cluster.
+    ClutterPack,
+    /// Four cups on a line.
+    Inline,
+    /// Five blocks stacked.
+    Stack,
+}
+
+impl Suite {
+    /// Every suite.
+    pub const ALL: [Suite; 4] = [Suite::UnreachableTarget, Suite::ClutterPack, Suite::Inline, Suite::Stack];
+
+    /// `unreachable-target`, `clutter-pack`, `inline`, `stack`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Suite::UnreachableTarget => "unreachable-target",
+            Suite::ClutterPack => "clutter-pack",
+            Suite::Inline => "inline",
+            Suite::Stack => "stack",
+        }
+    }
+
+    /// The suite of a name.
+    pub fn parse(name: &str) -> Result<Self> {
+        Suite::ALL.into_iter().find(|s| s.name() == name).ok_or_else(|| {
+            Error::Invalid(format!(
+                "unknown suite {name:?}: expected unreachable-target, clutter-pack, inline or stack"
+            ))
+        })
+    }
+
+    /// Trials of a full run (the paper's 30 and 16; 3 sequences each for
+    /// the qualitative tasks).
+    pub fn default_trials(self) -> usize {
+        match self {
+            Suite::UnreachableTarget => 30,
+            Suite::ClutterPack => 16,
+            Suite::Inline | Suite::Stack => 3,
+        }
+    }
+
+    /// The planners compared on it.
+    pub fn planners(self) -> &'static [PlannerKind] {
+        match self {
+            Suite::ClutterPack => &[PlannerKind::Joint, PlannerKind::Sequential],
+            _ => &PlannerKind::ALL,
+        }
+    }
+}
+
+/// One pick and place of a trial.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct StepRecord {
+    /// Library name of the object moved.
+    pub object: String,
+    /// The plan's status (`success`, `infeasible`, …).
+    pub plan_status: String,
+    /// Whether the grasp held in physics (false when there was no plan).
+    pub grasp_success: bool,
+    /// Whether the placement succeeded in physics (the whole step).
+    pub place_success: bool,
+    /// The task likelihood at the executed pose (0 on failure).
+    pub likelihood: f64,
+    /// The likelihood the planner predicted.
+    pub planned_likelihood: f64,
+    /// The planner's predicted grasp probability.
+    pub grasp_probability: f64,
+    /// Why the step failed (empty on success).
+    pub failure: String,
+    /// Plan time per stage (seconds): sdf, priors, solve, motion, total.
+    pub plan_seconds: [f64; 5],
+}
+
+/// A trial: one scene, one planner, one or more steps.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct TrialRecord {
+    /// Suite name.
+    pub suite: String,
+    /// Trial index.
+    pub trial: usize,
+    /// Seed of its scene and cameras.
+    pub seed: u64,
+    /// Planner name.
+    pub planner: String,
+    /// Clutter objects on the place table at the start.
+    pub place_clutter: usize,
+    /// The steps, in order (a sequence stops at the first failed step).
+    pub steps: Vec<StepRecord>,
+}
+
+/// The 10 held-out objects of `unreachable-target` (no lying capsules, no balls).
+fn held_out_objects() -> Vec<ObjectSpec> {
+    in_split(&standard_library(), Split::Test)
+        .into_iter()
+        .filter(|o| !o.is_rotation_invariant() && !o.name.contains("capsule"))
+        .take(10)
+        .collect()
+}
+
+fn held_out(filter: impl Fn(&ObjectSpec) -> bool, n: usize) -> Result<Vec<ObjectSpec>> {
+    let v: Vec<ObjectSpec> = in_split(&standard_library(), Split::Test).into_iter().filter(filter).take(n).collect();
+    if v.len() < n {
+        return Err(Error::Invalid(format!("the held-out set has only {} objects of the kind needed", v.len())));
+    }
+    Ok(v)
+}
+
+/// Places `objects` on `table` at random, clutter ids `prefix_k`, restricted
+/// to a `size` square around `centre` when given.
+fn scatter(
+    scene: &mut Scene,
+    rng: &mut Xoshiro256PlusPlus,
+    table: &str,
+    objects: &[ObjectSpec],
+    prefix: &str,
+    region: Option<([f64; 2], f64)>,
+) -> Result<()> {
+    let cfg = SceneConfig::default();
+    let i =
+        scene.tables.iter().position(|t| t.name == table).ok_or_else(|| Error::Invalid(format!("no table {table}")))?;
+    let real = scene.tables[i].clone();
+    if let Some((centre, size)) = region {
+        scene.tables[i].centre = centre;
+        scene.tables[i].size = [size, size];
+    }
+    let out = objects
+        .iter()
+        .enumerate()
+        .try_for_each(|(k, o)| place_random(scene, rng, &cfg, &format!("{prefix}{k}"), table, o.clone()));
+    scene.tables[i] = real;
+    out
+}
+
+/// The scene of trial `k` and its steps (object id, task). Random draws
+/// that do not fit on the tables are redrawn (deterministically).
+pub fn trial_scene(suite: Suite, k: usize, seed: u64) -> Result<(Scene, Vec<(String, Task)>)> {
+    let mut last = None;
+    for attempt in 0..20u64 {
+        match try_scene(suite, k, seed ^ (attempt << 48), attempt as f64) {
+            Ok(s) => return Ok(s),
+            Err(e) => last = Some(e),
+        }
+    }
+    Err(last.unwrap_or_else(|| Error::Invalid("no scene".into())))
+}
+
+fn try_scene(suite: Suite, k: usize, seed: u64, attempt: f64) -> Result<(Scene, Vec<(String, Task)>)> {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed ^ (k as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15));
+    let mut scene = Scene { robot_base: Pose::default(), tables: default_tables(), objects: vec![], target: None };
+    let library = in_split(&standard_library(), Split::Test);
+    // Clutter that stays put: no balls, no lying capsules (they roll away when touched).
+    let clutter: Vec<ObjectSpec> =
+        library.iter().filter(|o| !o.is_rotation_invariant() && !o.name.contains("capsule")).cloned().collect();
+    let pick = |rng: &mut Xoshiro256PlusPlus, n: usize| -> Vec<ObjectSpec> {
+        (0..n).map(|_| clutter[rng.random_range(0..clutter.len())].clone()).collect()
+    };
+    let cfg = SceneConfig::default();
+    let steps = match suite {
+        Suite::UnreachableTarget => {
+            let objects = held_out_objects();
+            let target = objects[k % objects.len()].clone();
+            place_random(&mut scene, &mut rng, &cfg, "target", "pick", target)?;
+            let n = 4 + k % 4;
+            let c = pick(&mut rng, n);
+            scatter(&mut scene, &mut rng, "place", &c, "place_clutter_", None)?;
+            // The far corner of the place table, at the object's centroid height.
+            let z = scene.objects[0].object.height() / 2.0;
+            vec![(
+                "target".to_string(),
+                Task::Target { position: Point3::new(0.75, 0.6, z), yaw: 0.0, yaw_weight: 0.0 },
+            )]
+        }
+        Suite::ClutterPack => {
+            let objects = held_out_objects();
+            let target = objects[k % objects.len()].clone();
+            place_random(&mut scene, &mut rng, &cfg, "target", "pick", target)?;
+            let c = pick(&mut rng, 3);
+            scatter(&mut scene, &mut rng, "pick", &c, "pick_clutter_", None)?;
+            // A cluster in one corner of the place table.
+            let n = 3 + k % 2;
+            let c = pick(&mut rng, n);
+            // (A cluster that does not fit is redrawn in a slightly larger square.)
+            let corner = [[0.4, 0.25], [0.4, 0.45], [0.6, 0.25], [0.6, 0.45]][k % 4];
+            scatter(&mut scene, &mut rng, "place", &c, "place_clutter_", Some((corner, 0.26 + 0.01 * attempt)))?;
+            vec![("target".to_string(), Task::Pack)]
+        }
+        Suite::Inline => {
+            // Cups: the held-out cylinders a hand can close around.
+            let cups = held_out(
+                |o| {
+                    let (lo, hi) = o.local_aabb();
+                    o.name.contains("cylinder") && o.parts.len() == 1 && (hi.x - lo.x) < 0.08 && hi.z < 0.21
+                },
+                4,
+            )?;
+            scatter(&mut scene, &mut rng, "pick", &cups, "cup_", None)?;
+            let angle = rng.random_range(-0.4..0.4);
+            (0..4).map(|i| (format!("cup_{i}"), Task::Inline { point: [0.5, 0.35], angle })).collect()
+        }
+        Suite::Stack => {
+            let blocks = held_out(
+                |o| {
+                    let (lo, hi) = o.local_aabb();
+                    o.name.contains("box") && hi.z < 0.11 && (hi.x - lo.x).min(hi.y - lo.y) < 0.076
+                },
+                5,
+            )?;
+            scatter(&mut scene, &mut rng, "pick", &blocks, "block_", None)?;
+            (0..5).map(|i| (format!("block_{i}"), Task::Stack { xy: [0.5, 0.35] })).collect()
+        }
+    };
+    scene.target = steps.first().map(|s| s.0.clone());
+    Ok((scene, steps))
+}
+
+/// What the likelihood of a placement is measured against.
+fn likelihood(cost: &dyn PlaceCost, task: &Task, model: &SceneModel, t: &Isometry3<f64>) -> f64 {
+    let pose = t * model.object.frame.pose;
+    let pts: Vec<Point3<f64>> = model.object.points.iter().map(|p| t * p).collect();
+    let h = cost.eval(&pose, &pts, &mut PoseGradient::default());
+    let base = match task {
+        Task::Pack => cost.eval(&pose, &[], &mut PoseGradient::default()),
+        _ => 0.0,
+    };
+    (-cost.alpha() * (h - base).max(0.0)).exp()
+}
+
+/// The robot and the judge, built once.
+pub struct Bench {
+    planner: Planner,
+    hand: HandModel,
+    arm: ArmModel,
+    params: SimParams,
+    thresholds: Thresholds,
+    /// Options of every plan.
+    pub options: PlannerOptions,
+}
+
+impl Bench {
+    /// The bundled robot, networks and jpp-sim's default thresholds.
+    pub fn bundled() -> Result<Self> {
+        Ok(Self {
+            planner: Planner::bundled()?,
+            hand: HandModel::bundled()?,
+            arm: ArmModel::bundled()?,
+            params: SimParams::default(),
+            thresholds: Thresholds::default(),
+            options: PlannerOptions::default(),
+        })
+    }
+
+    /// Runs trial `k` of `suite` with planner `kind`.
+    pub fn run_trial(&self, suite: Suite, k: usize, seed: u64, kind: PlannerKind) -> Result<TrialRecord> {
+        let (mut scene, steps) = trial_scene(suite, k, seed)?;
+        let place_clutter = scene.objects.iter().filter(|o| o.table == "place").count();
+        let mut record = TrialRecord {
+            suite: suite.name().into(),
+            trial: k,
+            seed,
+            planner: kind.name().into(),
+            place_clutter,
+            steps: vec![],
+        };
+        let mut model: Option<SceneModel> = None;
+        for (step, (id, task)) in steps.iter().enumerate() {
+            let start = Instant::now();
+            let clouds = observe(&scene, id, "place", seed ^ ((k * 16 + step) as u64))?;
+            let m = match model.take() {
+                None => SceneModel::build(&clouds, &self.options.scene)?,
+                Some(mut m) => {
+                    m.replace_pick(&clouds)?;
+                    m
+                }
+            };
+            let cost = task.cost(&m);
+            let plan = self.planner.plan_in(m.clone(), task, kind, &self.options, start)?;
+            let i = scene.object_index(id).ok_or_else(|| Error::Invalid(format!("no object {id}")))?;
+            let mut rec = StepRecord {
+                object: scene.objects[i].object.name.clone(),
+                plan_status: plan.status.name().into(),
+                grasp_success: false,
+                place_success: false,
+                likelihood: 0.0,
+                planned_likelihood: plan.place_likelihood,
+                grasp_probability: plan.grasp_probability,
+                failure: String::new(),
+                plan_seconds: seconds(&plan),
+            };
+            if plan.status != PlanStatus::Success {
+                rec.failure = format!("no plan ({}): {}", plan.status.name(), short(&plan.reason));
+                record.steps.push(rec);
+                break;
+            }
+            let before = scene.objects[i].pose.iso();
+            let out = execute(&scene, &exec_plan(&plan, id)?, &self.hand, &self.arm, &self.params, &self.thresholds)?;
+            for (oid, pose) in &out.final_poses {
+                if let Some(j) = scene.object_index(oid) {
+                    scene.objects[j].pose = pose.clone();
+                }
+            }
+            rec.grasp_success = out.grasp.success;
+            let after = scene.objects[i].pose.iso();
+            rec.failure = if !out.grasp.success {
+                format!("grasp: {}", out.grasp.reason)
+            } else if let Some(p) = out.place.as_ref().filter(|p| !p.success) {
+                format!("place: {}", p.reason)
+            } else if let Some((link, what)) = out.arm.collisions.first() {
+                format!("arm: {link} hit {what}")
+            } else if out.arm.unreachable > 0 {
+                format!("arm: {} palm poses out of reach", out.arm.unreachable)
+            } else {
+                String::new()
+            };
+            rec.place_success = out.success;
+            if out.success {
+                // Which table it rests on now, for the next step's scene.
+                scene.objects[i].table = "place".into();
+                rec.likelihood = likelihood(cost.as_ref(), task, &m, &(after * before.inverse()));
+            }
+            let ok = rec.place_success;
+            record.steps.push(rec);
+            if !ok {
+                break;
+            }
+            // The next pick sees the place scene with this object where the
+            // robot believes it put it: the SDF updated, not rebuilt.
+            let mut m = m;
+            let placed: Vec<Point3<f64>> = clouds.object.iter().map(|p| plan.place_transform * p).collect();
+            m.add_placed(&placed)?;
+            model = Some(m);
+        }
+        Ok(record)
+    }
+}
+
+fn seconds(p: &Plan) -> [f64; 5] {
+    let t = p.timings;
+    [t.sdf, t.priors, t.solve, t.motion, t.total]
+}
+
+/// The gist of a reason: up to its first parenthesis or semicolon.
+fn short(reason: &str) -> String {
+    reason.split([';', '(']).next().unwrap_or("").trim().to_string()
+}

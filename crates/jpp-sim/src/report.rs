@@ -1,0 +1,248 @@
+//! Tables and pictures of benchmark trials: success rates per suite and
+//! planner, plan times, failure reasons, and per-trial likelihood plots
+//! (the paper's Fig. 8 and 12) as PNG.
+
+use std::collections::BTreeMap;
+
+use serde::Serialize;
+
+use crate::bench::TrialRecord;
+use crate::{Error, Result};
+
+/// One suite × planner.
+#[derive(Clone, Debug, Serialize)]
+pub struct Summary {
+    /// Suite name.
+    pub suite: String,
+    /// Planner name.
+    pub planner: String,
+    /// Trials run.
+    pub trials: usize,
+    /// Steps attempted (one per trial, more for sequences).
+    pub steps: usize,
+    /// Steps whose grasp held.
+    pub grasps: usize,
+    /// Steps whose placement succeeded.
+    pub places: usize,
+    /// Mean likelihood at the executed pose over the steps (0 for failures).
+    pub mean_likelihood: f64,
+    /// End-to-end plan time: median, mean, standard deviation (seconds).
+    pub plan_seconds: [f64; 3],
+    /// Failure reasons, counted.
+    pub failures: BTreeMap<String, usize>,
+}
+
+/// The failure's kind: its text up to the first colon after the stage, numbers dropped.
+fn kind_of(failure: &str) -> String {
+    let words: String = failure.chars().map(|c| if c.is_ascii_digit() || c == '.' { '#' } else { c }).collect();
+    words.replace("#", "").replace("  ", " ").trim().trim_end_matches(',').to_string()
+}
+
+/// Per suite and planner, in the order they first appear.
+pub fn summarise(records: &[TrialRecord]) -> Vec<Summary> {
+    let mut keys: Vec<(String, String)> = Vec::new();
+    for r in records {
+        let k = (r.suite.clone(), r.planner.clone());
+        if !keys.contains(&k) {
+            keys.push(k);
+        }
+    }
+    keys.into_iter()
+        .map(|(suite, planner)| {
+            let rs: Vec<&TrialRecord> = records.iter().filter(|r| r.suite == suite && r.planner == planner).collect();
+            let steps: Vec<_> = rs.iter().flat_map(|r| r.steps.iter()).collect();
+            let mut times: Vec<f64> = steps.iter().map(|s| s.plan_seconds[4]).collect();
+            times.sort_by(f64::total_cmp);
+            let n = times.len().max(1) as f64;
+            let mean = times.iter().sum::<f64>() / n;
+            let std = (times.iter().map(|t| (t - mean).powi(2)).sum::<f64>() / n).sqrt();
+            let median = times.get(times.len() / 2).copied().unwrap_or(f64::NAN);
+            let mut failures = BTreeMap::new();
+            for s in steps.iter().filter(|s| !s.failure.is_empty()) {
+                *failures.entry(kind_of(&s.failure)).or_insert(0) += 1;
+            }
+            Summary {
+                trials: rs.len(),
+                steps: steps.len(),
+                grasps: steps.iter().filter(|s| s.grasp_success).count(),
+                places: steps.iter().filter(|s| s.place_success).count(),
+                mean_likelihood: steps.iter().map(|s| s.likelihood).sum::<f64>() / n,
+                plan_seconds: [median, mean, std],
+                failures,
+                suite,
+                planner,
+            }
+        })
+        .collect()
+}
+
+fn pct(a: usize, b: usize) -> String {
+    if b == 0 { "–".into() } else { format!("{:.0} % ({a}/{b})", 100.0 * a as f64 / b as f64) }
+}
+
+/// What the paper reports for a suite and planner (Sec. V, real robot).
+fn paper(suite: &str, planner: &str) -> &'static str {
+    match (suite, planner) {
+        ("unreachable-target", "joint") => "80 % place; 58 ± 27 s",
+        ("unreachable-target", "sequential") => "lower; 71 ± 37 s",
+        ("unreachable-target", "sampling") => "lower; 40 ± 6 s",
+        ("clutter-pack", "joint") => "69 % place",
+        ("clutter-pack", "sequential") => "lower",
+        _ => "qualitative",
+    }
+}
+
+/// The Markdown report: a table per suite, then the failure reasons.
+pub fn markdown(summaries: &[Summary], header: &str, plots: &[(String, String)]) -> String {
+    let mut out = String::from(header);
+    let mut suites: Vec<&str> = summaries.iter().map(|s| s.suite.as_str()).collect();
+    suites.dedup();
+    for suite in suites {
+        out += &format!("\n## {suite}\n\n");
+        out += "| planner | trials | steps | grasp success | place success | mean likelihood | plan time median | mean ± std | paper (Fig. 7 / 11) |\n";
+        out += "|---|---|---|---|---|---|---|---|---|\n";
+        for s in summaries.iter().filter(|s| s.suite == suite) {
+            out += &format!(
+                "| {} | {} | {} | {} | {} | {:.2} | {:.2} s | {:.2} ± {:.2} s | {} |\n",
+                s.planner,
+                s.trials,
+                s.steps,
+                pct(s.grasps, s.steps),
+                pct(s.places, s.steps),
+                s.mean_likelihood,
+                s.plan_seconds[0],
+                s.plan_seconds[1],
+                s.plan_seconds[2],
+                paper(suite, &s.planner)
+            );
+        }
+        out += "\nFailures:\n\n";
+        for s in summaries.iter().filter(|s| s.suite == suite) {
+            if s.failures.is_empty() {
+                out += &format!("- {}: none\n", s.planner);
+            }
+            for (what, n) in &s.failures {
+                out += &format!("- {}: {what} ×{n}\n", s.planner);
+            }
+        }
+        if let Some((_, file)) = plots.iter().find(|(s, _)| s == suite) {
+            out += &format!(
+                "\n![{suite}: likelihood per step]({file})\n\nLikelihood at the executed pose per step \
+                 (0 = failed), trials left to right; joint blue, sequential orange, sampling green.\n"
+            );
+        }
+    }
+    out
+}
+
+/// 3 × 5 bitmaps of the digits and the point, row by row (bit 2 = left).
+const GLYPHS: [(char, [u8; 5]); 11] = [
+    ('0', [7, 5, 5, 5, 7]),
+    ('1', [2, 6, 2, 2, 7]),
+    ('2', [7, 1, 7, 4, 7]),
+    ('3', [7, 1, 7, 1, 7]),
+    ('4', [5, 5, 7, 1, 1]),
+    ('5', [7, 4, 7, 1, 7]),
+    ('6', [7, 4, 7, 5, 7]),
+    ('7', [7, 1, 1, 1, 1]),
+    ('8', [7, 5, 7, 5, 7]),
+    ('9', [7, 5, 7, 1, 7]),
+    ('.', [0, 0, 0, 0, 2]),
+];
+
+struct Image {
+    w: usize,
+    h: usize,
+    rgb: Vec<u8>,
+}
+
+impl Image {
+    fn put(&mut self, x: i64, y: i64, c: [u8; 3]) {
+        if x >= 0 && y >= 0 && (x as usize) < self.w && (y as usize) < self.h {
+            let i = (y as usize * self.w + x as usize) * 3;
+            self.rgb[i..i + 3].copy_from_slice(&c);
+        }
+    }
+    fn rect(&mut self, x0: i64, y0: i64, x1: i64, y1: i64, c: [u8; 3]) {
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                self.put(x, y, c);
+            }
+        }
+    }
+    /// Text of digits and points, 2 px per font pixel, top-left at (x, y).
+    fn text(&mut self, x: i64, y: i64, s: &str) {
+        for (k, ch) in s.chars().enumerate() {
+            let Some((_, rows)) = GLYPHS.iter().find(|g| g.0 == ch) else { continue };
+            for (r, bits) in rows.iter().enumerate() {
+                for b in 0..3 {
+                    if bits & (4 >> b) != 0 {
+                        let (px, py) = (x + (k as i64) * 8 + 2 * b as i64, y + 2 * r as i64);
+                        self.rect(px, py, px + 1, py + 1, [40, 40, 40]);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Colour of a planner in the plots.
+fn colour(planner: &str) -> [u8; 3] {
+    match planner {
+        "joint" => [40, 90, 220],
+        "sequential" => [240, 140, 20],
+        _ => [30, 160, 60],
+    }
+}
+
+/// The per-step likelihood plot of one suite's records, as PNG bytes.
+pub fn likelihood_png(records: &[TrialRecord]) -> Result<Vec<u8>> {
+    let planners: Vec<&str> = {
+        let mut v: Vec<&str> = records.iter().map(|r| r.planner.as_str()).collect();
+        v.dedup();
+        v.sort();
+        v.dedup();
+        v
+    };
+    let columns = records.iter().map(|r| (r.trial, r.steps.len())).fold(BTreeMap::new(), |mut m, (t, n)| {
+        let e = m.entry(t).or_insert(0usize);
+        *e = (*e).max(n.max(1));
+        m
+    });
+    let slots: usize = columns.values().sum::<usize>().max(1);
+    let (left, top, plot_h, slot_w) = (40i64, 16i64, 200i64, 14i64);
+    let w = (left + slots as i64 * slot_w + 20) as usize;
+    let h = (top + plot_h + 40) as usize;
+    let mut img = Image { w, h, rgb: vec![255; w * h * 3] };
+    let y_of = |v: f64| top + plot_h - (v.clamp(0.0, 1.0) * plot_h as f64).round() as i64;
+    for (v, label) in [(0.0, "0"), (0.5, "0.5"), (1.0, "1")] {
+        let y = y_of(v);
+        img.rect(left, y, w as i64 - 10, y, [220, 220, 220]);
+        img.text(4, y - 4, label);
+    }
+    img.rect(left, top, left, top + plot_h, [120, 120, 120]);
+    let mut x0 = left;
+    for (&trial, &n) in &columns {
+        if trial % 5 == 0 {
+            img.text(x0, top + plot_h + 8, &trial.to_string());
+        }
+        for r in records.iter().filter(|r| r.trial == trial) {
+            let k = planners.iter().position(|p| *p == r.planner).unwrap_or(0) as i64;
+            for (s, step) in r.steps.iter().enumerate() {
+                let x = x0 + s as i64 * slot_w + 3 + 3 * k;
+                let y = y_of(step.likelihood);
+                img.rect(x - 1, y - 1, x + 1, y + 1, colour(&r.planner));
+            }
+        }
+        x0 += n as i64 * slot_w;
+    }
+    let mut out = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut out, w as u32, h as u32);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut wr = enc.write_header().map_err(|e| Error::Io(e.to_string()))?;
+        wr.write_image_data(&img.rgb).map_err(|e| Error::Io(e.to_string()))?;
+    }
+    Ok(out)
+}

@@ -1,0 +1,62 @@
+//! The benchmark pipeline end to end, briefly: trials of each suite are
+//! generated, planned, executed in physics and recorded, and the report
+//! and plots are written. Rates are not asserted here (see docs/results.md).
+#![allow(clippy::unwrap_used)]
+
+use jpp_core::planner::PlannerKind;
+use jpp_sim::bench::{Bench, Suite, trial_scene};
+use jpp_sim::report::{likelihood_png, markdown, summarise};
+
+#[test]
+fn a_short_run_records_every_step_and_writes_a_report() {
+    let bench = Bench::bundled().unwrap();
+    let mut records = Vec::new();
+    for k in 0..2 {
+        records.push(bench.run_trial(Suite::UnreachableTarget, k, 11, PlannerKind::Joint).unwrap());
+    }
+    records.push(bench.run_trial(Suite::Inline, 0, 11, PlannerKind::Joint).unwrap());
+    for r in &records {
+        assert!(!r.steps.is_empty(), "{r:?}");
+        for (i, s) in r.steps.iter().enumerate() {
+            // Every step has an outcome: a success with a likelihood, or a reason.
+            assert_eq!(s.place_success, s.failure.is_empty(), "{s:?}");
+            assert!((0.0..=1.0).contains(&s.likelihood));
+            assert!(s.place_success || s.likelihood == 0.0);
+            assert!(s.plan_seconds[4] > 0.0 && s.plan_seconds[4] >= s.plan_seconds[2]);
+            // A sequence goes on only after a success.
+            if i + 1 < r.steps.len() {
+                assert!(s.place_success);
+            }
+        }
+    }
+    let summaries = summarise(&records);
+    assert_eq!(summaries.len(), 2);
+    assert_eq!(summaries[0].trials, 2);
+    let md = markdown(&summaries, "# test\n", &[("inline".into(), "x.png".into())]);
+    assert!(md.contains("## unreachable-target") && md.contains("## inline") && md.contains("x.png"));
+    let png = likelihood_png(&records[..2]).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+}
+
+#[test]
+fn trial_scenes_repeat_for_a_seed_and_follow_the_suites() {
+    for suite in Suite::ALL {
+        let (a, steps) = trial_scene(suite, 3, 5).unwrap();
+        let (b, _) = trial_scene(suite, 3, 5).unwrap();
+        assert_eq!(a.to_json(), b.to_json(), "{}", suite.name());
+        let expected = match suite {
+            Suite::Inline => 4,
+            Suite::Stack => 5,
+            _ => 1,
+        };
+        assert_eq!(steps.len(), expected);
+        let place = a.objects.iter().filter(|o| o.table == "place").count();
+        match suite {
+            Suite::UnreachableTarget => assert!((4..=7).contains(&place)),
+            Suite::ClutterPack => assert!((3..=4).contains(&place) && a.objects.len() == place + 4),
+            _ => assert_eq!(place, 0),
+        }
+        // Held-out objects only.
+        assert!(a.objects.iter().all(|o| o.object.split() == jpp_sim::object::Split::Test), "{}", suite.name());
+    }
+}
