@@ -339,7 +339,7 @@ impl Bench {
             let out = execute(&scene, &exec_plan(&plan, id)?, &self.hand, &self.arm, &self.params, &self.thresholds)?;
             for (oid, pose) in &out.final_poses {
                 if let Some(j) = scene.object_index(oid) {
-                    scene.objects[j].pose = pose.clone();
+                    scene.objects[j].pose = *pose;
                 }
             }
             rec.grasp_success = out.grasp.success;
