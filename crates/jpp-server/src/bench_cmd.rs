@@ -70,7 +70,10 @@ pub fn run(args: &BenchArgs) -> Result<String> {
          split; every plan from the clouds jpp-sim's cameras see; every plan executed in rapier and judged by \
          jpp-sim's thresholds (crates/jpp-sim/README.md). A step succeeds when the grasp holds, the object \
          comes to rest within 5 cm of the planned pose, upright, with no clutter tipped or moved more than \
-         3 cm, and the arm neither collides nor leaves its reach. The paper's numbers are from a real robot.\n",
+         3 cm, and the arm neither collides nor leaves its reach; a step with no plan counts as failed for the \
+         grasp and the place. The paper's numbers are from a real robot. What fails most and why, and what \
+         to do about it: [results_analysis.md](results_analysis.md) (written by hand; this file is \
+         regenerated).\n",
         args.suite,
         args.seed,
         args.trials.map(|t| format!(" --trials {t}")).unwrap_or_default(),

@@ -111,6 +111,9 @@ pub struct StepRecord {
     pub grasp_probability: f64,
     /// Why the step failed (empty on success).
     pub failure: String,
+    /// How far the object moved in the hand between the lift and the end
+    /// of the transfer (metres; None if it got no further than the grasp).
+    pub in_hand_shift: Option<f64>,
     /// Plan time per stage (seconds): sdf, priors, solve, motion, total.
     pub plan_seconds: [f64; 5],
 }
@@ -328,6 +331,7 @@ impl Bench {
                 planned_likelihood: plan.place_likelihood,
                 grasp_probability: plan.grasp_probability,
                 failure: String::new(),
+                in_hand_shift: None,
                 plan_seconds: seconds(&plan),
             };
             if plan.status != PlanStatus::Success {
@@ -343,6 +347,12 @@ impl Bench {
                 }
             }
             rec.grasp_success = out.grasp.success;
+            let in_palm = |phase: &str| {
+                out.phases.iter().find(|p| p.phase == phase).map(|p| p.palm.iso().inverse() * p.object.iso())
+            };
+            if let (Some(a), Some(b)) = (in_palm("grasp"), in_palm("transfer")) {
+                rec.in_hand_shift = Some((a.translation.vector - b.translation.vector).norm());
+            }
             let after = scene.objects[i].pose.iso();
             rec.failure = if !out.grasp.success {
                 format!("grasp: {}", out.grasp.reason)

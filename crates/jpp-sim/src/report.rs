@@ -26,6 +26,9 @@ pub struct Summary {
     pub places: usize,
     /// Mean likelihood at the executed pose over the steps (0 for failures).
     pub mean_likelihood: f64,
+    /// Median shift of the object in the hand between the lift and the end
+    /// of the transfer, over the steps that got that far (metres).
+    pub median_in_hand_shift: f64,
     /// End-to-end plan time: median, mean, standard deviation (seconds).
     pub plan_seconds: [f64; 3],
     /// Failure reasons, counted.
@@ -34,8 +37,23 @@ pub struct Summary {
 
 /// The failure's kind: its text up to the first colon after the stage, numbers dropped.
 fn kind_of(failure: &str) -> String {
-    let words: String = failure.chars().map(|c| if c.is_ascii_digit() || c == '.' { '#' } else { c }).collect();
-    words.replace("#", "").replace("  ", " ").trim().trim_end_matches(',').to_string()
+    // Numbers (with a sign or decimals) become `x`, so that like failures count together.
+    let mut out = String::new();
+    let mut in_number = false;
+    let chars: Vec<char> = failure.chars().collect();
+    for (i, &c) in chars.iter().enumerate() {
+        let starts_number = c.is_ascii_digit() || (c == '-' && chars.get(i + 1).is_some_and(|d| d.is_ascii_digit()));
+        if starts_number || (in_number && (c.is_ascii_digit() || c == '.')) {
+            if !in_number {
+                out.push('x');
+            }
+            in_number = true;
+        } else {
+            in_number = false;
+            out.push(c);
+        }
+    }
+    out
 }
 
 /// Per suite and planner, in the order they first appear.
@@ -57,6 +75,9 @@ pub fn summarise(records: &[TrialRecord]) -> Vec<Summary> {
             let mean = times.iter().sum::<f64>() / n;
             let std = (times.iter().map(|t| (t - mean).powi(2)).sum::<f64>() / n).sqrt();
             let median = times.get(times.len() / 2).copied().unwrap_or(f64::NAN);
+            let mut shifts: Vec<f64> = steps.iter().filter_map(|s| s.in_hand_shift).collect();
+            shifts.sort_by(f64::total_cmp);
+            let median_in_hand_shift = shifts.get(shifts.len() / 2).copied().unwrap_or(f64::NAN);
             let mut failures = BTreeMap::new();
             for s in steps.iter().filter(|s| !s.failure.is_empty()) {
                 *failures.entry(kind_of(&s.failure)).or_insert(0) += 1;
@@ -67,6 +88,7 @@ pub fn summarise(records: &[TrialRecord]) -> Vec<Summary> {
                 grasps: steps.iter().filter(|s| s.grasp_success).count(),
                 places: steps.iter().filter(|s| s.place_success).count(),
                 mean_likelihood: steps.iter().map(|s| s.likelihood).sum::<f64>() / n,
+                median_in_hand_shift,
                 plan_seconds: [median, mean, std],
                 failures,
                 suite,
@@ -99,24 +121,30 @@ pub fn markdown(summaries: &[Summary], header: &str, plots: &[(String, String)])
     suites.dedup();
     for suite in suites {
         out += &format!("\n## {suite}\n\n");
-        out += "| planner | trials | steps | grasp success | place success | mean likelihood | plan time median | mean ± std | paper (Fig. 7 / 11) |\n";
-        out += "|---|---|---|---|---|---|---|---|---|\n";
+        out += "| planner | trials | steps | grasp success | place success | mean likelihood | in-hand shift (median) | plan time median | mean ± std | paper (Fig. 7 / 11) |\n";
+        out += "|---|---|---|---|---|---|---|---|---|---|\n";
         for s in summaries.iter().filter(|s| s.suite == suite) {
             out += &format!(
-                "| {} | {} | {} | {} | {} | {:.2} | {:.2} s | {:.2} ± {:.2} s | {} |\n",
+                "| {} | {} | {} | {} | {} | {:.2} | {:.3} m | {:.2} s | {:.2} ± {:.2} s | {} |\n",
                 s.planner,
                 s.trials,
                 s.steps,
                 pct(s.grasps, s.steps),
                 pct(s.places, s.steps),
                 s.mean_likelihood,
+                s.median_in_hand_shift,
                 s.plan_seconds[0],
                 s.plan_seconds[1],
                 s.plan_seconds[2],
                 paper(suite, &s.planner)
             );
         }
-        out += "\nFailures:\n\n";
+        for s in summaries.iter().filter(|s| s.suite == suite) {
+            if let Some((what, n)) = s.failures.iter().max_by_key(|(_, n)| **n) {
+                out += &format!("\nMost common failure, {}: {what} ({n} of {} steps).", s.planner, s.steps);
+            }
+        }
+        out += "\n\nFailures:\n\n";
         for s in summaries.iter().filter(|s| s.suite == suite) {
             if s.failures.is_empty() {
                 out += &format!("- {}: none\n", s.planner);

@@ -51,6 +51,12 @@ use problem::{Parts, Shared};
 pub struct PlannerOptions {
     /// Weight of −ln F (grasp).
     pub grasp_weight: f64,
+    /// The grasp's predicted success probability F stays at least this
+    /// (a constraint; 0, the default, turns it off): the placement may not
+    /// buy reach with a grasp the classifier does not believe in. At 0.6 it
+    /// did not raise grasp success in jpp-sim's unreachable-target trials
+    /// (the classifier over-rates the grasps the optimiser finds there).
+    pub min_grasp_probability: f64,
     /// Weight of −ln p(grasp) under the MDN prior (0: the classifier alone).
     pub prior_weight: f64,
     /// Weight of α H (placement); the paper's code uses 15 : 1.
@@ -139,6 +145,7 @@ impl Default for PlannerOptions {
         Self {
             grasp_weight: 1.0,
             prior_weight: 0.25,
+            min_grasp_probability: 0.0,
             place_weight: 15.0,
             object_clearance: 0.01,
             hand_clearance: 0.01,

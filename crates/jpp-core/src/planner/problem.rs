@@ -264,6 +264,29 @@ impl Cost for GraspCost {
     }
 }
 
+/// ln F(grasp) kept above ln(min_grasp_probability): however much the
+/// placement gains, the grasp must stay one the classifier believes in.
+struct GraspConfidence(Arc<Shared>);
+
+impl Constraint for GraspConfidence {
+    fn num_vars(&self) -> usize {
+        self.0.layout().grasp_span()
+    }
+    fn num_outputs(&self) -> usize {
+        1
+    }
+    fn eval(&self, z: &[f64], values: &mut [f64], jac: &mut [f64]) {
+        let sh = &self.0;
+        values[0] = grasp_chain(
+            sh,
+            z,
+            1.0,
+            |v| sh.model.head(&sh.encoding, &[*v]).ok().map(|o| (o[0].log_success(), o[0].log_success_grad())),
+            jac,
+        );
+    }
+}
+
 /// −w ln p(grasp) under the MDN prior: the grasp method's MAP objective
 /// (Lu et al. 2020) adds the prior to the classifier's log-likelihood.
 struct GraspPriorCost(Arc<Shared>);
@@ -650,6 +673,10 @@ pub(crate) fn build(shared: &Arc<Shared>, parts: Parts, fixed: &[(usize, f64)]) 
         p.add_cost("grasp_prior", GraspPriorCost(shared.clone()), &grasp_vars)?;
     }
     p.add_constraint("grasp_prior", GraspPrior(shared.clone()), &grasp_vars, &[shared.prior_floor], &[inf])?;
+    if o.min_grasp_probability > 0.0 {
+        let floor = o.min_grasp_probability.min(0.999).ln();
+        p.add_constraint("grasp_confidence", GraspConfidence(shared.clone()), &grasp_vars, &[floor], &[inf])?;
+    }
     if shared.scene.grasp_sdf.is_some() {
         p.add_constraint(
             "robot_grasp_clearance",
