@@ -392,7 +392,15 @@ fn seconds(p: &Plan) -> [f64; 5] {
     [t.sdf, t.priors, t.solve, t.motion, t.total]
 }
 
-/// The gist of a reason: up to its first parenthesis or semicolon.
+/// The gist of a reason: up to its first parenthesis or semicolon, with
+/// the names of the constraints an infeasible plan missed (not by how much).
 fn short(reason: &str) -> String {
-    reason.split([';', '(']).next().unwrap_or("").trim().to_string()
+    let head = reason.split([';', '(']).next().unwrap_or("").trim().to_string();
+    match reason.split_once("the best missed ") {
+        Some((_, missed)) => {
+            let names: Vec<&str> = missed.split(", ").filter_map(|m| m.split(" by ").next()).take(3).collect();
+            format!("{head}; missed {}", names.join(", "))
+        }
+        None => head,
+    }
 }
