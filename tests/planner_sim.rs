@@ -262,6 +262,14 @@ fn bad_clouds_are_errors_and_an_object_out_of_reach_is_unreachable() {
     empty.object.clear();
     let e = planner.plan(&empty, &Task::Pack, PlannerKind::Joint, &opts).unwrap_err();
     assert!(e.to_string().contains("object cloud is empty"), "{e}");
+    // Options and a table that leave nothing to plan are errors too.
+    let zero = PlannerOptions { grasp_starts: 0, ..PlannerOptions::default() };
+    let e = planner.plan(&clouds, &Task::Pack, PlannerKind::Joint, &zero).unwrap_err();
+    assert!(e.to_string().contains("grasp_starts must be at least 1"), "{e}");
+    let mut narrow = clouds.clone();
+    narrow.table.max[0] = narrow.table.min[0] + 0.06;
+    let e = planner.plan(&narrow, &Task::Pack, PlannerKind::Joint, &opts).unwrap_err();
+    assert!(e.to_string().contains("leaves no room inside the footprint margin"), "{e}");
     // The object 2 m away: no grasp is reachable, which is a plan status.
     let mut far = clouds.clone();
     for p in &mut far.object {

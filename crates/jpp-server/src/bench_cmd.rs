@@ -93,8 +93,35 @@ pub fn run(args: &BenchArgs) -> Result<String> {
         .join("\n"))
 }
 
-/// `path` relative to `dir` when it lies under it, else as given.
+/// `path` relative to the directory `dir` (with `..` where needed), for a
+/// link in a report written in `dir`.
 fn pathdiff(path: &Path, dir: &Path) -> String {
-    let (p, d) = (std::path::absolute(path).unwrap_or(path.into()), std::path::absolute(dir).unwrap_or(dir.into()));
-    p.strip_prefix(&d).map(|r| r.display().to_string()).unwrap_or_else(|_| path.display().to_string())
+    let abs = |p: &Path| {
+        let p = if p.as_os_str().is_empty() { Path::new(".") } else { p };
+        std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf())
+    };
+    let (p, d) = (abs(path), abs(dir));
+    let (pc, dc): (Vec<_>, Vec<_>) = (p.components().collect(), d.components().collect());
+    let common = pc.iter().zip(&dc).take_while(|(a, b)| a == b).count();
+    let mut rel = PathBuf::new();
+    for _ in common..dc.len() {
+        rel.push("..");
+    }
+    for c in &pc[common..] {
+        rel.push(c);
+    }
+    rel.display().to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::pathdiff;
+    use std::path::Path;
+
+    #[test]
+    fn report_links_are_relative_to_the_report() {
+        assert_eq!(pathdiff(Path::new("docs/results/a.png"), Path::new("docs")), "results/a.png");
+        assert_eq!(pathdiff(Path::new("out/bench/a.png"), Path::new("docs")), "../out/bench/a.png");
+        assert_eq!(pathdiff(Path::new("out/a.png"), Path::new("")), "out/a.png");
+    }
 }

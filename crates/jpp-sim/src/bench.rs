@@ -105,7 +105,7 @@ pub struct StepRecord {
     pub place_success: bool,
     /// The task likelihood at the executed pose (0 on failure).
     pub likelihood: f64,
-    /// The likelihood the planner predicted.
+    /// The same likelihood at the planned pose (0 without a plan).
     pub planned_likelihood: f64,
     /// The planner's predicted grasp probability.
     pub grasp_probability: f64,
@@ -144,6 +144,10 @@ fn held_out_objects() -> Vec<ObjectSpec> {
         .collect()
 }
 
+fn no_objects(what: &str) -> Error {
+    Error::Invalid(format!("the held-out set has no {what}"))
+}
+
 fn held_out(filter: impl Fn(&ObjectSpec) -> bool, n: usize) -> Result<Vec<ObjectSpec>> {
     let v: Vec<ObjectSpec> = in_split(&standard_library(), Split::Test).into_iter().filter(filter).take(n).collect();
     if v.len() < n {
@@ -161,8 +165,9 @@ fn scatter(
     objects: &[ObjectSpec],
     prefix: &str,
     region: Option<([f64; 2], f64)>,
+    min_gap: f64,
 ) -> Result<()> {
-    let cfg = SceneConfig::default();
+    let cfg = SceneConfig { min_gap, ..SceneConfig::default() };
     let i =
         scene.tables.iter().position(|t| t.name == table).ok_or_else(|| Error::Invalid(format!("no table {table}")))?;
     let real = scene.tables[i].clone();
@@ -198,6 +203,9 @@ fn try_scene(suite: Suite, k: usize, seed: u64, attempt: f64) -> Result<(Scene, 
     // Clutter that stays put: no balls, no lying capsules (they roll away when touched).
     let clutter: Vec<ObjectSpec> =
         library.iter().filter(|o| !o.is_rotation_invariant() && !o.name.contains("capsule")).cloned().collect();
+    if clutter.is_empty() {
+        return Err(no_objects("clutter"));
+    }
     let pick = |rng: &mut Xoshiro256PlusPlus, n: usize| -> Vec<ObjectSpec> {
         (0..n).map(|_| clutter[rng.random_range(0..clutter.len())].clone()).collect()
     };
@@ -205,11 +213,11 @@ fn try_scene(suite: Suite, k: usize, seed: u64, attempt: f64) -> Result<(Scene, 
     let steps = match suite {
         Suite::UnreachableTarget => {
             let objects = held_out_objects();
-            let target = objects[k % objects.len()].clone();
+            let target = objects.get(k % objects.len().max(1)).cloned().ok_or_else(|| no_objects("targets"))?;
             place_random(&mut scene, &mut rng, &cfg, "target", "pick", target)?;
             let n = 4 + k % 4;
             let c = pick(&mut rng, n);
-            scatter(&mut scene, &mut rng, "place", &c, "place_clutter_", None)?;
+            scatter(&mut scene, &mut rng, "place", &c, "place_clutter_", None, cfg.min_gap)?;
             // The far corner of the place table, at the object's centroid height.
             let z = scene.objects[0].object.height() / 2.0;
             vec![(
@@ -219,16 +227,24 @@ fn try_scene(suite: Suite, k: usize, seed: u64, attempt: f64) -> Result<(Scene, 
         }
         Suite::ClutterPack => {
             let objects = held_out_objects();
-            let target = objects[k % objects.len()].clone();
+            let target = objects.get(k % objects.len().max(1)).cloned().ok_or_else(|| no_objects("targets"))?;
             place_random(&mut scene, &mut rng, &cfg, "target", "pick", target)?;
             let c = pick(&mut rng, 3);
-            scatter(&mut scene, &mut rng, "pick", &c, "pick_clutter_", None)?;
+            scatter(&mut scene, &mut rng, "pick", &c, "pick_clutter_", None, cfg.min_gap)?;
             // A cluster in one corner of the place table.
             let n = 3 + k % 2;
             let c = pick(&mut rng, n);
             // (A cluster that does not fit is redrawn in a slightly larger square.)
             let corner = [[0.4, 0.25], [0.4, 0.45], [0.6, 0.25], [0.6, 0.45]][k % 4];
-            scatter(&mut scene, &mut rng, "place", &c, "place_clutter_", Some((corner, 0.26 + 0.01 * attempt)))?;
+            scatter(
+                &mut scene,
+                &mut rng,
+                "place",
+                &c,
+                "place_clutter_",
+                Some((corner, 0.26 + 0.01 * attempt)),
+                cfg.min_gap,
+            )?;
             vec![("target".to_string(), Task::Pack)]
         }
         Suite::Inline => {
@@ -240,19 +256,29 @@ fn try_scene(suite: Suite, k: usize, seed: u64, attempt: f64) -> Result<(Scene, 
                 },
                 4,
             )?;
-            scatter(&mut scene, &mut rng, "pick", &cups, "cup_", None)?;
+            // Far enough apart for the open hand between them.
+            scatter(&mut scene, &mut rng, "pick", &cups, "cup_", None, 0.07)?;
             let angle = rng.random_range(-0.4..0.4);
             (0..4).map(|i| (format!("cup_{i}"), Task::Inline { point: [0.5, 0.35], angle })).collect()
         }
         Suite::Stack => {
-            let blocks = held_out(
+            let mut blocks = held_out(
                 |o| {
                     let (lo, hi) = o.local_aabb();
                     o.name.contains("box") && hi.z < 0.11 && (hi.x - lo.x).min(hi.y - lo.y) < 0.076
                 },
                 5,
             )?;
-            scatter(&mut scene, &mut rng, "pick", &blocks, "block_", None)?;
+            // Narrowest first: the easiest to pinch go to the bottom of the stack.
+            let narrow = |o: &ObjectSpec| {
+                let (lo, hi) = o.local_aabb();
+                (hi.x - lo.x).min(hi.y - lo.y)
+            };
+            blocks.sort_by(|a, b| narrow(a).total_cmp(&narrow(b)));
+            // The largest are put on the pick table first, so that all fit.
+            for (i, o) in blocks.iter().enumerate().rev() {
+                place_random(&mut scene, &mut rng, &cfg, &format!("block_{i}"), "pick", o.clone())?;
+            }
             (0..5).map(|i| (format!("block_{i}"), Task::Stack { xy: [0.5, 0.35] })).collect()
         }
     };
@@ -328,7 +354,11 @@ impl Bench {
                 grasp_success: false,
                 place_success: false,
                 likelihood: 0.0,
-                planned_likelihood: plan.place_likelihood,
+                planned_likelihood: if plan.succeeded() {
+                    likelihood(cost.as_ref(), task, &m, &plan.place_transform)
+                } else {
+                    0.0
+                },
                 grasp_probability: plan.grasp_probability,
                 failure: String::new(),
                 in_hand_shift: None,

@@ -57,8 +57,10 @@ pub fn observe(scene: &Scene, object: &str, place_table: &str, seed: u64) -> Res
 }
 
 /// The plan as jpp-sim executes it: grasp and place at the planned joint
-/// configurations, the transfer through the interior waypoints of the
-/// planned transfer segment (none when it is a straight palm path).
+/// configurations, the transfer through via points. jpp-sim moves the palm
+/// on straight lines between via points, so a joint-space transfer (RRT-Connect)
+/// is passed densely — its timed samples every [`VIA_SPACING`] radians — and
+/// a straight palm path needs none.
 pub fn exec_plan(plan: &Plan, object: &str) -> Result<ExecPlan> {
     if !plan.succeeded() {
         return Err(Error::Invalid(format!("plan did not succeed: {} ({})", plan.status.name(), plan.reason)));
@@ -66,11 +68,8 @@ pub fn exec_plan(plan: &Plan, object: &str) -> Result<ExecPlan> {
     let transfer = plan
         .trajectory
         .iter()
-        .find(|s| s.name == "transfer")
-        .map(|s| {
-            let n = s.waypoints.len();
-            s.waypoints.iter().take(n.saturating_sub(1)).skip(1).map(|q| Waypoint::Joints { q: q.clone() }).collect()
-        })
+        .find(|s| s.name == "transfer" && !s.cartesian)
+        .map(|s| via_points(&s.positions))
         .unwrap_or_default();
     Ok(ExecPlan {
         object: object.to_string(),
@@ -80,6 +79,26 @@ pub fn exec_plan(plan: &Plan, object: &str) -> Result<ExecPlan> {
         transfer,
         object_pose: None,
     })
+}
+
+/// Joint change between the via points of a joint-space transfer (radians).
+/// jpp-sim stops the palm at every via point (a min-jerk move each), which
+/// shakes the object: at 0.1 rad the median in-hand shift of the
+/// unreachable-target suite was 1.2 m (objects dropped), at 0.3 rad 5 cm.
+/// Sparser via points follow the checked joint path less closely.
+pub const VIA_SPACING: f64 = 0.3;
+
+/// Interior samples of a joint path, at least [`VIA_SPACING`] apart (∞-norm).
+fn via_points(path: &[Vec<f64>]) -> Vec<Waypoint> {
+    let mut out = Vec::new();
+    let Some(mut last) = path.first() else { return out };
+    for q in path.iter().take(path.len().saturating_sub(1)).skip(1) {
+        if q.iter().zip(last).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max) >= VIA_SPACING {
+            out.push(Waypoint::Joints { q: q.clone() });
+            last = q;
+        }
+    }
+    out
 }
 
 /// [`exec_plan`] from a plan's JSON (as `jpp plan` writes it).
@@ -96,15 +115,17 @@ pub fn exec_plan_json(plan: &serde_json::Value, object: &str) -> Result<ExecPlan
             .and_then(|a| a.iter().map(|x| x.as_f64()).collect::<Option<Vec<f64>>>())
             .ok_or_else(|| Error::Invalid(format!("plan: '{what}' must be an array of numbers")))
     };
-    let transfer = match plan["trajectory"].as_array().and_then(|t| t.iter().find(|s| s["segment"] == "transfer")) {
+    let transfer = match plan["trajectory"]
+        .as_array()
+        .and_then(|t| t.iter().find(|s| s["segment"] == "transfer" && s["cartesian"] == false))
+    {
         Some(seg) => {
-            let w = seg["waypoints"].as_array().cloned().unwrap_or_default();
-            let n = w.len();
-            w.iter()
-                .take(n.saturating_sub(1))
-                .skip(1)
-                .map(|q| joints(q, "transfer waypoint").map(|q| Waypoint::Joints { q }))
-                .collect::<Result<_>>()?
+            let path = seg["positions"]
+                .as_array()
+                .map(|a| a.iter().map(|q| joints(q, "transfer position")).collect::<Result<Vec<_>>>())
+                .transpose()?
+                .unwrap_or_default();
+            via_points(&path)
         }
         None => vec![],
     };

@@ -514,7 +514,8 @@ pub fn judge_place(
     let x = sim.object_pose(obj);
     let position_error = (x.translation.vector - planned.translation.vector).norm();
     let tilt_deg = scene.objects[obj].object.tilt(&x.rotation, &planned.rotation).to_degrees();
-    let (on_table, speed, held) = (sim.on_a_table(obj), sim.object_speed(obj), sim.hand_touches(obj));
+    // Supported by a table, or by the objects it was stacked on.
+    let (on_table, speed, held) = (sim.object_touches_scene(obj), sim.object_speed(obj), sim.hand_touches(obj));
     let resting = on_table && speed < 0.05 && !held;
     let clutter: Vec<ClutterReport> = (0..sim.num_objects())
         .filter(|&i| i != obj)
@@ -530,13 +531,13 @@ pub fn judge_place(
         .collect();
     let reason = if !resting {
         let why = if !on_table {
-            "it touches no table".to_string()
+            "it touches neither a table nor another object".to_string()
         } else if held {
             "the hand still touches it".to_string()
         } else {
             format!("it still moves at {speed:.2} m/s")
         };
-        format!("object is not resting on a table: {why}")
+        format!("object is not resting: {why}")
     } else if position_error > th.place_tolerance {
         format!("object is {position_error:.3} m from its planned position")
     } else if tilt_deg > th.max_tilt_deg {

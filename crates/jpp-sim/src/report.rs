@@ -35,7 +35,7 @@ pub struct Summary {
     pub failures: BTreeMap<String, usize>,
 }
 
-/// The failure's kind: its text up to the first colon after the stage, numbers dropped.
+/// The failure's kind: its text with every number replaced by `x`.
 fn kind_of(failure: &str) -> String {
     // Numbers (with a sign or decimals) become `x`, so that like failures count together.
     let mut out = String::new();

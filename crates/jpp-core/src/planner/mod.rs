@@ -4,7 +4,8 @@
 //! Scene (clouds, table) ──SceneModel::build──▶ place/grasp SDFs, object points, voxel grid
 //!   ──encoder──▶ features ──MDN──▶ grasp samples ──IK──▶ q_g starts
 //!   ──footprint prior (per grasp)──▶ (x, y, yaw) ──IK──▶ q_p starts
-//!   ──augmented Lagrangian / projected BFGS, multi-start──▶ best feasible z = [q_g | s | q_p]
+//!   ──augmented Lagrangian / projected BFGS, multi-start──▶ best feasible
+//!     z = [q_g | s | q_p | q_pg | q_pp] (grasp, preshape, place, pre-grasp, pre-place)
 //!   ──motion (Cartesian segments + RRT-Connect)──▶ Plan
 //! ```
 //!
@@ -90,7 +91,7 @@ pub struct PlannerOptions {
     /// Footprint placements tried by IK for the sequential planner's grasp
     /// (half as many per grasp for the joint planner's pool).
     pub place_tries: usize,
-    /// Grasps × placements paired by the sampling planner.
+    /// Grasps the sampling planner pairs with placements.
     pub sampling_grasps: usize,
     /// Placements per grasp of the sampling planner.
     pub sampling_places: usize,
@@ -194,6 +195,80 @@ impl Default for PlannerOptions {
     }
 }
 
+impl PlannerOptions {
+    /// Checks counts, distances and weights, and that the table leaves room
+    /// inside the footprint margin.
+    pub fn validate(&self, table: &Table) -> Result<()> {
+        let counts = [
+            ("grasp_samples", self.grasp_samples),
+            ("grasp_starts", self.grasp_starts),
+            ("places_per_grasp", self.places_per_grasp),
+            ("joint_grasp_pool", self.joint_grasp_pool),
+            ("place_tries", self.place_tries),
+            ("sampling_grasps", self.sampling_grasps),
+            ("sampling_places", self.sampling_places),
+            ("sampling_refine", self.sampling_refine),
+            ("motion_attempts", self.motion_attempts),
+        ];
+        if let Some((name, _)) = counts.iter().find(|c| c.1 == 0) {
+            return Err(Error::InvalidInput(format!("planner option {name} must be at least 1")));
+        }
+        let non_negative = [
+            ("grasp_weight", self.grasp_weight),
+            ("prior_weight", self.prior_weight),
+            ("place_weight", self.place_weight),
+            ("object_clearance", self.object_clearance),
+            ("hand_clearance", self.hand_clearance),
+            ("table_margin", self.table_margin),
+            ("joint_margin", self.joint_margin),
+            ("footprint_margin", self.footprint_margin),
+            ("pre_near_weight", self.pre_near_weight),
+            ("pregrasp_distance", self.pregrasp_distance),
+            ("retreat_distance", self.retreat_distance),
+            ("lift_height", self.lift_height),
+            ("reach_slack", self.reach_slack),
+            ("motion_clearance", self.motion_clearance),
+            ("min_grasp_probability", self.min_grasp_probability),
+        ];
+        if let Some((name, v)) = non_negative.iter().find(|c| !(c.1.is_finite() && c.1 >= 0.0)) {
+            return Err(Error::InvalidInput(format!("planner option {name} must be finite and ≥ 0, got {v}")));
+        }
+        let positive = [
+            ("upright_tolerance", self.upright_tolerance),
+            ("prior_cell", self.prior_cell),
+            ("feasibility_tolerance", self.feasibility_tolerance),
+            ("max_velocity", self.max_velocity),
+            ("max_acceleration", self.max_acceleration),
+            ("pre_pose_tolerance[0]", self.pre_pose_tolerance[0]),
+            ("pre_pose_tolerance[1]", self.pre_pose_tolerance[1]),
+        ];
+        if let Some((name, v)) = positive.iter().find(|c| !(c.1.is_finite() && c.1 > 0.0)) {
+            return Err(Error::InvalidInput(format!("planner option {name} must be finite and > 0, got {v}")));
+        }
+        if !(self.prior_mass > 0.0 && self.prior_mass <= 1.0) {
+            return Err(Error::InvalidInput(format!(
+                "planner option prior_mass must be in (0, 1], got {}",
+                self.prior_mass
+            )));
+        }
+        let [lo, hi] = self.rest_gap;
+        if !(lo.is_finite() && hi.is_finite() && 0.0 <= lo && lo <= hi) {
+            return Err(Error::InvalidInput(format!(
+                "planner option rest_gap must be 0 ≤ min ≤ max, got {:?}",
+                self.rest_gap
+            )));
+        }
+        let room = (table.max[0] - table.min[0]).min(table.max[1] - table.min[1]);
+        if room <= 2.0 * self.footprint_margin {
+            return Err(Error::InvalidInput(format!(
+                "the table ({room:.3} m across) leaves no room inside the footprint margin of {} m",
+                self.footprint_margin
+            )));
+        }
+        Ok(())
+    }
+}
+
 /// The planner: a robot and a grasp model, reused across requests.
 pub struct Planner {
     robot: HandArm,
@@ -284,6 +359,7 @@ impl Planner {
         opts: &PlannerOptions,
         start: Instant,
     ) -> Result<Plan> {
+        opts.validate(&scene.table)?;
         let sdf_seconds = scene.build_seconds;
         let t_prior = Instant::now();
         let encoding = self.model.encode(&scene.object.voxels)?;
@@ -408,11 +484,10 @@ impl Planner {
                 return Ok(plan);
             }
         }
+        // A plan finished after the deadline is still a plan: the deadline
+        // only stops stages from starting.
         plan.status = PlanStatus::Success;
         plan.timings.total = start.elapsed().as_secs_f64();
-        if timed_out(&mut plan) {
-            return Ok(plan);
-        }
         Ok(plan)
     }
 

@@ -151,9 +151,11 @@ pub struct Plan {
     pub trajectory: Vec<Segment>,
     /// Seconds per stage.
     pub timings: Timings,
-    /// Solver starts tried, and how many ended feasible.
+    /// Candidates tried: solver starts (joint; sequential: both stages
+    /// together), or sampled grasp × placement pairs (sampling).
     pub starts: usize,
-    /// Feasible starts.
+    /// Solves that ended feasible (sequential: of the placement stage;
+    /// sampling: of the refined pairs).
     pub feasible_starts: usize,
 }
 

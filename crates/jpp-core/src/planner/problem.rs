@@ -1,5 +1,7 @@
-//! The paper's Eq. 4 as a [`Problem`]: decision vector `z = [q_g | s | q_p]`,
-//! the grasp and placement costs, and the named constraints.
+//! The paper's Eq. 4 as a [`Problem`]: decision vector
+//! `z = [q_g | s | q_p | q_pg | q_pp]` (grasp arm joints, preshape, place
+//! arm joints, pre-grasp and pre-place arm joints; 4n + 1 values), the
+//! grasp and placement costs, and the named constraints.
 //!
 //! Kinematics: `X_WP_g = FK(q_g)`, `X_WP_p = FK(q_p)`; the object rides in
 //! the hand, so the place transform is `T = X_WP_p · X_WP_g⁻¹` and the
