@@ -81,12 +81,10 @@ pub fn exec_plan(plan: &Plan, object: &str) -> Result<ExecPlan> {
     })
 }
 
-/// Joint change between the via points of a joint-space transfer (radians).
-/// jpp-sim stops the palm at every via point (a min-jerk move each), which
-/// shakes the object: at 0.1 rad the median in-hand shift of the
-/// unreachable-target suite was 1.2 m (objects dropped), at 0.3 rad 5 cm.
-/// Sparser via points follow the checked joint path less closely.
-pub const VIA_SPACING: f64 = 0.3;
+/// Joint change between the via points of a joint-space transfer
+/// (radians). jpp-sim passes via points without stopping, so they can be
+/// dense enough for its straight palm legs to follow the checked joint path.
+pub const VIA_SPACING: f64 = 0.1;
 
 /// Interior samples of a joint path, at least [`VIA_SPACING`] apart (∞-norm).
 fn via_points(path: &[Vec<f64>]) -> Vec<Waypoint> {

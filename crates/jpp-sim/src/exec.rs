@@ -251,6 +251,41 @@ fn drive(sim: &mut SimWorld, to: &Isometry3<f64>, seconds: f64, every: usize, w:
     drive_until(sim, to, seconds, every, w, &|_| false);
 }
 
+/// Moves the palm through `path` without stopping at its corners: each leg
+/// a straight line and a slerp taking [`move_seconds`] at `speed`, the
+/// whole path on one minimum-jerk time scaling (so it starts and stops at
+/// rest, and passes its via points moving).
+fn drive_path(sim: &mut SimWorld, path: &[Isometry3<f64>], speed: f64, every: usize, w: &mut dyn Watch) {
+    let Some(from) = sim.palm_pose() else { return };
+    let mut legs: Vec<(Isometry3<f64>, Isometry3<f64>, f64)> = Vec::with_capacity(path.len());
+    let mut a = from;
+    for b in path {
+        legs.push((a, *b, move_seconds(&a, b, speed)));
+        a = *b;
+    }
+    let total: f64 = legs.iter().map(|l| l.2).sum();
+    if legs.is_empty() || total <= 0.0 {
+        return;
+    }
+    let n = (total / sim.params().dt).round().max(1.0) as usize;
+    for k in 1..=n {
+        let mut t = min_jerk(k as f64 / n as f64) * total;
+        let mut x = legs[legs.len() - 1].1;
+        for (a, b, secs) in &legs {
+            if t <= *secs {
+                x = a.lerp_slerp(b, (t / secs).clamp(0.0, 1.0));
+                break;
+            }
+            t -= secs;
+        }
+        sim.set_palm_target(&x);
+        sim.step();
+        if k % every.max(1) == 0 || k == n {
+            w.see(sim, &x);
+        }
+    }
+}
+
 /// Like [`drive`], but a guarded move: stops after the first step at
 /// which `stop` holds; returns where the palm stopped.
 fn drive_until(
@@ -678,10 +713,8 @@ pub fn execute(
     let every = th.arm_check_every;
     let place_outcome = if g.success {
         let preplace = raised(&place, th.lift_height);
-        for x in via.iter().chain([&preplace]) {
-            let from = sim.palm_pose().unwrap_or(*x);
-            drive(&mut sim, x, move_seconds(&from, x, th.transfer_speed), every, &mut watch);
-        }
+        let path: Vec<Isometry3<f64>> = via.iter().copied().chain([preplace]).collect();
+        drive_path(&mut sim, &path, th.transfer_speed, every, &mut watch);
         record(&sim, "transfer", &mut phases);
         // A guarded descent: stop when the held object touches anything
         // but the hand (the table, or clutter it is packed against).

@@ -629,27 +629,18 @@ impl Planner {
         // lowest objective (at most `places_per_grasp` per grasp) win.
         let pool = grasps.len().min(opts.joint_grasp_pool.max(opts.grasp_starts));
         let tol = opts.feasibility_tolerance;
-        let mut pairs: Vec<(bool, f64, usize, Vec<f64>)> = grasps[..pool]
+        let pairs: Vec<Vec<f64>> = grasps[..pool]
             .par_iter()
             .enumerate()
             .flat_map_iter(|(i, g)| {
                 self.place_starts(sh, g, opts.places_per_grasp, opts.place_tries / 2, opts.seed ^ i as u64)
-                    .into_iter()
-                    .map(move |z| (i, z))
-            })
-            .map(|(i, z)| {
-                let mut grad = vec![0.0; z.len()];
-                let f = full.eval_cost(&z, &mut grad).unwrap_or(f64::INFINITY);
-                let v = margins(full, &z).map(|m| worst(&m)).unwrap_or(f64::INFINITY);
-                (v > tol, if f.is_finite() { f } else { f64::INFINITY }, i, z)
             })
             .collect();
         if pairs.is_empty() {
             return Ok(Err((PlanStatus::Unreachable, no_place_reason(pool), 0)));
         }
-        pairs.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2)));
         let starts: Vec<Vec<f64>> =
-            pairs.into_iter().take(opts.grasp_starts * opts.places_per_grasp).map(|p| p.3).collect();
+            rank(full, pairs, tol).into_iter().take(opts.grasp_starts * opts.places_per_grasp).collect();
         Ok(Ok(self.best_of(full, &starts, &opts.solver, tol)?))
     }
 
@@ -713,18 +704,8 @@ impl Planner {
             return Ok(Err((PlanStatus::Unreachable, no_place_reason(opts.sampling_grasps.min(grasps.len())), 0)));
         }
         let tol = opts.feasibility_tolerance;
-        let mut scored: Vec<(bool, f64, Vec<f64>)> = pairs
-            .into_par_iter()
-            .map(|z| {
-                let mut g = vec![0.0; z.len()];
-                let f = full.eval_cost(&z, &mut g).unwrap_or(f64::INFINITY);
-                let v = margins(full, &z).map(|m| worst(&m)).unwrap_or(f64::INFINITY);
-                (v > tol, if f.is_finite() { f } else { f64::INFINITY }, z)
-            })
-            .collect();
-        let sampled = scored.len();
-        scored.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
-        let refine: Vec<Vec<f64>> = scored.into_iter().take(opts.sampling_refine).map(|s| s.2).collect();
+        let sampled = pairs.len();
+        let refine: Vec<Vec<f64>> = rank(full, pairs, tol).into_iter().take(opts.sampling_refine).collect();
         let short = SolverOptions { max_outer: 6, max_inner: 40, ..opts.solver };
         let (best, c) = self.best_of(full, &refine, &short, tol)?;
         Ok(Ok((best, (sampled, c.1))))
@@ -956,6 +937,22 @@ impl Planner {
         }
         Ok(Ok(out))
     }
+}
+
+/// Candidate points, best first: those meeting every constraint (within
+/// `tol`) before the rest, each group by objective; ties keep their order.
+fn rank(problem: &Problem, zs: Vec<Vec<f64>>, tol: f64) -> Vec<Vec<f64>> {
+    let mut scored: Vec<(bool, f64, Vec<f64>)> = zs
+        .into_par_iter()
+        .map(|z| {
+            let mut grad = vec![0.0; z.len()];
+            let f = problem.eval_cost(&z, &mut grad).unwrap_or(f64::INFINITY);
+            let v = margins(problem, &z).map(|m| worst(&m)).unwrap_or(f64::INFINITY);
+            (v > tol, if f.is_finite() { f } else { f64::INFINITY }, z)
+        })
+        .collect();
+    scored.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    scored.into_iter().map(|s| s.2).collect()
 }
 
 /// Largest joint difference.
