@@ -3,11 +3,9 @@
 //! the hand's spheres at the grasp and at the place (orange outlines) and
 //! the palm's path (purple). +x to the right, +y up, 4 pixels per cm.
 
-use std::fs::File;
-use std::io::BufWriter;
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use jpp_core::planner::{HandArm, Plan, Scene, SpherePoses};
 use nalgebra::Point3;
 
@@ -100,12 +98,5 @@ pub fn write(path: &Path, scene: &Scene, plan: &Plan, robot: &HandArm) -> Result
             }
         }
     }
-    let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-    let mut enc = png::Encoder::new(BufWriter::new(file), w as u32, h as u32);
-    enc.set_color(png::ColorType::Rgb);
-    enc.set_depth(png::BitDepth::Eight);
-    let mut writer = enc.write_header().with_context(|| format!("cannot write {}", path.display()))?;
-    writer.write_image_data(&c.rgb).with_context(|| format!("cannot write {}", path.display()))?;
-    writer.finish().with_context(|| format!("cannot write {}", path.display()))?;
-    Ok(())
+    crate::slice_png::write_rgb(path, w, h, &c.rgb)
 }

@@ -48,12 +48,17 @@ pub fn write(path: &Path, field: &DistanceField, z: f64) -> Result<()> {
             rgb.extend_from_slice(&px);
         }
     }
+    write_rgb(path, w, h, &rgb)
+}
+
+/// Writes an 8-bit RGB image, rows top to bottom, as a PNG file.
+pub(crate) fn write_rgb(path: &Path, w: usize, h: usize, rgb: &[u8]) -> Result<()> {
     let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
     let mut enc = png::Encoder::new(BufWriter::new(file), w as u32, h as u32);
     enc.set_color(png::ColorType::Rgb);
     enc.set_depth(png::BitDepth::Eight);
     let mut writer = enc.write_header().with_context(|| format!("cannot write {}", path.display()))?;
-    writer.write_image_data(&rgb).with_context(|| format!("cannot write {}", path.display()))?;
+    writer.write_image_data(rgb).with_context(|| format!("cannot write {}", path.display()))?;
     writer.finish().with_context(|| format!("cannot write {}", path.display()))?;
     Ok(())
 }

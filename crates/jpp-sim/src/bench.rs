@@ -136,12 +136,8 @@ pub struct TrialRecord {
 }
 
 /// The 10 held-out objects of `unreachable-target` (no lying capsules, no balls).
-fn held_out_objects() -> Vec<ObjectSpec> {
-    in_split(&standard_library(), Split::Test)
-        .into_iter()
-        .filter(|o| !o.is_rotation_invariant() && !o.name.contains("capsule"))
-        .take(10)
-        .collect()
+fn held_out_objects() -> Result<Vec<ObjectSpec>> {
+    held_out(|o| !o.is_rotation_invariant() && !o.name.contains("capsule"), 10)
 }
 
 fn no_objects(what: &str) -> Error {
@@ -212,8 +208,8 @@ fn try_scene(suite: Suite, k: usize, seed: u64, attempt: f64) -> Result<(Scene, 
     let cfg = SceneConfig::default();
     let steps = match suite {
         Suite::UnreachableTarget => {
-            let objects = held_out_objects();
-            let target = objects.get(k % objects.len().max(1)).cloned().ok_or_else(|| no_objects("targets"))?;
+            let objects = held_out_objects()?;
+            let target = objects[k % objects.len()].clone();
             place_random(&mut scene, &mut rng, &cfg, "target", "pick", target)?;
             let n = 4 + k % 4;
             let c = pick(&mut rng, n);
@@ -226,8 +222,8 @@ fn try_scene(suite: Suite, k: usize, seed: u64, attempt: f64) -> Result<(Scene, 
             )]
         }
         Suite::ClutterPack => {
-            let objects = held_out_objects();
-            let target = objects.get(k % objects.len().max(1)).cloned().ok_or_else(|| no_objects("targets"))?;
+            let objects = held_out_objects()?;
+            let target = objects[k % objects.len()].clone();
             place_random(&mut scene, &mut rng, &cfg, "target", "pick", target)?;
             let c = pick(&mut rng, 3);
             scatter(&mut scene, &mut rng, "pick", &c, "pick_clutter_", None, cfg.min_gap)?;

@@ -227,7 +227,6 @@ fn colour(planner: &str) -> [u8; 3] {
 pub fn likelihood_png(records: &[TrialRecord]) -> Result<Vec<u8>> {
     let planners: Vec<&str> = {
         let mut v: Vec<&str> = records.iter().map(|r| r.planner.as_str()).collect();
-        v.dedup();
         v.sort();
         v.dedup();
         v

@@ -754,19 +754,16 @@ impl Planner {
         if self.robot.spheres(q, s, &mut sp).is_err() {
             return false;
         }
-        // The object's bounding sphere, to skip the exact check when far.
-        let pts = &sh.scene.object.points;
-        let centre = pts.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / pts.len().max(1) as f64;
-        let radius = pts.iter().map(|p| (p.coords - centre).norm()).fold(0.0, f64::max);
-        let bound = (Point3::from(centre), radius);
-        let sdf_ok = |p: &Point3<f64>, r: f64| {
+        let bound = sh.scene.object.bound;
+        // Clear of both scene SDFs by `margin`, and of the table by `table`.
+        let sdf_ok = |p: &Point3<f64>, r: f64, table: f64| {
             scene::scene_distance(sh.scene.place_sdf.as_ref(), p, free).0 - r >= margin
                 && scene::scene_distance(sh.scene.grasp_sdf.as_ref(), p, free).0 - r >= margin
-                && sh.scene.table.distance(p).0 - r >= margin
+                && sh.scene.table.distance(p).0 - r >= table
         };
         for (i, c) in sp.centers.iter().enumerate() {
             let r = self.robot.radii()[i];
-            if !sdf_ok(c, r) {
+            if !sdf_ok(c, r, margin) {
                 return false;
             }
             if support && self.robot.on_hand[i] && c.z - r < sh.scene.object.support_z {
@@ -784,12 +781,7 @@ impl Planner {
             // The carried object comes down to the table at the place: its
             // points need only stay out of the table, not a margin off it.
             let Ok(x) = self.robot.palm(q) else { return false };
-            return points.iter().all(|p| {
-                let w = x * p;
-                scene::scene_distance(sh.scene.place_sdf.as_ref(), &w, free).0 >= margin
-                    && scene::scene_distance(sh.scene.grasp_sdf.as_ref(), &w, free).0 >= margin
-                    && sh.scene.table.distance(&w).0 >= 0.0
-            });
+            return points.iter().all(|p| sdf_ok(&(x * p), 0.0, 0.0));
         }
         true
     }

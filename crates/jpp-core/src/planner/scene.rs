@@ -131,6 +131,8 @@ pub struct ObjectModel {
     pub points: Vec<Point3<f64>>,
     /// The 32³ grid the grasp network reads.
     pub voxels: VoxelGrid,
+    /// A sphere around `points` (centre, radius), to skip exact checks far away.
+    pub bound: (Point3<f64>, f64),
 }
 
 /// A scene made ready for planning.
@@ -282,7 +284,10 @@ impl SceneModel {
             }
             h *= 1.25;
         };
-        let object = ObjectModel { cloud: scene.object.clone(), frame, support_z, points, voxels };
+        let centre = points.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / points.len().max(1) as f64;
+        let radius = points.iter().map(|p| (p.coords - centre).norm()).fold(0.0, f64::max);
+        let bound = (Point3::from(centre), radius);
+        let object = ObjectModel { cloud: scene.object.clone(), frame, support_z, points, voxels, bound };
 
         let table = scene.table;
         let clutter: Vec<Point3<f64>> =
