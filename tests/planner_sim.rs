@@ -199,8 +199,13 @@ fn each_task_cost_moves_the_placement_its_way() {
         let (y0, y1) = all.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| (l.min(p.y), h.max(p.y)));
         (x1 - x0) * (y1 - y0)
     };
-    let packed = plan(&clouds, &Task::Pack, PlannerKind::Joint);
-    let corner = plan(&clouds, &target(0.3, 0.12), PlannerKind::Joint);
+    // The paper's 15 : 1 weighting, so that the task term dominates the
+    // grasp's (the default, 5, trades some packing for a surer grasp).
+    let strong = PlannerOptions { place_weight: 15.0, ..PlannerOptions::default() };
+    let plan_strong =
+        |task: &Task| Planner::bundled().unwrap().plan(&clouds, task, PlannerKind::Joint, &strong).unwrap();
+    let packed = plan_strong(&Task::Pack);
+    let corner = plan_strong(&target(0.3, 0.12));
     assert!(packed.succeeded() && corner.succeeded(), "{} / {}", packed.reason, corner.reason);
     println!("bounding box: packed {:.4} m², corner {:.4} m²", area(&packed), area(&corner));
     assert!(area(&packed) < area(&corner) - 0.005);

@@ -114,6 +114,14 @@ pub struct StepRecord {
     /// How far the object moved in the hand between the lift and the end
     /// of the transfer (metres; None if it got no further than the grasp).
     pub in_hand_shift: Option<f64>,
+    /// How far the object's centre sat, after the lift, from where the plan
+    /// put it in the palm (metres; the closing fingers and the lift move it).
+    #[serde(default)]
+    pub grasp_offset: Option<f64>,
+    /// How far the object was from its planned position just before the
+    /// fingers opened (metres; the carry, before the release).
+    #[serde(default)]
+    pub release_error: Option<f64>,
     /// Plan time per stage (seconds): sdf, priors, solve, motion, total.
     pub plan_seconds: [f64; 5],
 }
@@ -299,8 +307,10 @@ pub struct Bench {
     planner: Planner,
     hand: HandModel,
     arm: ArmModel,
-    params: SimParams,
-    thresholds: Thresholds,
+    /// Physics settings of every execution.
+    pub params: SimParams,
+    /// How every execution is judged.
+    pub thresholds: Thresholds,
     /// Options of every plan.
     pub options: PlannerOptions,
 }
@@ -358,6 +368,8 @@ impl Bench {
                 grasp_probability: plan.grasp_probability,
                 failure: String::new(),
                 in_hand_shift: None,
+                grasp_offset: None,
+                release_error: None,
                 plan_seconds: seconds(&plan),
             };
             if plan.status != PlanStatus::Success {
@@ -379,6 +391,16 @@ impl Bench {
             if let (Some(a), Some(b)) = (in_palm("grasp"), in_palm("transfer")) {
                 rec.in_hand_shift = Some((a.translation.vector - b.translation.vector).norm());
             }
+            // Where the plan has the object in the palm, and at the release.
+            let planned_in_palm = plan.grasp_palm.inverse() * before;
+            let at = |phase: &str| out.phases.iter().find(|p| p.phase == phase);
+            if let Some(a) = in_palm("grasp") {
+                rec.grasp_offset = Some((a.translation.vector - planned_in_palm.translation.vector).norm());
+            }
+            if let Some(p) = at("descend") {
+                let planned = plan.place_palm * planned_in_palm;
+                rec.release_error = Some((p.object.iso().translation.vector - planned.translation.vector).norm());
+            }
             let after = scene.objects[i].pose.iso();
             rec.failure = if !out.grasp.success {
                 format!("grasp: {}", out.grasp.reason)
@@ -387,7 +409,7 @@ impl Bench {
             } else if let Some((link, what)) = out.arm.collisions.first() {
                 format!("arm: {link} hit {what}")
             } else if out.arm.unreachable > 0 {
-                format!("arm: {} palm poses out of reach", out.arm.unreachable)
+                format!("arm: {} palm poses out of reach ({})", out.arm.unreachable, out.arm.unreachable_in.join(", "))
             } else {
                 String::new()
             };

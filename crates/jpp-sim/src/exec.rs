@@ -232,6 +232,8 @@ fn move_seconds(a: &Isometry3<f64>, b: &Isometry3<f64>, speed: f64) -> f64 {
 /// Something that watches the motion every few steps (the arm check).
 trait Watch {
     fn see(&mut self, sim: &SimWorld, palm_target: &Isometry3<f64>);
+    /// The arm is known to be at `q` (a planned configuration it passes).
+    fn reseed(&mut self, _q: &[f64]) {}
 }
 
 struct NoWatch;
@@ -254,8 +256,16 @@ fn drive(sim: &mut SimWorld, to: &Isometry3<f64>, seconds: f64, every: usize, w:
 /// Moves the palm through `path` without stopping at its corners: each leg
 /// a straight line and a slerp taking [`move_seconds`] at `speed`, the
 /// whole path on one minimum-jerk time scaling (so it starts and stops at
-/// rest, and passes its via points moving).
-fn drive_path(sim: &mut SimWorld, path: &[Isometry3<f64>], speed: f64, every: usize, w: &mut dyn Watch) {
+/// rest, and passes its via points moving). `joints[i]`, where given, is
+/// the arm configuration at `path[i]`, handed to the watch as it passes.
+fn drive_path(
+    sim: &mut SimWorld,
+    path: &[Isometry3<f64>],
+    joints: &[Option<Vec<f64>>],
+    speed: f64,
+    every: usize,
+    w: &mut dyn Watch,
+) {
     let Some(from) = sim.palm_pose() else { return };
     let mut legs: Vec<(Isometry3<f64>, Isometry3<f64>, f64)> = Vec::with_capacity(path.len());
     let mut a = from;
@@ -268,15 +278,23 @@ fn drive_path(sim: &mut SimWorld, path: &[Isometry3<f64>], speed: f64, every: us
         return;
     }
     let n = (total / sim.params().dt).round().max(1.0) as usize;
+    let mut passed = 0;
     for k in 1..=n {
         let mut t = min_jerk(k as f64 / n as f64) * total;
-        let mut x = legs[legs.len() - 1].1;
-        for (a, b, secs) in &legs {
+        let (mut x, mut leg) = (legs[legs.len() - 1].1, legs.len() - 1);
+        for (i, (a, b, secs)) in legs.iter().enumerate() {
             if t <= *secs {
-                x = a.lerp_slerp(b, (t / secs).clamp(0.0, 1.0));
+                (x, leg) = (a.lerp_slerp(b, (t / secs).clamp(0.0, 1.0)), i);
                 break;
             }
             t -= secs;
+        }
+        // Via points passed since the last step: the arm is at their joints.
+        while passed < leg {
+            if let Some(Some(q)) = joints.get(passed) {
+                w.reseed(q);
+            }
+            passed += 1;
         }
         sim.set_palm_target(&x);
         sim.step();
@@ -502,6 +520,9 @@ pub struct ArmReport {
     pub checks: usize,
     /// Checks at which IK found no configuration for the palm pose.
     pub unreachable: usize,
+    /// The phases (as in [`PhaseRecord`]) in which those checks were, in order.
+    #[serde(default)]
+    pub unreachable_in: Vec<String>,
 }
 
 /// Where the palm and the moved object were at the end of a phase.
@@ -597,9 +618,18 @@ struct ArmWatch<'a> {
     statics: Vec<(String, SharedShape, Isometry3<f64>)>,
     pairs: BTreeSet<(String, String)>,
     report: ArmReport,
+    /// The phase being executed.
+    phase: &'static str,
 }
 
 impl Watch for ArmWatch<'_> {
+    /// IK along a palm path follows the nearest solution of the redundant
+    /// arm, which can drift from the plan's branch; where the plan gives
+    /// the joints, the check goes on from them.
+    fn reseed(&mut self, q: &[f64]) {
+        self.q = q.to_vec();
+    }
+
     fn see(&mut self, sim: &SimWorld, palm: &Isometry3<f64>) {
         self.report.checks += 1;
         let target = self.base.inverse() * palm;
@@ -607,6 +637,9 @@ impl Watch for ArmWatch<'_> {
             Some(q) => self.q = q,
             None => {
                 self.report.unreachable += 1;
+                if self.report.unreachable_in.last().is_none_or(|p| p != self.phase) {
+                    self.report.unreachable_in.push(self.phase.to_string());
+                }
                 return;
             }
         }
@@ -695,6 +728,7 @@ pub fn execute(
         statics,
         pairs: BTreeSet::new(),
         report: ArmReport::default(),
+        phase: "grasp",
     };
     let pregrasp = backed_off(&grasp, th.pregrasp_distance);
     sim.add_hand(hand, &pregrasp, plan.preshape)?;
@@ -714,17 +748,33 @@ pub fn execute(
     let place_outcome = if g.success {
         let preplace = raised(&place, th.lift_height);
         let path: Vec<Isometry3<f64>> = via.iter().copied().chain([preplace]).collect();
-        drive_path(&mut sim, &path, th.transfer_speed, every, &mut watch);
+        watch.phase = "transfer";
+        let joints: Vec<Option<Vec<f64>>> = plan
+            .transfer
+            .iter()
+            .map(|w| match w {
+                Waypoint::Joints { q } => Some(q.clone()),
+                Waypoint::Palm { .. } => None,
+            })
+            .collect();
+        drive_path(&mut sim, &path, &joints, th.transfer_speed, every, &mut watch);
         record(&sim, "transfer", &mut phases);
+        watch.phase = "descend";
+        // The descent and the retreat are near the planned place configuration.
+        if let Waypoint::Joints { q } = &plan.place {
+            watch.reseed(q);
+        }
         // A guarded descent: stop when the held object touches anything
         // but the hand (the table, or clutter it is packed against).
         let place = drive_until(&mut sim, &place, th.lift_height / th.approach_speed, every, &mut watch, &|s| {
             s.object_touches_scene(obj)
         });
         record(&sim, "descend", &mut phases);
+        watch.phase = "open";
         sim.drive_fingers(-sim.params().finger_speed);
         hold(&mut sim, th.open_seconds, every, &mut watch);
         record(&sim, "open", &mut phases);
+        watch.phase = "retreat";
         let retreat = backed_off(&place, th.retreat_distance);
         drive(&mut sim, &retreat, th.retreat_distance / th.approach_speed, every, &mut watch);
         record(&sim, "retreat", &mut phases);

@@ -47,6 +47,12 @@ pub struct SimParams {
     /// Extra solver iterations for the finger links (their joints carry
     /// the object's weight to the kinematic palm).
     pub finger_extra_iterations: usize,
+    /// Solve friction in rapier's position-correction (bias) pass too.
+    /// rapier 0.36 leaves it out by default, for tall stacks; then a held
+    /// object creeps down between the fingers, about 2 mm/s for a box
+    /// pinched at its middle, though its weight is well inside the
+    /// friction cone (`crates/jpp-sim/tests/grasp.rs` measures it).
+    pub friction_in_bias_pass: bool,
 }
 
 impl Default for SimParams {
@@ -61,6 +67,7 @@ impl Default for SimParams {
             link_mass: 0.05,
             finger_extra_iterations: 16,
             contact_frequency: 30.0,
+            friction_in_bias_pass: true,
         }
     }
 }
@@ -146,6 +153,7 @@ impl SimWorld {
         // that and would keep pushing on stale contact points, so every
         // pair is recomputed every step.
         world.integration_parameters.contact_recycling = false;
+        world.integration_parameters.friction_in_bias_pass = params.friction_in_bias_pass;
         // Contacts are springs scaled by the bodies' masses; with 50 g
         // finger links rapier's default (30 Hz) lets a squeezing fingertip
         // sink ~5 mm into the object. A stiffer contact keeps it on the

@@ -111,3 +111,28 @@ fn bad_grasps_are_errors_not_panics() {
     stalled.shake_seconds = f64::INFINITY;
     assert!(label_grasp(&hand, &o, &Pose::default(), &g, &stalled).is_err());
 }
+
+/// Slip of a grasp held still for `hold` seconds after the lift (no shake).
+fn slip_after(hold: f64, friction_in_bias_pass: bool) -> f64 {
+    let (hand, reach, mut opts) = setup();
+    let o = cracker();
+    opts.shake_seconds = 0.0;
+    opts.thresholds.hold_seconds = hold;
+    opts.params.friction_in_bias_pass = friction_in_bias_pass;
+    let g = top_grasp(&reach, [0.0, 0.0], o.height(), 0.0, 0.08, 0.0);
+    let out = label_grasp(&hand, &o, &Pose::default(), &g, &opts).unwrap();
+    assert!(out.success, "{out:?}");
+    out.slip
+}
+
+/// Static friction holds: a box pinched at its middle, its weight well
+/// inside the friction cone, stays put in the hand. Between 1 s and 6 s of
+/// holding still it may settle by a few millimetres, not creep out; with
+/// rapier's default (no friction in the bias pass) it slides about 9 mm.
+#[test]
+fn a_held_box_does_not_creep_out_of_the_hand() {
+    let creep = slip_after(6.0, true) - slip_after(1.0, true);
+    assert!(creep < 0.004, "crept {creep} m in 5 s");
+    let rapier_default = slip_after(6.0, false) - slip_after(1.0, false);
+    assert!(rapier_default > 2.0 * creep.max(0.001), "rapier's default crept {rapier_default} m, ours {creep} m");
+}

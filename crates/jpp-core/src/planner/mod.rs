@@ -60,12 +60,21 @@ pub struct PlannerOptions {
     pub min_grasp_probability: f64,
     /// Weight of −ln p(grasp) under the MDN prior (0: the classifier alone).
     pub prior_weight: f64,
-    /// Weight of α H (placement); the paper's code uses 15 : 1.
+    /// Weight of α H (placement). The paper's code uses 15 : 1; with jpp's
+    /// classifier, which over-rates the oblique grasps that buy reach, 15
+    /// gave 13 of 92 successful joint plans in jpp-sim on the validation
+    /// seeds 7 and 11 of `unreachable-target` and `clutter-pack`, and 5
+    /// gave 24 (`docs/results_analysis.md`).
     pub place_weight: f64,
     /// SDF clearance of the placed object's points (metres).
     pub object_clearance: f64,
     /// SDF clearance of the robot's spheres (metres).
     pub hand_clearance: f64,
+    /// SDF clearance of the open hand's spheres from the object at the grasp
+    /// (metres; may be negative; ∞ turns the constraint off). A hand that
+    /// pushes into the object stops short of its grasp on a force-limited
+    /// arm, and the object then sits in the palm elsewhere than planned.
+    pub hand_object_clearance: f64,
     /// Clearance of the robot's spheres from the table and the pick surface (metres).
     pub table_margin: f64,
     /// Grasp and place configurations stay this far inside the joint limits (radians).
@@ -149,9 +158,10 @@ impl Default for PlannerOptions {
             grasp_weight: 1.0,
             prior_weight: 0.25,
             min_grasp_probability: 0.0,
-            place_weight: 15.0,
+            place_weight: 5.0,
             object_clearance: 0.01,
             hand_clearance: 0.01,
+            hand_object_clearance: 0.0,
             table_margin: 0.005,
             joint_margin: 0.15,
             footprint_margin: 0.04,
@@ -251,6 +261,12 @@ impl PlannerOptions {
             return Err(Error::InvalidInput(format!(
                 "planner option prior_mass must be in (0, 1], got {}",
                 self.prior_mass
+            )));
+        }
+        if self.hand_object_clearance.is_nan() || self.hand_object_clearance == f64::NEG_INFINITY {
+            return Err(Error::InvalidInput(format!(
+                "planner option hand_object_clearance must be a number or +inf (off), got {}",
+                self.hand_object_clearance
             )));
         }
         let [lo, hi] = self.rest_gap;

@@ -456,6 +456,8 @@ enum Against {
     Table,
     /// The plane the object stands on at the pick (hand spheres only).
     Support,
+    /// The object where it stands (hand spheres only).
+    Object,
 }
 
 /// Robot spheres against an obstacle: distance − radius per sphere.
@@ -500,6 +502,7 @@ impl Constraint for Spheres {
                 Against::GraspScene => sdf(&sh.scene.grasp_sdf, p),
                 Against::Table => sh.scene.table.distance(p),
                 Against::Support => (p.z - sh.scene.object.support_z, Vector3::z()),
+                Against::Object => sdf(&sh.scene.object_sdf, p),
             };
             values[r] = d - sh.robot.radii()[i];
             let jr = &sp.jacobians[i * 3 * w..(i + 1) * 3 * w];
@@ -686,6 +689,15 @@ pub(crate) fn build(shared: &Arc<Shared>, parts: Parts, fixed: &[(usize, f64)]) 
             span(At::Grasp),
             &rep(o.hand_clearance, sph),
             &rep(inf, sph),
+        )?;
+    }
+    if shared.scene.object_sdf.is_some() && o.hand_object_clearance.is_finite() {
+        p.add_constraint(
+            "hand_object_clearance",
+            spheres(At::Grasp, Against::Object, &hand),
+            span(At::Grasp),
+            &rep(o.hand_object_clearance, hand.len()),
+            &rep(inf, hand.len()),
         )?;
     }
     let (pt, ot) = (o.pre_pose_tolerance[0], o.pre_pose_tolerance[1]);
@@ -900,6 +912,34 @@ pub(crate) mod tests {
                 );
             }
         }
+    }
+
+    /// The open hand may not push into the object: the rows are negative
+    /// with the palm at the object's centre, and positive with it 30 cm above.
+    #[test]
+    fn hand_object_clearance_sees_the_object() {
+        let sh = shared(&Task::Pack);
+        let p = build(&sh, Parts::Joint, &[]).unwrap();
+        let rows = p.num_constraint_rows();
+        let worst_at = |palm: Isometry3<f64>| {
+            let q = sh.robot.ik(&palm, &sh.robot.home, 8, 1).unwrap();
+            let mut z = vec![0.0; p.num_vars()];
+            let n = q.len();
+            z[..n].copy_from_slice(&q);
+            z[n] = 0.0;
+            let (mut v, mut jac) = (vec![0.0; rows], faer::Mat::zeros(rows, p.num_vars()));
+            p.eval_constraints(&z, &mut v, &mut jac).unwrap();
+            (0..rows)
+                .filter(|&r| p.row_name(r).unwrap().0 == "hand_object_clearance")
+                .map(|r| v[r])
+                .fold(f64::INFINITY, f64::min)
+        };
+        // Palm x pointing down (a top grasp), at the box's centre and above it.
+        let down = nalgebra::UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f64::consts::FRAC_PI_2);
+        let inside = worst_at(Isometry3::from_parts(nalgebra::Translation3::new(0.5, -0.4, 0.09), down));
+        let above = worst_at(Isometry3::from_parts(nalgebra::Translation3::new(0.5, -0.4, 0.5), down));
+        assert!(inside < -0.01, "palm inside the object: {inside}");
+        assert!(above > 0.0, "palm 30 cm above it: {above}");
     }
 
     #[test]

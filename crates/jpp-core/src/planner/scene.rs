@@ -150,6 +150,10 @@ pub struct SceneModel {
     pub grasp_clutter: Vec<Point3<f64>>,
     /// SDF of the grasp scene, if one was given and is not empty.
     pub grasp_sdf: Option<Sdf>,
+    /// SDF of the object where it stands (its cloud, mirrored when
+    /// `mirror_object`, filled down to its support plane): the hand must
+    /// reach the grasp without pushing into it.
+    pub object_sdf: Option<Sdf>,
     /// Seconds spent building the SDFs and the object model.
     pub build_seconds: f64,
     /// The options used.
@@ -288,6 +292,7 @@ impl SceneModel {
         let radius = points.iter().map(|p| (p.coords - centre).norm()).fold(0.0, f64::max);
         let bound = (Point3::from(centre), radius);
         let object = ObjectModel { cloud: scene.object.clone(), frame, support_z, points, voxels, bound };
+        let object_sdf = scene_sdf(&solid, Fill::Support { table_z: support_z }, opts)?;
 
         let table = scene.table;
         let clutter: Vec<Point3<f64>> =
@@ -303,6 +308,7 @@ impl SceneModel {
             place_sdf,
             grasp_clutter,
             grasp_sdf,
+            object_sdf,
             build_seconds: start.elapsed().as_secs_f64(),
             options: *opts,
         })
@@ -321,6 +327,7 @@ impl SceneModel {
         self.object = fresh.object;
         self.grasp_clutter = std::mem::take(&mut fresh.grasp_clutter);
         self.grasp_sdf = fresh.grasp_sdf.take();
+        self.object_sdf = fresh.object_sdf.take();
         self.build_seconds = start.elapsed().as_secs_f64();
         Ok(())
     }

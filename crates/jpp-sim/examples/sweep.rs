@@ -1,0 +1,120 @@
+//! Runs one benchmark suite for one planner with a few settings changed,
+//! trials in parallel, and prints the success counts and failure classes:
+//! the loop for trying a planner or simulator setting before changing a
+//! default (`jpp bench` is the report).
+//!
+//! ```sh
+//! cargo run --release -p jpp-sim --example sweep -- unreachable-target joint 30 2026 \
+//!     prior_weight=1.0 transfer_speed=0.2
+//! ```
+
+use std::collections::BTreeMap;
+
+use jpp_core::planner::PlannerKind;
+use jpp_sim::bench::{Bench, Suite, TrialRecord};
+use rayon::prelude::*;
+
+fn set(bench: &mut Bench, key: &str, v: f64) -> anyhow::Result<()> {
+    let o = &mut bench.options;
+    let t = &mut bench.thresholds;
+    match key {
+        "grasp_weight" => o.grasp_weight = v,
+        "prior_weight" => o.prior_weight = v,
+        "place_weight" => o.place_weight = v,
+        "min_grasp_probability" => o.min_grasp_probability = v,
+        "prior_mass" => o.prior_mass = v,
+        "footprint_margin" => o.footprint_margin = v,
+        "object_clearance" => o.object_clearance = v,
+        "hand_object_clearance" => o.hand_object_clearance = v,
+        "grasp_starts" => o.grasp_starts = v as usize,
+        "places_per_grasp" => o.places_per_grasp = v as usize,
+        "joint_grasp_pool" => o.joint_grasp_pool = v as usize,
+        "grasp_samples" => o.grasp_samples = v as usize,
+        "max_outer" => o.solver.max_outer = v as usize,
+        "max_inner" => o.solver.max_inner = v as usize,
+        "transfer_speed" => t.transfer_speed = v,
+        "lift_seconds" => t.lift_seconds = v,
+        "hold_seconds" => t.hold_seconds = v,
+        "dt" => bench.params.dt = v,
+        "solver_iterations" => bench.params.solver_iterations = v as usize,
+        "finger_extra_iterations" => bench.params.finger_extra_iterations = v as usize,
+        "contact_frequency" => bench.params.contact_frequency = v,
+        "flex_torque" => bench.params.flex_torque = v,
+        "distal_torque" => bench.params.distal_torque = v,
+        "link_mass" => bench.params.link_mass = v,
+        "fbias" => bench.params.friction_in_bias_pass = v > 0.0,
+        _ => anyhow::bail!("unknown setting {key}"),
+    }
+    Ok(())
+}
+
+fn class(failure: &str) -> String {
+    let f: String = failure.chars().map(|c| if c.is_ascii_digit() || c == '.' || c == '-' { 'x' } else { c }).collect();
+    let f = f.replace("xxxxx", "x").replace("xxxx", "x").replace("xxx", "x").replace("xx", "x");
+    f.split(';').next().unwrap_or("").chars().take(70).collect()
+}
+
+fn main() -> anyhow::Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let [suite, planner, trials, seed, rest @ ..] = args.as_slice() else {
+        anyhow::bail!("usage: sweep SUITE PLANNER TRIALS SEED [key=value ...]");
+    };
+    let suite = Suite::parse(suite)?;
+    let kind: PlannerKind = planner.parse().map_err(anyhow::Error::msg)?;
+    let (trials, seed): (usize, u64) = (trials.parse()?, seed.parse()?);
+    let mut bench = Bench::bundled()?;
+    for kv in rest {
+        let (k, v) = kv.split_once('=').ok_or_else(|| anyhow::anyhow!("{kv}: not key=value"))?;
+        set(&mut bench, k, v.parse()?)?;
+    }
+    let records: Vec<TrialRecord> =
+        (0..trials).into_par_iter().map(|k| bench.run_trial(suite, k, seed, kind)).collect::<Result<_, _>>()?;
+    let steps: Vec<_> = records.iter().flat_map(|r| &r.steps).collect();
+    let n = records
+        .iter()
+        .map(|_| {
+            if suite == Suite::Inline {
+                4
+            } else if suite == Suite::Stack {
+                5
+            } else {
+                1
+            }
+        })
+        .sum::<usize>();
+    let grasp = steps.iter().filter(|s| s.grasp_success).count();
+    let place = steps.iter().filter(|s| s.place_success).count();
+    let mut shifts: Vec<f64> = steps.iter().filter_map(|s| s.in_hand_shift).collect();
+    shifts.sort_by(f64::total_cmp);
+    let median = shifts.get(shifts.len() / 2).copied().unwrap_or(f64::NAN);
+    let likelihood = steps.iter().map(|s| s.likelihood).sum::<f64>() / n as f64;
+    let planned = steps.iter().map(|s| s.planned_likelihood).sum::<f64>() / n as f64;
+    println!(
+        "{} {} {rest:?}: grasp {grasp}/{n} place {place}/{n} likelihood {likelihood:.3} (planned {planned:.3}) shift median {median:.3}",
+        suite.name(),
+        kind.name()
+    );
+    let mut classes: BTreeMap<String, usize> = BTreeMap::new();
+    for s in &steps {
+        *classes.entry(if s.failure.is_empty() { "success".into() } else { class(&s.failure) }).or_default() += 1;
+    }
+    for (c, k) in classes {
+        println!("  {k:3} {c}");
+    }
+    for r in &records {
+        let s = r.steps.last();
+        println!(
+            "  trial {:2}: {}",
+            r.trial,
+            s.map(|s| format!(
+                "F={:.2} grasp offset {} release error {} | {}",
+                s.grasp_probability,
+                s.grasp_offset.map_or("  -  ".into(), |v| format!("{v:.3}")),
+                s.release_error.map_or("  -  ".into(), |v| format!("{v:.3}")),
+                if s.failure.is_empty() { "ok" } else { &s.failure }
+            ))
+            .unwrap_or_default()
+        );
+    }
+    Ok(())
+}
