@@ -8,10 +8,9 @@
 //!     prior_weight=1.0 transfer_speed=0.2
 //! ```
 
-use std::collections::BTreeMap;
-
 use jpp_core::planner::PlannerKind;
 use jpp_sim::bench::{Bench, Suite, TrialRecord};
+use jpp_sim::report::summarise;
 use rayon::prelude::*;
 
 fn set(bench: &mut Bench, key: &str, v: f64) -> anyhow::Result<()> {
@@ -48,12 +47,6 @@ fn set(bench: &mut Bench, key: &str, v: f64) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn class(failure: &str) -> String {
-    let f: String = failure.chars().map(|c| if c.is_ascii_digit() || c == '.' || c == '-' { 'x' } else { c }).collect();
-    let f = f.replace("xxxxx", "x").replace("xxxx", "x").replace("xxx", "x").replace("xx", "x");
-    f.split(';').next().unwrap_or("").chars().take(70).collect()
-}
-
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let [suite, planner, trials, seed, rest @ ..] = args.as_slice() else {
@@ -69,36 +62,17 @@ fn main() -> anyhow::Result<()> {
     }
     let records: Vec<TrialRecord> =
         (0..trials).into_par_iter().map(|k| bench.run_trial(suite, k, seed, kind)).collect::<Result<_, _>>()?;
-    let steps: Vec<_> = records.iter().flat_map(|r| &r.steps).collect();
-    let n = records
-        .iter()
-        .map(|_| {
-            if suite == Suite::Inline {
-                4
-            } else if suite == Suite::Stack {
-                5
-            } else {
-                1
-            }
-        })
-        .sum::<usize>();
-    let grasp = steps.iter().filter(|s| s.grasp_success).count();
-    let place = steps.iter().filter(|s| s.place_success).count();
-    let mut shifts: Vec<f64> = steps.iter().filter_map(|s| s.in_hand_shift).collect();
-    shifts.sort_by(f64::total_cmp);
-    let median = shifts.get(shifts.len() / 2).copied().unwrap_or(f64::NAN);
-    let likelihood = steps.iter().map(|s| s.likelihood).sum::<f64>() / n as f64;
-    let planned = steps.iter().map(|s| s.planned_likelihood).sum::<f64>() / n as f64;
+    // The report's own summary (steps attempted, failure kinds), plus the
+    // likelihood the plans promised.
+    let [sum] = summarise(&records).try_into().map_err(|_| anyhow::anyhow!("one suite and planner expected"))?;
+    let steps = sum.steps.max(1);
+    let planned = records.iter().flat_map(|r| &r.steps).map(|s| s.planned_likelihood).sum::<f64>() / steps as f64;
     println!(
-        "{} {} {rest:?}: grasp {grasp}/{n} place {place}/{n} likelihood {likelihood:.3} (planned {planned:.3}) shift median {median:.3}",
-        suite.name(),
-        kind.name()
+        "{} {} {rest:?}: grasp {}/{steps} place {}/{steps} likelihood {:.3} (planned {planned:.3}) shift median {:.3}",
+        sum.suite, sum.planner, sum.grasps, sum.places, sum.mean_likelihood, sum.median_in_hand_shift
     );
-    let mut classes: BTreeMap<String, usize> = BTreeMap::new();
-    for s in &steps {
-        *classes.entry(if s.failure.is_empty() { "success".into() } else { class(&s.failure) }).or_default() += 1;
-    }
-    for (c, k) in classes {
+    println!("  {:3} success", sum.places);
+    for (c, k) in &sum.failures {
         println!("  {k:3} {c}");
     }
     for r in &records {

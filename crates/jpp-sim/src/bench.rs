@@ -385,15 +385,13 @@ impl Bench {
                 }
             }
             rec.grasp_success = out.grasp.success;
-            let in_palm = |phase: &str| {
-                out.phases.iter().find(|p| p.phase == phase).map(|p| p.palm.iso().inverse() * p.object.iso())
-            };
+            let at = |phase: &str| out.phases.iter().find(|p| p.phase == phase);
+            let in_palm = |phase: &str| at(phase).map(|p| p.palm.iso().inverse() * p.object.iso());
             if let (Some(a), Some(b)) = (in_palm("grasp"), in_palm("transfer")) {
                 rec.in_hand_shift = Some((a.translation.vector - b.translation.vector).norm());
             }
             // Where the plan has the object in the palm, and at the release.
             let planned_in_palm = plan.grasp_palm.inverse() * before;
-            let at = |phase: &str| out.phases.iter().find(|p| p.phase == phase);
             if let Some(a) = in_palm("grasp") {
                 rec.grasp_offset = Some((a.translation.vector - planned_in_palm.translation.vector).norm());
             }
