@@ -4,8 +4,10 @@
 Bound-only problems (bounded extended Rosenbrock, n = 2, 10, 30) go to
 L-BFGS-B; constrained ones (Hock-Schittkowski 6, 7, 21, 35, 71, 76) to
 SLSQP. Each solver gets the analytic gradients (and Jacobians) and its
-default tolerances, except that L-BFGS-B's gtol is set to jpp's 1e-8 so the
-stopping tests are comparable. Evaluations count calls of the objective
+default tolerances, except that L-BFGS-B stops as jpp's solver does: on the
+projected gradient at 1e-8 (gtol) and not on the relative decrease of f
+(ftol = 0, as jpp's default inner_ftol). L-BFGS-B with its own default
+ftol (2.2e-9, which stops earlier and less accurately) is listed as well. Evaluations count calls of the objective
 (jpp evaluates the objective, gradient, constraints and Jacobian together).
 Times are medians of repeated solves, scipy's including its Python
 overhead. Prints a Markdown table.
@@ -91,7 +93,7 @@ def hs():
     return P
 
 
-def run_scipy(p):
+def run_scipy(p, default_ftol=False):
     calls = [0]
 
     def fun(x):
@@ -102,6 +104,8 @@ def run_scipy(p):
         method, opts = "SLSQP", dict(maxiter=1000)
     else:
         method, opts = "L-BFGS-B", dict(gtol=1e-8, maxiter=15000)
+        if not default_ftol:
+            opts["ftol"] = 0.0
 
     def once():
         return minimize(fun, p["x0"], jac=True, method=method, bounds=p["bounds"], constraints=p["cons"], options=opts)
@@ -110,7 +114,8 @@ def run_scipy(p):
     nfev = calls[0]
     reps = max(5, min(2000, int(0.2 / max(1e-6, timed(once)))))
     t = statistics.median(timed(once) for _ in range(reps))
-    return dict(problem=p["name"], solver=method, status=str(res.message), objective=float(res.fun),
+    name = method + (" (default ftol)" if default_ftol else "")
+    return dict(problem=p["name"], solver=name, status=str(res.message), objective=float(res.fun),
                 f_star=p["f_star"], evaluations=nfev, iterations=int(res.nit), median_us=t * 1e6)
 
 
@@ -128,9 +133,10 @@ def main():
     print("|---|---|---|---|---|---|")
     for p in [rosenbrock(2), rosenbrock(10), rosenbrock(30)] + hs():
         s, j = run_scipy(p), jpp[p["name"]]
-        for r in (j, s):
+        rows = [j, s] + ([run_scipy(p, default_ftol=True)] if not p["cons"] else [])
+        for r in rows:
             err = abs(r["objective"] - r["f_star"]) / max(1.0, abs(r["f_star"]))
-            ratio = f"{s['median_us'] / j['median_us']:.1f}" if r is s else ""
+            ratio = f"{r['median_us'] / j['median_us']:.1f}" if r is not j else ""
             print(f"| {p['name']} | {r['solver']} | {r['evaluations']} | {err:.1e} | {r['median_us']:.0f} µs | {ratio} |")
     return 0
 

@@ -5,8 +5,8 @@
 use jpp_core::Error;
 use jpp_core::solver::test_problems::{bounded_rosenbrock, hock_schittkowski};
 use jpp_core::solver::{
-    BoxOptions, BoxStatus, FnConstraint, FnCost, Problem, SolverOptions, Status, minimize_box, random_starts, solve,
-    solve_multistart,
+    BoxOptions, BoxStatus, FnConstraint, FnCost, LineSearch, Problem, SolverOptions, Status, minimize_box,
+    random_starts, solve, solve_multistart,
 };
 use proptest::prelude::*;
 
@@ -55,12 +55,28 @@ fn test_problem_derivatives_match_central_differences() {
 
 #[test]
 fn hock_schittkowski_problems_reach_their_published_optima() {
-    for hs in hock_schittkowski() {
-        let r = solve(&hs.problem(), &hs.x0, &SolverOptions::default()).unwrap();
+    // The default inner solver (L-BFGS-B's) and the planner's.
+    let planner_like = SolverOptions {
+        inner_line_search: LineSearch::Backtracking,
+        inner_memory: usize::MAX,
+        ..SolverOptions::default()
+    };
+    for (opts, hs) in [SolverOptions::default(), planner_like]
+        .into_iter()
+        .flat_map(|o| hock_schittkowski().into_iter().map(move |hs| (o, hs)))
+    {
+        let r = solve(&hs.problem(), &hs.x0, &opts).unwrap();
         let rel = (r.objective - hs.f_star).abs() / hs.f_star.abs().max(1.0);
         println!(
-            "{}: {:?} f = {:.10} (published {:.10}), violation {:.1e}, {} evaluations, {} outer",
-            hs.name, r.status, r.objective, hs.f_star, r.max_violation, r.evaluations, r.outer_iterations
+            "{} ({:?}): {:?} f = {:.10} (published {:.10}), violation {:.1e}, {} evaluations, {} outer",
+            hs.name,
+            opts.inner_line_search,
+            r.status,
+            r.objective,
+            hs.f_star,
+            r.max_violation,
+            r.evaluations,
+            r.outer_iterations
         );
         assert_eq!(r.status, Status::Converged, "{}", hs.name);
         assert!(rel < 1e-6, "{}: f = {} vs {}", hs.name, r.objective, hs.f_star);
@@ -160,20 +176,24 @@ proptest! {
         let q = am.transpose() * &am + nalgebra::DMatrix::identity(n, n) * 0.2;
         let hi: Vec<f64> = lo.iter().zip(&width).map(|(l, w)| l + w).collect();
         let (x_ref, f_ref) = box_qp_brute_force(&q, &b, &lo, &hi);
-        let (qc, bc) = (q.clone(), b.clone());
-        let r = minimize_box(
-            move |x, g| {
-                let xv = nalgebra::DVector::from_column_slice(x);
-                let qx = &qc * &xv;
-                for i in 0..x.len() { g[i] = qx[i] - bc[i]; }
-                0.5 * xv.dot(&qx) - bc.iter().zip(x).map(|(a, c)| a * c).sum::<f64>()
-            },
-            &vec![0.0; n], &lo, &hi, &BoxOptions { gtol: 1e-10, ..BoxOptions::default() },
-        );
-        prop_assert!(r.status.converged(), "{:?}", r.status);
-        prop_assert!((r.f - f_ref).abs() < 1e-9 * (1.0 + f_ref.abs()), "{} vs {}", r.f, f_ref);
-        for (x, y) in r.x.iter().zip(&x_ref) {
-            prop_assert!((x - y).abs() < 1e-6, "{:?} vs {:?}", r.x, x_ref);
+        // Limited memory of one pair and of L-BFGS-B's ten, and full BFGS;
+        // both line searches.
+        for (memory, line_search) in [1, 10, usize::MAX].into_iter().flat_map(|m| [(m, LineSearch::MoreThuente), (m, LineSearch::Backtracking)]) {
+            let (qc, bc) = (q.clone(), b.clone());
+            let r = minimize_box(
+                move |x, g| {
+                    let xv = nalgebra::DVector::from_column_slice(x);
+                    let qx = &qc * &xv;
+                    for i in 0..x.len() { g[i] = qx[i] - bc[i]; }
+                    0.5 * xv.dot(&qx) - bc.iter().zip(x).map(|(a, c)| a * c).sum::<f64>()
+                },
+                &vec![0.0; n], &lo, &hi, &BoxOptions { gtol: 1e-10, memory, line_search, ..BoxOptions::default() },
+            );
+            prop_assert!(r.status.converged(), "memory {}: {:?}", memory, r.status);
+            prop_assert!((r.f - f_ref).abs() < 1e-9 * (1.0 + f_ref.abs()), "memory {}: {} vs {}", memory, r.f, f_ref);
+            for (x, y) in r.x.iter().zip(&x_ref) {
+                prop_assert!((x - y).abs() < 1e-6, "memory {}: {:?} vs {:?}", memory, r.x, x_ref);
+            }
         }
     }
 }

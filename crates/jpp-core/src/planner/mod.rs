@@ -43,7 +43,7 @@ pub use scene::{ObjectModel, Scene, SceneModel, SceneOptions, Table};
 
 use crate::grasp::{GraspConfig, GraspModel};
 use crate::motion::{MotionOptions, edge_is_valid, time_parametrize};
-use crate::solver::{Problem, SolveResult, SolverOptions, solve_multistart};
+use crate::solver::{LineSearch, Problem, SolveResult, SolverOptions, solve_multistart};
 use crate::{Error, Result};
 use problem::{Parts, Shared};
 
@@ -183,6 +183,13 @@ impl Default for PlannerOptions {
                 max_outer: 15,
                 max_inner: 40,
                 inner_ftol: 1e-7,
+                // The inner solver the planner was tuned with: the SDF terms
+                // are only piecewise smooth, and on the benchmark suites
+                // (6 seeds) L-BFGS-B's Moré–Thuente search with 10 pairs
+                // left more trials without a plan (35 of 180, against 26)
+                // for the same place success (docs/benchmarks.md).
+                inner_line_search: LineSearch::Backtracking,
+                inner_memory: usize::MAX,
                 penalty_initial: 100.0,
                 ..SolverOptions::default()
             },

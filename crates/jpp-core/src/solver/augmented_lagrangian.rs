@@ -28,7 +28,7 @@ use std::time::{Duration, Instant};
 use faer::Mat;
 
 use super::problem::Problem;
-use super::projected_bfgs::{BoxOptions, BoxResult, BoxStatus, minimize_box};
+use super::projected_bfgs::{BoxOptions, BoxResult, BoxStatus, LineSearch, minimize_box};
 use crate::{Error, Result};
 
 /// Options of [`solve`].
@@ -44,6 +44,10 @@ pub struct SolverOptions {
     pub max_inner: usize,
     /// Relative-decrease tolerance of the subproblems.
     pub inner_ftol: f64,
+    /// The subproblems' line search.
+    pub inner_line_search: LineSearch,
+    /// The subproblems' quasi-Newton memory ([`BoxOptions::memory`]).
+    pub inner_memory: usize,
     /// Initial penalty μ₀.
     pub penalty_initial: f64,
     /// Factor by which μ grows when the violation does not fall enough.
@@ -65,6 +69,8 @@ impl Default for SolverOptions {
             max_outer: 60,
             max_inner: 2000,
             inner_ftol: 0.0,
+            inner_line_search: LineSearch::MoreThuente,
+            inner_memory: 10,
             penalty_initial: 10.0,
             penalty_growth: 10.0,
             penalty_max: 1e12,
@@ -241,6 +247,24 @@ impl Rows {
         (self.lower[i] - c).max(c - self.upper[i]).max(0.0)
     }
 
+    /// Feasibility and complementarity of row i (as ALGENCAN's stopping
+    /// test): `|min(s, λ/μ)|` for each inequality side with slack s, so
+    /// that an inactive side still carrying a multiplier counts as well
+    /// as a violated one.
+    fn kkt_violation(&self, i: usize, c: f64, mu: f64) -> f64 {
+        if self.is_eq(i) {
+            return (c - self.lower[i]).abs();
+        }
+        let mut v: f64 = 0.0;
+        if self.lower[i].is_finite() {
+            v = v.max((c - self.lower[i]).min(self.lam_lo[i] / mu).abs());
+        }
+        if self.upper[i].is_finite() {
+            v = v.max((self.upper[i] - c).min(self.lam_hi[i] / mu).abs());
+        }
+        v
+    }
+
     fn multipliers(&self) -> Vec<f64> {
         (0..self.lower.len())
             .map(|i| if self.is_eq(i) { self.lam_lo[i] } else { self.lam_lo[i] - self.lam_hi[i] })
@@ -353,6 +377,8 @@ pub fn solve(problem: &Problem, x0: &[f64], opts: &SolverOptions) -> Result<Solv
             max_iterations: opts.max_inner,
             gtol: if m == 0 { opts.opt_tol } else { omega.max(opts.opt_tol) },
             ftol: opts.inner_ftol,
+            memory: opts.inner_memory,
+            line_search: opts.inner_line_search,
             ..BoxOptions::default()
         };
         let r = minimize_box(|x, g| ev.lagrangian(x, &rows, mu, g), &x, xl, xu, &box_opts);
@@ -361,6 +387,7 @@ pub fn solve(problem: &Problem, x0: &[f64], opts: &SolverOptions) -> Result<Solv
         // Constraint values at the subproblem's solution.
         let objective = ev.eval(&x);
         let violation = (0..m).map(|i| rows.violation(i, ev.c[i])).fold(0.0, f64::max);
+        let kkt = (0..m).map(|i| rows.kkt_violation(i, ev.c[i], mu)).fold(0.0, f64::max);
         if opts.trace {
             trace.push(TraceRow {
                 objective,
@@ -387,11 +414,11 @@ pub fn solve(problem: &Problem, x0: &[f64], opts: &SolverOptions) -> Result<Solv
             });
             break;
         }
-        if violation <= eta.max(opts.feas_tol) {
+        if kkt <= eta.max(opts.feas_tol) {
             // Stationary, or as stationary as rounding lets the subproblem
             // tell once its tolerance is down to opt_tol.
             let at_precision = inner_status == BoxStatus::RelativeChange && omega <= opts.opt_tol;
-            if violation <= opts.feas_tol && (stationary || at_precision) {
+            if kkt <= opts.feas_tol && (stationary || at_precision) {
                 rows.update(&ev.c, mu);
                 status = Some(Status::Converged);
                 break;

@@ -9,9 +9,9 @@
 //!
 //! - [`Problem`]: variables with box bounds, [`Cost`]s and [`Constraint`]s
 //!   bound to subsets of them.
-//! - [`minimize_box`]: projected BFGS (generalized Cauchy point and subspace
-//!   step, as L-BFGS-B) for the box-constrained subproblems (usable alone for
-//!   bound-only problems).
+//! - [`minimize_box`]: projected quasi-Newton as L-BFGS-B (generalized
+//!   Cauchy point, subspace step, Moré–Thuente line search) for the
+//!   box-constrained subproblems (usable alone for bound-only problems).
 //! - [`solve`]: the augmented Lagrangian outer loop; [`SolveResult`] says
 //!   how it ended ([`Status`]), with multipliers, violation, counts, time.
 //! - [`solve_multistart`], [`random_starts`]: many starts in parallel.
@@ -39,6 +39,7 @@
 //! ```
 
 mod augmented_lagrangian;
+mod line_search;
 mod multistart;
 mod problem;
 mod projected_bfgs;
@@ -47,4 +48,4 @@ pub mod test_problems;
 pub use augmented_lagrangian::{SolveResult, SolverOptions, Status, TraceRow, Violation, solve};
 pub use multistart::{MultiStartResult, random_starts, solve_multistart};
 pub use problem::{Constraint, ConstraintId, Cost, FnConstraint, FnCost, Problem};
-pub use projected_bfgs::{BoxOptions, BoxResult, BoxStatus, minimize_box, projected_gradient_norm};
+pub use projected_bfgs::{BoxOptions, BoxResult, BoxStatus, LineSearch, minimize_box, projected_gradient_norm};

@@ -1,31 +1,42 @@
 //! Minimising a smooth function over a box by a projected quasi-Newton
-//! method in the manner of L-BFGS-B (Byrd, Lu, Nocedal & Zhu, "A limited
-//! memory algorithm for bound constrained optimization", SIAM J. Sci.
-//! Comput. 16, 1995), with a dense BFGS Hessian approximation `B` (the
-//! problems here have tens of variables and costly evaluations, so the
-//! O(n³) linear algebra per iteration is free by comparison):
+//! method, L-BFGS-B (Byrd, Lu, Nocedal & Zhu, "A limited memory algorithm
+//! for bound constrained optimization", SIAM J. Sci. Comput. 16, 1995;
+//! Morales & Nocedal's 2011 remark for the projected subspace step) with its
+//! matrix `B` held dense (the problems here have tens of variables and
+//! costly evaluations, so O(n²m) linear algebra per iteration is free by
+//! comparison):
 //!
 //! 1. **Generalized Cauchy point** `x_c`: the first minimiser of the
 //!    quadratic model `m(z) = ∇fᵀz + ½ zᵀBz` along the projected
 //!    steepest-descent path `P(x − t∇f)`, passing the breakpoints where
 //!    variables reach their bounds. Variables at a bound at `x_c` are fixed.
 //! 2. **Subspace minimisation**: the Newton step of the model over the free
-//!    variables from `x_c` (a Cholesky solve of `B_FF`), cut back to stay in
-//!    the box, gives `x̄`.
-//! 3. **Line search** along `d = x̄ − x` (feasible for steps up to 1):
-//!    backtracking by safeguarded quadratic interpolation until the Armijo
-//!    condition `f(x + αd) ≤ f(x) + 10⁻⁴ α ∇fᵀd` holds.
-//! 4. **BFGS update** of `B` with `s = αd`, `y = ∇f⁺ − ∇f`, scaled on the
-//!    first update to `yᵀy/sᵀy · I` (Nocedal & Wright eq. 6.20), skipped
-//!    when `sᵀy ≤ 2.2·10⁻¹⁶ yᵀy`, reset when the model yields no descent.
+//!    variables from `x_c` (a Cholesky solve of `B_FF`), projected onto the
+//!    box, gives `x̄`; if that is not a descent direction, the step is cut
+//!    back to stay in the box instead.
+//! 3. **Line search** along `d = x̄ − x`: Moré–Thuente
+//!    ([`super::line_search`]) with L-BFGS-B's tolerances (sufficient
+//!    decrease 10⁻³, curvature 0.9), first trying the step 1 (x̄); from the
+//!    second iteration on it may go past x̄ to where d leaves the box.
+//! 4. **BFGS update** with `s = x⁺ − x`, `y = ∇f⁺ − ∇f`, skipped when
+//!    `sᵀy ≤ ε·(−∇fᵀs)`. With limited memory (`m` pairs, L-BFGS-B's
+//!    default 10) B is rebuilt from `θI`, `θ = yᵀy/sᵀy` of the newest pair,
+//!    by the stored pairs; with full memory it is updated in place. The model
+//!    restarts from the identity when it yields no descent or its line
+//!    search fails.
 //!
 //! It stops when the projected gradient's infinity norm is at most `gtol`,
 //! when the relative decrease `(f − f⁺)/max(|f|, |f⁺|, 1)` is at most
-//! `ftol` (or a full step predicts a decrease below f's rounding error,
-//! 10⁻¹⁵ relative), or at the iteration limit.
+//! `ftol` (or f can no longer tell a step from none: a full step predicts,
+//! or a failed search measured, a change below f's rounding error, 10⁻¹⁵
+//! relative), or at the iteration limit.
+
+use std::collections::VecDeque;
 
 use faer::Mat;
 use faer::linalg::solvers::Solve;
+
+use super::line_search::{MoreThuente, Search, Tolerances};
 
 /// Relative size of f's rounding error that a predicted decrease must exceed.
 const ROUNDING: f64 = 1e-15;
@@ -35,7 +46,8 @@ const ROUNDING: f64 = 1e-15;
 pub enum BoxStatus {
     /// `‖x − P(x − ∇f)‖∞ ≤ gtol`.
     ProjectedGradient,
-    /// The relative decrease of f fell to `ftol` or below.
+    /// The relative decrease of f fell to `ftol` or below, or to f's rounding
+    /// error (no step can be told from no step).
     RelativeChange,
     /// `max_iterations` reached.
     IterationLimit,
@@ -52,6 +64,21 @@ impl BoxStatus {
     }
 }
 
+/// How [`minimize_box`] searches along its direction.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum LineSearch {
+    /// Moré–Thuente to the strong Wolfe conditions with L-BFGS-B's
+    /// tolerances and step bounds: fewest evaluations on smooth problems.
+    #[default]
+    MoreThuente,
+    /// Armijo backtracking by safeguarded quadratic interpolation from the
+    /// step to x̄ (at most 1 in any variable before the model has
+    /// curvature), never past it: for functions that are only piecewise
+    /// smooth (interpolated distance fields), where a cubic model of the
+    /// line misleads and the curvature condition can fail at a kink.
+    Backtracking,
+}
+
 /// Options of [`minimize_box`].
 #[derive(Clone, Copy, Debug)]
 pub struct BoxOptions {
@@ -63,11 +90,23 @@ pub struct BoxOptions {
     pub ftol: f64,
     /// Most trial points per line search.
     pub max_line_search: usize,
+    /// How many of the latest `(s, y)` pairs make up B (L-BFGS-B's `m`; 0
+    /// counts as 1); `usize::MAX` keeps them all in a full BFGS matrix.
+    pub memory: usize,
+    /// The line search.
+    pub line_search: LineSearch,
 }
 
 impl Default for BoxOptions {
     fn default() -> Self {
-        Self { max_iterations: 1000, gtol: 1e-8, ftol: 1e-15, max_line_search: 40 }
+        Self {
+            max_iterations: 1000,
+            gtol: 1e-8,
+            ftol: 1e-15,
+            max_line_search: 20,
+            memory: 10,
+            line_search: LineSearch::MoreThuente,
+        }
     }
 }
 
@@ -125,8 +164,10 @@ pub fn minimize_box(
     if !finite(fx, &g) {
         return result(x, fx, g, 0, evaluations, BoxStatus::NumericalError);
     }
-    let mut model = Model::new(n);
+    let mut model = Model::new(n, opts.memory);
     let (mut x_new, mut g_new) = (vec![0.0; n], vec![0.0; n]);
+    let constrained = lower.iter().chain(upper).any(|b| b.is_finite());
+    let boxed = lower.iter().chain(upper).all(|b| b.is_finite());
 
     for it in 0..opts.max_iterations {
         if projected_gradient_norm(&x, &g, lower, upper) <= opts.gtol {
@@ -136,7 +177,7 @@ pub fn minimize_box(
         let mut slope: f64 = g.iter().zip(&d).map(|(a, b)| a * b).sum();
         if slope >= 0.0 && !model.is_identity() {
             // The model lost its way: restart it from the identity.
-            model = Model::new(n);
+            model = Model::new(n, opts.memory);
             d = model.direction(&x, &g, lower, upper);
             slope = g.iter().zip(&d).map(|(a, b)| a * b).sum();
         }
@@ -144,56 +185,152 @@ pub fn minimize_box(
             // Even the full step promises less than f's rounding error.
             return result(x, fx, g, it, evaluations, BoxStatus::RelativeChange);
         }
-        // Before the model has curvature, start with a step of at most 1 in any variable.
-        let dmax = d.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let mut alpha = if model.is_identity() && dmax > 1.0 { 1.0 / dmax } else { 1.0 };
-        let mut accepted = false;
-        // Whether any trial point had a finite value: if none did, the
-        // failure is numerical, not a failure to decrease.
-        let mut saw_finite = false;
-        for _ in 0..opts.max_line_search {
-            for i in 0..n {
-                // d keeps x + αd in the box for α ≤ 1; clamp away rounding.
-                x_new[i] = (x[i] + alpha * d[i]).clamp(lower[i], upper[i]);
+        let (stp0, stp_max) = match opts.line_search {
+            // As L-BFGS-B: the first iteration stays within x̄ (and, when
+            // some variable is unbounded, within a unit step); later ones
+            // may go past x̄ up to where d leaves the box.
+            LineSearch::MoreThuente => {
+                let stp_max = match (constrained, it) {
+                    (false, _) => 1e10,
+                    (true, 0) => 1.0,
+                    (true, _) => max_step_in_box(&x, &d, lower, upper).max(1.0),
+                };
+                let norm = d.iter().map(|v| v * v).sum::<f64>().sqrt();
+                (if it == 0 && !boxed { (1.0 / norm).min(stp_max) } else { 1.0 }, stp_max)
             }
-            if x_new == x {
-                saw_finite = true; // the step vanished in rounding: not a numerical failure
-                break;
+            // Before the model has curvature, at most 1 in any variable.
+            LineSearch::Backtracking => {
+                let dmax = d.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                (if model.is_identity() && dmax > 1.0 { 1.0 / dmax } else { 1.0 }, 1.0)
             }
-            let f_new = f(&x_new, &mut g_new);
-            evaluations += 1;
-            if !finite(f_new, &g_new) {
-                alpha *= 0.1;
-                continue;
+        };
+        let ls = line_search(&mut f, &x, fx, &d, slope, stp0, stp_max, lower, upper, opts, &mut x_new, &mut g_new);
+        evaluations += ls.evaluations;
+        if let Some(f_new) = ls.value {
+            let rel = (fx - f_new) / fx.abs().max(f_new.abs()).max(1.0);
+            model.update(&x, &x_new, &g, &g_new, slope);
+            x.copy_from_slice(&x_new);
+            g.copy_from_slice(&g_new);
+            fx = f_new;
+            if rel <= opts.ftol {
+                return result(x, fx, g, it + 1, evaluations, BoxStatus::RelativeChange);
             }
-            saw_finite = true;
-            if f_new <= fx + 1e-4 * alpha * slope {
-                accepted = true;
-                let rel = (fx - f_new) / fx.abs().max(f_new.abs()).max(1.0);
-                model.update(&x, &x_new, &g, &g_new);
-                x.copy_from_slice(&x_new);
-                g.copy_from_slice(&g_new);
-                fx = f_new;
-                if rel <= opts.ftol {
-                    return result(x, fx, g, it + 1, evaluations, BoxStatus::RelativeChange);
-                }
-                break;
-            }
-            // Backtrack by safeguarded quadratic interpolation of φ(α) = f(x + αd).
-            let a_q = -slope * alpha * alpha / (2.0 * (f_new - fx - slope * alpha));
-            alpha = if a_q.is_finite() { a_q.clamp(0.1 * alpha, 0.5 * alpha) } else { 0.5 * alpha };
-        }
-        if !accepted {
-            if !model.is_identity() {
-                // One more chance from steepest descent before giving up.
-                model = Model::new(n);
-                continue;
-            }
-            let status = if saw_finite { BoxStatus::LineSearchFailed } else { BoxStatus::NumericalError };
+        } else if !model.is_identity() {
+            // One more chance from steepest descent before giving up.
+            model = Model::new(n, opts.memory);
+        } else {
+            // If no trial had a finite value, the failure is numerical; if
+            // the last one changed f only within its rounding error, f
+            // cannot tell any further decrease.
+            let status = if ls.evaluations > 0 && !ls.saw_finite {
+                BoxStatus::NumericalError
+            } else if ls.at_rounding {
+                BoxStatus::RelativeChange
+            } else {
+                BoxStatus::LineSearchFailed
+            };
             return result(x, fx, g, it, evaluations, status);
         }
     }
     result(x, fx, g, opts.max_iterations, evaluations, BoxStatus::IterationLimit)
+}
+
+/// The largest `t` with `x + t·d` in the box (`+∞` if d never leaves it).
+fn max_step_in_box(x: &[f64], d: &[f64], lower: &[f64], upper: &[f64]) -> f64 {
+    let mut t = 1e10f64;
+    for i in 0..x.len() {
+        if d[i] < 0.0 && lower[i].is_finite() {
+            t = t.min((lower[i] - x[i]) / d[i]);
+        } else if d[i] > 0.0 && upper[i].is_finite() {
+            t = t.min((upper[i] - x[i]) / d[i]);
+        }
+    }
+    t.max(0.0)
+}
+
+/// The Moré–Thuente search along `d` from `x` (L-BFGS-B's tolerances),
+/// starting at `stp0` within `[0, stp_max]`. On success `x_new`, `g_new`
+/// hold the accepted point and the value is returned; either way, with the
+/// number of evaluations used. A trial with a NaN or infinite value
+/// restarts the search at a tenth of that step, never to go beyond it.
+#[allow(clippy::too_many_arguments)]
+fn line_search(
+    f: &mut impl FnMut(&[f64], &mut [f64]) -> f64,
+    x: &[f64],
+    fx: f64,
+    d: &[f64],
+    slope: f64,
+    stp0: f64,
+    stp_max: f64,
+    lower: &[f64],
+    upper: &[f64],
+    opts: &BoxOptions,
+    x_new: &mut [f64],
+    g_new: &mut [f64],
+) -> Searched {
+    let n = x.len();
+    let mut out = Searched { value: None, evaluations: 0, saw_finite: false, at_rounding: false };
+    let Some(mut ls) = MoreThuente::new(fx, slope, stp0, 0.0, stp_max, Tolerances::LBFGSB) else {
+        return out;
+    };
+    let backtracking = opts.line_search == LineSearch::Backtracking;
+    let mut stp_bt = stp0;
+    while out.evaluations < opts.max_line_search {
+        let stp = if backtracking { stp_bt } else { ls.step() };
+        for i in 0..n {
+            // x + αd is in the box for α ≤ stp_max; clamp away rounding.
+            x_new[i] = (x[i] + stp * d[i]).clamp(lower[i], upper[i]);
+        }
+        if x_new == x {
+            out.saw_finite = true; // the step vanished in rounding: not a numerical failure
+            return out;
+        }
+        let f_new = f(x_new, g_new);
+        out.evaluations += 1;
+        if !finite(f_new, g_new) {
+            let shorter = 0.1 * stp;
+            stp_bt = shorter;
+            match MoreThuente::new(fx, slope, shorter, 0.0, shorter, Tolerances::LBFGSB) {
+                Some(restart) => ls = restart,
+                None => return out,
+            }
+            continue;
+        }
+        out.saw_finite = true;
+        out.at_rounding = (f_new - fx).abs() <= ROUNDING * fx.abs().max(1.0);
+        let gd: f64 = g_new.iter().zip(d).map(|(a, b)| a * b).sum();
+        if backtracking {
+            if f_new <= fx + 1e-4 * stp * slope {
+                out.value = Some(f_new);
+                return out;
+            }
+            // Safeguarded quadratic interpolation of φ(α) = f(x + αd).
+            let a_q = -slope * stp * stp / (2.0 * (f_new - fx - slope * stp));
+            stp_bt = if a_q.is_finite() { a_q.clamp(0.1 * stp, 0.5 * stp) } else { 0.5 * stp };
+            continue;
+        }
+        match ls.next(f_new, gd) {
+            Search::Evaluate(_) => continue,
+            Search::Converged => out.value = Some(f_new),
+            // Short of the Wolfe conditions: keep the step if it decreased f.
+            Search::Stopped(_) if f_new <= fx + 1e-4 * stp * slope => out.value = Some(f_new),
+            Search::Stopped(_) => {}
+        }
+        return out;
+    }
+    out
+}
+
+/// How a [`line_search`] went.
+struct Searched {
+    /// f at the accepted point, if one was accepted.
+    value: Option<f64>,
+    /// Calls of f.
+    evaluations: usize,
+    /// Whether any trial had a finite value and gradient.
+    saw_finite: bool,
+    /// Whether the last trial changed f by no more than its rounding error.
+    at_rounding: bool,
 }
 
 /// The quadratic model `m(z) = ∇fᵀz + ½ zᵀBz` with its BFGS matrix.
@@ -201,11 +338,14 @@ struct Model {
     b: Mat<f64>,
     /// Whether B is still the unscaled identity it started as.
     identity: bool,
+    /// With limited memory, the last `memory` pairs `(s, y)`.
+    pairs: VecDeque<(Vec<f64>, Vec<f64>)>,
+    memory: usize,
 }
 
 impl Model {
-    fn new(n: usize) -> Self {
-        Self { b: Mat::identity(n, n), identity: true }
+    fn new(n: usize, memory: usize) -> Self {
+        Self { b: Mat::identity(n, n), identity: true, pairs: VecDeque::new(), memory }
     }
 
     fn is_identity(&self) -> bool {
@@ -236,7 +376,15 @@ impl Model {
         let rhs = Mat::from_fn(free.len(), 1, |a, _| -(g[free[a]] + r[free[a]]));
         let Ok(llt) = b_ff.llt(faer::Side::Lower) else { return d };
         let w = llt.solve(&rhs);
-        // Cut the step back to stay in the box.
+        // Project x_c + w onto the box (L-BFGS-B 3.0); if that is no descent
+        // direction from x, cut the step back to stay in the box instead.
+        let mut projected = d.clone();
+        for (a, &i) in free.iter().enumerate() {
+            projected[i] = (xc[i] + w[(a, 0)]).clamp(lower[i], upper[i]) - x[i];
+        }
+        if projected.iter().zip(g).map(|(a, b)| a * b).sum::<f64>() <= 0.0 {
+            return projected;
+        }
         let mut t: f64 = 1.0;
         for (a, &i) in free.iter().enumerate() {
             let wi = w[(a, 0)];
@@ -309,23 +457,50 @@ impl Model {
         }
     }
 
-    /// BFGS update of B: `B ← B − B s sᵀB / sᵀBs + y yᵀ / yᵀs`.
-    fn update(&mut self, x: &[f64], x_new: &[f64], g: &[f64], g_new: &[f64]) {
+    /// BFGS update with `s = x⁺ − x`, `y = ∇f⁺ − ∇f`, skipped (as
+    /// L-BFGS-B) when `sᵀy ≤ ε·(−∇fᵀs)`; `slope = ∇fᵀd` for the direction
+    /// `d` that s is a multiple of.
+    fn update(&mut self, x: &[f64], x_new: &[f64], g: &[f64], g_new: &[f64], slope: f64) {
         let n = x.len();
         let s: Vec<f64> = (0..n).map(|i| x_new[i] - x[i]).collect();
         let y: Vec<f64> = (0..n).map(|i| g_new[i] - g[i]).collect();
         let sy: f64 = s.iter().zip(&y).map(|(a, b)| a * b).sum();
-        let yy: f64 = y.iter().map(|v| v * v).sum();
-        if sy.is_nan() || sy <= 2.2e-16 * yy {
+        let gs: f64 = s.iter().zip(g).map(|(a, b)| a * b).sum();
+        debug_assert!(slope < 0.0);
+        if sy.is_nan() || sy <= f64::EPSILON * -gs {
             return;
         }
-        if self.identity {
-            let theta = yy / sy;
-            self.b = Mat::from_fn(n, n, |i, j| if i == j { theta } else { 0.0 });
+        let yy: f64 = y.iter().map(|v| v * v).sum();
+        if self.memory == usize::MAX {
+            if self.identity {
+                self.b = Mat::from_fn(n, n, |i, j| if i == j { yy / sy } else { 0.0 });
+            }
             self.identity = false;
+            self.bfgs(&s, &y, sy);
+            return;
         }
+        // Limited memory: B from θI, θ = yᵀy/sᵀy of the newest pair, and
+        // the stored pairs, oldest first (L-BFGS-B's compact matrix, dense).
+        while self.pairs.len() >= self.memory.max(1) {
+            self.pairs.pop_front();
+        }
+        self.pairs.push_back((s, y));
+        self.identity = false;
+        let theta = yy / sy;
+        self.b = Mat::from_fn(n, n, |i, j| if i == j { theta } else { 0.0 });
+        let pairs = std::mem::take(&mut self.pairs);
+        for (s, y) in &pairs {
+            let sy: f64 = s.iter().zip(y).map(|(a, b)| a * b).sum();
+            self.bfgs(s, y, sy);
+        }
+        self.pairs = pairs;
+    }
+
+    /// `B ← B − B s sᵀB / sᵀBs + y yᵀ / yᵀs`.
+    fn bfgs(&mut self, s: &[f64], y: &[f64], sy: f64) {
+        let n = s.len();
         let mut bs = vec![0.0; n];
-        self.bv(&s, &mut bs);
+        self.bv(s, &mut bs);
         let sbs: f64 = s.iter().zip(&bs).map(|(a, b)| a * b).sum();
         if sbs <= 0.0 {
             return;
@@ -357,7 +532,7 @@ mod tests {
         ) {
             let n = 4;
             let am = Mat::from_fn(n, n, |i, j| a[i * n + j]);
-            let mut model = Model::new(n);
+            let mut model = Model::new(n, usize::MAX);
             model.b = Mat::from_fn(n, n, |i, j| (0..n).map(|k| am[(k, i)] * am[(k, j)]).sum::<f64>() + if i == j { 0.1 } else { 0.0 });
             let lower: Vec<f64> = x.iter().zip(&w).map(|(x, w)| x - w).collect();
             let upper: Vec<f64> = x.iter().zip(&w).map(|(x, w)| x + 0.5 * w).collect();
