@@ -170,9 +170,12 @@ fn joint_planning_places_closer_than_sequential_when_the_target_is_out_of_reach(
     let sequential = plan(&clouds, &task, PlannerKind::Sequential);
     assert_eq!(joint.status, PlanStatus::Success, "{}", joint.reason);
     let seq = if sequential.succeeded() { dist(&sequential) } else { f64::INFINITY };
-    println!("target distance: joint {:.3} m, sequential {seq:.3} m", dist(&joint));
+    println!("target distance: joint {:.3} m, sequential {seq:.3} m ({})", dist(&joint), sequential.reason);
     assert!(dist(&joint) < seq - 0.05, "joint {:.3} vs sequential {seq:.3}", dist(&joint));
-    assert!(joint.place_likelihood > sequential.place_likelihood);
+    // A plan that failed has no placement (its fields hold the best
+    // infeasible point the solver found).
+    let seq_likelihood = if sequential.succeeded() { sequential.place_likelihood } else { 0.0 };
+    assert!(joint.place_likelihood > seq_likelihood, "joint {} vs sequential {seq_likelihood}", joint.place_likelihood);
     recheck(&joint, &clouds);
 }
 
@@ -200,7 +203,7 @@ fn each_task_cost_moves_the_placement_its_way() {
         (x1 - x0) * (y1 - y0)
     };
     // The paper's 15 : 1 weighting, so that the task term dominates the
-    // grasp's (the default, 5, trades some packing for a surer grasp).
+    // grasp's (the default, 1, trades some packing for a surer grasp).
     let strong = PlannerOptions { place_weight: 15.0, ..PlannerOptions::default() };
     let plan_strong =
         |task: &Task| Planner::bundled().unwrap().plan(&clouds, task, PlannerKind::Joint, &strong).unwrap();

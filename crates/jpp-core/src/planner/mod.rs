@@ -60,11 +60,13 @@ pub struct PlannerOptions {
     pub min_grasp_probability: f64,
     /// Weight of −ln p(grasp) under the MDN prior (0: the classifier alone).
     pub prior_weight: f64,
-    /// Weight of α H (placement). The paper's code uses 15 : 1; with jpp's
-    /// classifier, which over-rates the oblique grasps that buy reach, 15
-    /// gave 13 of 92 successful joint plans in jpp-sim on the validation
-    /// seeds 7 and 11 of `unreachable-target` and `clutter-pack`, and 5
-    /// gave 24 (`docs/results_analysis.md`).
+    /// Weight of α H (placement). At 1, the default, the objective is the
+    /// paper's −ln F − ln L (the log of the probability that both succeed).
+    /// The paper's code uses 15 : 1; with jpp's classifier that bought reach
+    /// with grasps that drop: in jpp-sim's `unreachable-target` over six
+    /// seeds (180 trials) 53 joint plans succeeded at 5 and 82 at 1
+    /// (sequential 49 and 54), on `clutter-pack` (80 trials) 29 and 28
+    /// (sequential 24 and 23; `docs/results_analysis.md`).
     pub place_weight: f64,
     /// SDF clearance of the placed object's points (metres).
     pub object_clearance: f64,
@@ -158,7 +160,7 @@ impl Default for PlannerOptions {
             grasp_weight: 1.0,
             prior_weight: 0.25,
             min_grasp_probability: 0.0,
-            place_weight: 5.0,
+            place_weight: 1.0,
             object_clearance: 0.01,
             hand_clearance: 0.01,
             hand_object_clearance: 0.0,
