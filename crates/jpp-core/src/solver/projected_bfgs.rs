@@ -138,6 +138,10 @@ pub fn projected_gradient_norm(x: &[f64], g: &[f64], lower: &[f64], upper: &[f64
         .fold(0.0, f64::max)
 }
 
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(a, b)| a * b).sum()
+}
+
 fn finite(f: f64, g: &[f64]) -> bool {
     f.is_finite() && g.iter().all(|v| v.is_finite())
 }
@@ -174,12 +178,12 @@ pub fn minimize_box(
             return result(x, fx, g, it, evaluations, BoxStatus::ProjectedGradient);
         }
         let mut d = model.direction(&x, &g, lower, upper);
-        let mut slope: f64 = g.iter().zip(&d).map(|(a, b)| a * b).sum();
+        let mut slope = dot(&g, &d);
         if slope >= 0.0 && !model.is_identity() {
             // The model lost its way: restart it from the identity.
             model = Model::new(n, opts.memory);
             d = model.direction(&x, &g, lower, upper);
-            slope = g.iter().zip(&d).map(|(a, b)| a * b).sum();
+            slope = dot(&g, &d);
         }
         if slope >= 0.0 || -slope <= ROUNDING * fx.abs().max(1.0) {
             // Even the full step promises less than f's rounding error.
@@ -298,7 +302,7 @@ fn line_search(
         }
         out.saw_finite = true;
         out.at_rounding = (f_new - fx).abs() <= ROUNDING * fx.abs().max(1.0);
-        let gd: f64 = g_new.iter().zip(d).map(|(a, b)| a * b).sum();
+        let gd = dot(g_new, d);
         if backtracking {
             if f_new <= fx + 1e-4 * stp * slope {
                 out.value = Some(f_new);
@@ -382,21 +386,16 @@ impl Model {
         for (a, &i) in free.iter().enumerate() {
             projected[i] = (xc[i] + w[(a, 0)]).clamp(lower[i], upper[i]) - x[i];
         }
-        if projected.iter().zip(g).map(|(a, b)| a * b).sum::<f64>() <= 0.0 {
+        if dot(&projected, g) <= 0.0 {
             return projected;
         }
-        let mut t: f64 = 1.0;
+        let mut step = vec![0.0; n];
         for (a, &i) in free.iter().enumerate() {
-            let wi = w[(a, 0)];
-            if wi > 0.0 && upper[i].is_finite() {
-                t = t.min((upper[i] - xc[i]) / wi);
-            } else if wi < 0.0 && lower[i].is_finite() {
-                t = t.min((lower[i] - xc[i]) / wi);
-            }
+            step[i] = w[(a, 0)];
         }
-        let t = t.max(0.0);
-        for (a, &i) in free.iter().enumerate() {
-            d[i] += t * w[(a, 0)];
+        let t = max_step_in_box(&xc, &step, lower, upper).min(1.0);
+        for i in 0..n {
+            d[i] += t * step[i];
         }
         d
     }
@@ -427,7 +426,7 @@ impl Model {
             self.bv(&z, &mut bz);
             self.bv(&d, &mut bd);
             let f1: f64 = (0..n).map(|i| (g[i] + bz[i]) * d[i]).sum();
-            let f2: f64 = (0..n).map(|i| d[i] * bd[i]).sum();
+            let f2 = dot(&d, &bd);
             if f1 >= 0.0 || d.iter().all(|&v| v == 0.0) {
                 return z;
             }
@@ -464,8 +463,8 @@ impl Model {
         let n = x.len();
         let s: Vec<f64> = (0..n).map(|i| x_new[i] - x[i]).collect();
         let y: Vec<f64> = (0..n).map(|i| g_new[i] - g[i]).collect();
-        let sy: f64 = s.iter().zip(&y).map(|(a, b)| a * b).sum();
-        let gs: f64 = s.iter().zip(g).map(|(a, b)| a * b).sum();
+        let sy = dot(&s, &y);
+        let gs = dot(&s, g);
         debug_assert!(slope < 0.0);
         if sy.is_nan() || sy <= f64::EPSILON * -gs {
             return;
@@ -490,7 +489,7 @@ impl Model {
         self.b = Mat::from_fn(n, n, |i, j| if i == j { theta } else { 0.0 });
         let pairs = std::mem::take(&mut self.pairs);
         for (s, y) in &pairs {
-            let sy: f64 = s.iter().zip(y).map(|(a, b)| a * b).sum();
+            let sy = dot(s, y);
             self.bfgs(s, y, sy);
         }
         self.pairs = pairs;
@@ -501,7 +500,7 @@ impl Model {
         let n = s.len();
         let mut bs = vec![0.0; n];
         self.bv(s, &mut bs);
-        let sbs: f64 = s.iter().zip(&bs).map(|(a, b)| a * b).sum();
+        let sbs = dot(s, &bs);
         if sbs <= 0.0 {
             return;
         }
