@@ -115,11 +115,23 @@ fn recheck(plan: &Plan, clouds: &Clouds) {
     }
 }
 
+/// How far the transfer's palm rises above the higher of its two ends
+/// (metres), by a freshly parsed chain's forward kinematics.
+fn transfer_rise(plan: &Plan) -> f64 {
+    let urdf = Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/robots/iiwa7_reflex/iiwa7_reflex.urdf");
+    let chain = Chain::new(&RobotModel::from_urdf_file(&urdf, &[]).unwrap(), "iiwa_link_0", "reflex_palm").unwrap();
+    let transfer = plan.trajectory.iter().find(|s| s.name == "transfer").unwrap();
+    let z_of = |q: &Vec<f64>| chain.tip_pose(q).unwrap().translation.z;
+    let ends = z_of(&transfer.positions[0]).max(z_of(transfer.positions.last().unwrap()));
+    transfer.positions.iter().map(z_of).fold(f64::NEG_INFINITY, f64::max) - ends
+}
+
 #[test]
 fn every_planner_plans_the_bundled_scene_and_the_plans_recheck() {
     let scene = bundled_scene();
     let clouds = observe(&scene, "target", "place", 1).unwrap();
     let task = target(0.45, 0.3);
+    let mut rises = Vec::new();
     for kind in PlannerKind::ALL {
         let p = plan(&clouds, &task, kind);
         recheck(&p, &clouds);
@@ -133,7 +145,13 @@ fn every_planner_plans_the_bundled_scene_and_the_plans_recheck() {
         assert_eq!(j["planner"], kind.name());
         assert_eq!(j["q_grasp"].as_array().unwrap().len(), 7);
         assert_eq!(j["place_transform"]["quaternion"].as_array().unwrap().len(), 4);
+        rises.push(transfer_rise(&p));
     }
+    // The transfer goes up `transfer_clearance` and over where the arm can
+    // (it falls back to a straight line, then RRT-Connect, where it cannot:
+    // the joint plan's place here is one such).
+    let clearance = PlannerOptions::default().transfer_clearance;
+    assert!(rises.iter().filter(|r| **r >= clearance - 1e-6).count() >= 2, "{rises:?}");
 }
 
 #[test]

@@ -487,10 +487,19 @@ fn interruptible<T: Send + 'static>(py: Python<'_>, work: impl FnOnce() -> T + S
     }
 }
 
+/// The objective's weights a request may set: −grasp_weight·ln F −
+/// place_weight·ln L (None keeps the planner's default, 1 each).
+#[derive(Clone, Copy)]
+struct Weights {
+    grasp: Option<f64>,
+    place: Option<f64>,
+}
+
 /// A request's planner kind, task, Python cost (if any) and options.
 type Request = (PlannerKind, core::Task, Option<Arc<PyCost>>, PlannerOptions);
 
 impl Planner {
+    #[allow(clippy::too_many_arguments)]
     fn request(
         &self,
         planner: &str,
@@ -499,6 +508,7 @@ impl Planner {
         deadline: Option<f64>,
         plan_motion: bool,
         start: Option<Bound<'_, PyAny>>,
+        weights: Weights,
     ) -> PyResult<Request> {
         let kind: PlannerKind = planner.parse().map_err(invalid)?;
         let (task, py_cost) = task_of(task)?;
@@ -508,7 +518,17 @@ impl Planner {
             None => None,
         };
         let start = start.map(|s| arrays::vector(&s, Some(self.inner.robot().dof()), "start")).transpose()?;
-        let opts = PlannerOptions { seed, deadline, plan_motion, start, ..PlannerOptions::default() };
+        let mut opts = PlannerOptions { seed, deadline, plan_motion, start, ..PlannerOptions::default() };
+        for (name, given, field) in [
+            ("grasp_weight", weights.grasp, &mut opts.grasp_weight),
+            ("place_weight", weights.place, &mut opts.place_weight),
+        ] {
+            match given {
+                Some(w) if w.is_finite() && w >= 0.0 => *field = w,
+                Some(w) => return Err(invalid(format!("{name} must be finite and ≥ 0, got {w}"))),
+                None => {}
+            }
+        }
         Ok((kind, task, py_cost, opts))
     }
 
@@ -596,9 +616,13 @@ impl Planner {
     /// `Pack`, `Stack`, `Inline` or a `CustomCost`; `planner` is `"joint"`,
     /// `"sequential"` or `"sampling"`. `camera` (x, y, z) is where the
     /// clouds were seen from, if known. The same `seed` gives the same plan.
+    /// `grasp_weight` and `place_weight` weigh the objective's two terms,
+    /// −w_g ln P(grasp) − w_p ln L(placement) (default 1 and 1, the
+    /// paper's; a higher `place_weight` buys placements nearer the task's
+    /// optimum with grasps less likely to hold).
     /// A plan that is infeasible, unreachable or without a path is returned
     /// with that `status` and a `reason`; bad input raises.
-    #[pyo3(signature = (object_cloud, place_cloud, grasp_cloud=None, *, table, task, planner="joint", camera=None, seed=0, deadline=None, plan_motion=true, start=None))]
+    #[pyo3(signature = (object_cloud, place_cloud, grasp_cloud=None, *, table, task, planner="joint", camera=None, seed=0, deadline=None, plan_motion=true, start=None, grasp_weight=None, place_weight=None))]
     #[allow(clippy::too_many_arguments)]
     fn plan(
         &self,
@@ -614,8 +638,11 @@ impl Planner {
         deadline: Option<f64>,
         plan_motion: bool,
         start: Option<Bound<'_, PyAny>>,
+        grasp_weight: Option<f64>,
+        place_weight: Option<f64>,
     ) -> PyResult<Plan> {
-        let (kind, task, py_cost, opts) = self.request(planner, task, seed, deadline, plan_motion, start)?;
+        let weights = Weights { grasp: grasp_weight, place: place_weight };
+        let (kind, task, py_cost, opts) = self.request(planner, task, seed, deadline, plan_motion, start, weights)?;
         let object = arrays::points(object_cloud, "object_cloud", true)?;
         let (place, grasp, table, camera) = place_side(place_cloud, grasp_cloud, table, camera)?;
         let scene = Scene { object, place, grasp, table, camera };
@@ -628,7 +655,7 @@ impl Planner {
     /// `Scene`: the first plan builds the scene's place SDF, later ones
     /// reuse it (with the placements added since). Arguments and results as
     /// for `plan`.
-    #[pyo3(signature = (scene, object_cloud, *, task, planner="joint", seed=0, deadline=None, plan_motion=true, start=None))]
+    #[pyo3(signature = (scene, object_cloud, *, task, planner="joint", seed=0, deadline=None, plan_motion=true, start=None, grasp_weight=None, place_weight=None))]
     #[allow(clippy::too_many_arguments)]
     fn plan_in(
         &self,
@@ -641,8 +668,11 @@ impl Planner {
         deadline: Option<f64>,
         plan_motion: bool,
         start: Option<Bound<'_, PyAny>>,
+        grasp_weight: Option<f64>,
+        place_weight: Option<f64>,
     ) -> PyResult<Plan> {
-        let (kind, task, py_cost, opts) = self.request(planner, task, seed, deadline, plan_motion, start)?;
+        let weights = Weights { grasp: grasp_weight, place: place_weight };
+        let (kind, task, py_cost, opts) = self.request(planner, task, seed, deadline, plan_motion, start, weights)?;
         let object = arrays::points(object_cloud, "object_cloud", true)?;
         let scene = scene.clone().unbind();
         let planner = self.inner.clone();

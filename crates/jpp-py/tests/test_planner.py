@@ -174,6 +174,34 @@ def test_custom_cost_with_torque_plans_as_the_builtin(planner: jpp.Planner, scen
     assert abs(np.sin(yaw_of(custom) - yaw)) < 0.1  # and it did turn towards the target yaw
 
 
+def test_the_place_weight_trades_the_grasp_for_the_target(planner: jpp.Planner, scene: BundledScene) -> None:
+    # −w_g ln F − w_p ln L: with the placement all but ignored the planner
+    # takes its likeliest grasp; weighted heavily, it puts the object nearer
+    # the target, with a grasp no likelier than that.
+    goal = np.array([0.40, 0.25, 0.1])
+
+    def plan(w: float) -> jpp.Plan:
+        p = planner.plan(
+            scene.object,
+            scene.place,
+            scene.grasp,
+            table=scene.table,
+            task=jpp.TargetPose(goal),
+            plan_motion=False,
+            place_weight=w,
+        )
+        assert p.status == "success", p.reason
+        return p
+
+    loose, tight = plan(0.01), plan(20.0)
+    miss = {k: float(np.linalg.norm(p.object_pose[:2, 3] - goal[:2])) for k, p in (("loose", loose), ("tight", tight))}
+    assert miss["tight"] < miss["loose"], miss
+    assert loose.grasp_probability >= tight.grasp_probability - 1e-6
+    for bad in (-1.0, float("nan")):
+        with pytest.raises(jpp.InvalidInputError, match="place_weight"):
+            planner.plan(scene.object, scene.place, table=scene.table, task=jpp.TargetPose(goal), place_weight=bad)
+
+
 def test_cost_errors_raise(planner: jpp.Planner, scene: BundledScene) -> None:
     def raises(pose: np.ndarray, points: np.ndarray) -> tuple[float, np.ndarray]:
         raise ZeroDivisionError("my cost is broken")

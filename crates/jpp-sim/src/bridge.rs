@@ -84,7 +84,7 @@ pub fn exec_plan(plan: &Plan, object: &str) -> Result<ExecPlan> {
 /// Joint change between the via points of a joint-space transfer
 /// (radians). jpp-sim passes via points without stopping, so they can be
 /// dense enough for its straight palm legs to follow the checked joint path.
-pub const VIA_SPACING: f64 = 0.1;
+pub const VIA_SPACING: f64 = 0.05;
 
 /// Interior samples of a joint path, at least [`VIA_SPACING`] apart (∞-norm).
 fn via_points(path: &[Vec<f64>]) -> Vec<Waypoint> {

@@ -9,8 +9,9 @@
 //! and hold.
 //!
 //! Place: transfer to the pre-place pose (`lift_height` above the place
-//! pose), descend (guarded: it stops when the object touches the table or
-//! another object), open, retreat along the palm's −x, settle for
+//! pose), descend (guarded: it stops when the object sets down on the table
+//! or another object, a contact within 45° of vertical; a neighbour it
+//! brushes does not stop it), open, retreat along the palm's −x, settle for
 //! `settle_seconds`. Success: the object rests on a table (touching it,
 //! slower than 5 cm/s, not touching the hand), within `place_tolerance` of
 //! its planned position and `max_tilt_deg` of its planned orientation's z
@@ -764,10 +765,11 @@ pub fn execute(
         if let Waypoint::Joints { q } = &plan.place {
             watch.reseed(q);
         }
-        // A guarded descent: stop when the held object touches anything
-        // but the hand (the table, or clutter it is packed against).
+        // A guarded descent: stop when the held object sets down on
+        // something (the table, or the objects it is stacked on). A
+        // neighbour it brushes on the way down does not stop it.
         let place = drive_until(&mut sim, &place, th.lift_height / th.approach_speed, every, &mut watch, &|s| {
-            s.object_touches_scene(obj)
+            s.object_lands(obj)
         });
         record(&sim, "descend", &mut phases);
         watch.phase = "open";

@@ -378,6 +378,17 @@ impl SimWorld {
         })
     }
 
+    /// Colliders of the tables and of every object but `i`.
+    fn scene_but(&self, i: usize) -> Vec<ColliderHandle> {
+        self.objects
+            .iter()
+            .enumerate()
+            .filter(|(j, _)| *j != i)
+            .flat_map(|(_, (_, cs))| cs.iter().copied())
+            .chain(self.tables.iter().copied())
+            .collect()
+    }
+
     /// True if object `i` touches the hand.
     pub fn hand_touches(&self, i: usize) -> bool {
         self.hand.as_ref().is_some_and(|h| self.touching(&self.objects[i].1, &h.colliders))
@@ -391,15 +402,25 @@ impl SimWorld {
 
     /// True if object `i` touches a table or another object.
     pub fn object_touches_scene(&self, i: usize) -> bool {
-        let others: Vec<ColliderHandle> = self
-            .objects
-            .iter()
-            .enumerate()
-            .filter(|(j, _)| *j != i)
-            .flat_map(|(_, (_, cs))| cs.iter().copied())
-            .chain(self.tables.iter().copied())
-            .collect();
-        self.touching(&self.objects[i].1, &others)
+        self.touching(&self.objects[i].1, &self.scene_but(i))
+    }
+
+    /// True if object `i` bears on a table or another object: a touching
+    /// contact whose normal is within 45° of vertical, as a descent's
+    /// force sensor would feel it. A contact on the object's side (a
+    /// neighbour it slides past) does not count.
+    pub fn object_lands(&self, i: usize) -> bool {
+        let others = self.scene_but(i);
+        self.objects[i].1.iter().any(|&ca| {
+            self.world.narrow_phase.contact_pairs_with(ca).any(|pair| {
+                let other = if pair.collider1 == ca { pair.collider2 } else { pair.collider1 };
+                others.contains(&other)
+                    && pair.manifolds().iter().any(|m| {
+                        m.data.normal.z.abs() as f64 >= std::f64::consts::FRAC_1_SQRT_2
+                            && m.points.iter().any(|p| (p.dist as f64) < TOUCH_DISTANCE)
+                    })
+            })
+        })
     }
 
     /// True if object `i` touches any table.

@@ -161,3 +161,49 @@ fn unknown_objects_and_bad_joint_vectors_are_errors() {
     let e = execute(&s, &p, &hand, &arm, &SimParams::default(), &Thresholds::default()).unwrap_err();
     assert!(e.to_string().contains("outside"), "{e}");
 }
+
+#[test]
+fn a_neighbour_brushed_on_the_way_down_does_not_stop_the_descent() {
+    // The box is put down flush against the side of a taller block (the
+    // packing the planner asks for): the guarded descent must go on past
+    // that side contact down to the table, as a force sensor that feels
+    // the table's push, not the neighbour's rub, would.
+    let s = scene(vec![
+        ("target", "pick", "sugar_box", Isometry3::translation(0.5, -0.4, 0.0)),
+        // Its −y face at y = 0.3445, where the box's +y face will be.
+        ("block", "place", "wood_block", Isometry3::translation(0.45, 0.30 + 0.0445 + 0.0425, 0.0)),
+    ]);
+    let hand = HandModel::bundled().unwrap();
+    let arm = ArmModel::bundled().unwrap();
+    let out = execute(&s, &plan(vec![]), &hand, &arm, &SimParams::default(), &Thresholds::default()).unwrap();
+    assert!(out.grasp.success, "{:?}", out.grasp);
+    let at = |phase: &str| out.phases.iter().find(|p| p.phase == phase).unwrap().clone();
+    // The descent went the whole 10 cm (it stops 1 cm above the table,
+    // where the plan puts the box, or on touching the table).
+    let (top, bottom) = (at("transfer").object.position[2], at("descend").object.position[2]);
+    assert!(top - bottom > 0.085, "descended only {:.3} m: {:?}", top - bottom, out.phases);
+    let place = out.place.as_ref().unwrap();
+    assert!(place.success, "{place:?}");
+}
+
+#[test]
+fn setting_down_on_top_of_a_block_stops_the_descent_there() {
+    // A place planned 5 cm into a block's top: the descent stops where the
+    // box sets down on the block (a contact under it), 5 cm short.
+    let s = scene(vec![
+        ("target", "pick", "sugar_box", Isometry3::translation(0.5, -0.4, 0.0)),
+        ("block", "place", "wood_block", Isometry3::translation(0.45, 0.30, 0.0)),
+    ]);
+    let hand = HandModel::bundled().unwrap();
+    let arm = ArmModel::bundled().unwrap();
+    let mut p = plan(vec![]);
+    let reach = HandReach::of(&hand);
+    let block_top = 0.2;
+    p.place = Waypoint::Palm { palm: top_grasp(&reach, [0.45, 0.30], 0.175 + block_top - 0.05, 0.0, 0.08, 0.0).palm };
+    let out = execute(&s, &p, &hand, &arm, &SimParams::default(), &Thresholds::default()).unwrap();
+    assert!(out.grasp.success, "{:?}", out.grasp);
+    let at = |phase: &str| out.phases.iter().find(|p| p.phase == phase).unwrap().clone();
+    let bottom = at("descend").object.position[2];
+    assert!((bottom - block_top).abs() < 0.01, "stopped with the box's base at {bottom:.3} m: {:?}", out.phases);
+    assert!(out.place.as_ref().unwrap().resting, "{:?}", out.place);
+}

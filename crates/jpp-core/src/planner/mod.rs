@@ -132,6 +132,9 @@ pub struct PlannerOptions {
     pub retreat_distance: f64,
     /// Lift and pre-place height (metres).
     pub lift_height: f64,
+    /// The transfer rises this much above the higher of the lift and the
+    /// pre-place before it crosses over (metres); 0 for one straight line.
+    pub transfer_clearance: f64,
     /// The solve asks the pre-grasp and pre-place to be reachable this much
     /// farther out than the motion goes (metres), so that the straight
     /// segments stay inside the workspace.
@@ -204,6 +207,7 @@ impl Default for PlannerOptions {
             pregrasp_distance: 0.10,
             retreat_distance: 0.10,
             lift_height: 0.1,
+            transfer_clearance: 0.1,
             reach_slack: 0.03,
             motion_clearance: 0.002,
             max_velocity: 1.0,
@@ -247,6 +251,7 @@ impl PlannerOptions {
             ("pregrasp_distance", self.pregrasp_distance),
             ("retreat_distance", self.retreat_distance),
             ("lift_height", self.lift_height),
+            ("transfer_clearance", self.transfer_clearance),
             ("reach_slack", self.reach_slack),
             ("motion_clearance", self.motion_clearance),
             ("min_grasp_probability", self.min_grasp_probability),
@@ -858,6 +863,32 @@ impl Planner {
         Some(path)
     }
 
+    /// Three straight palm legs from `q_from` (palm at `from`) to `q_to`
+    /// (palm at `to`): up to `clearance` above the higher of the two, across
+    /// at that height, and down. None for a clearance of 0 or if a leg fails.
+    #[allow(clippy::too_many_arguments)]
+    fn over_the_top(
+        &self,
+        q_from: &[f64],
+        from: &Isometry3<f64>,
+        to: &Isometry3<f64>,
+        q_to: &[f64],
+        clearance: f64,
+        valid: &dyn Fn(&[f64]) -> bool,
+    ) -> Option<Vec<Vec<f64>>> {
+        if clearance <= 0.0 {
+            return None;
+        }
+        let z = from.translation.z.max(to.translation.z) + clearance;
+        let at = |x: &Isometry3<f64>| {
+            Isometry3::from_parts(Translation3::new(x.translation.x, x.translation.y, z), x.rotation)
+        };
+        let up = self.cartesian(q_from, &at(from), None, valid)?;
+        let across = self.cartesian(up.last()?, &at(to), None, valid)?;
+        let down = self.cartesian(across.last()?, to, Some(q_to), valid)?;
+        Some(up.into_iter().chain(across.into_iter().skip(1)).chain(down.into_iter().skip(1)).collect())
+    }
+
     /// A straight palm path from pose `from` to the configuration `end`:
     /// planned backwards from `end`, so it arrives exactly there.
     fn cartesian_to(
@@ -924,12 +955,18 @@ impl Planner {
             return Ok(Err("descend: no straight, reachable, collision-free descent to the place".into()));
         };
         let q_preplace = descend[0].clone();
-        // Transfer: a straight palm path (the object stays upright), else RRT-Connect.
-        match self.cartesian(&q_lift, &preplace, Some(&q_preplace), &carrying) {
-            Some(p) => paths.push(("transfer", true, true, p)),
-            None => match crate::motion::plan(&q_lift, &q_preplace, &lo, &hi, &carrying, &opts.motion)? {
-                Ok(p) => paths.push(("transfer", true, false, p)),
-                Err(e) => return Ok(Err(format!("transfer: {e}"))),
+        // Transfer, the object upright all the way: up to `transfer_clearance`
+        // above the higher of lift and pre-place, across, and down to the
+        // pre-place, so that an object that shifted in the hand clears the
+        // clutter it passes; else one straight palm path; else RRT-Connect.
+        match self.over_the_top(&q_lift, &lifted, &preplace, &q_preplace, opts.transfer_clearance, &carrying) {
+            Some(p) => paths.push(("transfer", true, false, p)),
+            None => match self.cartesian(&q_lift, &preplace, Some(&q_preplace), &carrying) {
+                Some(p) => paths.push(("transfer", true, true, p)),
+                None => match crate::motion::plan(&q_lift, &q_preplace, &lo, &hi, &carrying, &opts.motion)? {
+                    Ok(p) => paths.push(("transfer", true, false, p)),
+                    Err(e) => return Ok(Err(format!("transfer: {e}"))),
+                },
             },
         }
         paths.push(("descend", true, true, descend));

@@ -202,6 +202,8 @@ class Planner:
         deadline: float | None = None,
         plan_motion: bool = True,
         start: npt.ArrayLike | None = None,
+        grasp_weight: float | None = None,
+        place_weight: float | None = None,
     ) -> Plan: ...
     def plan_in(
         self,
@@ -214,6 +216,8 @@ class Planner:
         deadline: float | None = None,
         plan_motion: bool = True,
         start: npt.ArrayLike | None = None,
+        grasp_weight: float | None = None,
+        place_weight: float | None = None,
     ) -> Plan: ...
     @property
     def dof(self) -> int: ...
