@@ -14,7 +14,9 @@ use rapier3d::dynamics::SpringCoefficients;
 use rapier3d::dynamics::{
     GenericJointBuilder, ImpulseJointHandle, JointAxesMask, JointAxis, MotorModel, RigidBodyBuilder, RigidBodyHandle,
 };
-use rapier3d::geometry::{ColliderBuilder, ColliderHandle, Group, InteractionGroups, InteractionTestMode};
+use rapier3d::geometry::{
+    ColliderBuilder, ColliderHandle, ContactManifold, Group, InteractionGroups, InteractionTestMode,
+};
 use rapier3d::math::{Rotation as RRot, Vector as RVec};
 use rapier3d::pipeline::PhysicsWorld;
 use serde::{Deserialize, Serialize};
@@ -370,10 +372,21 @@ impl SimWorld {
     }
 
     fn touching(&self, a: &[ColliderHandle], b: &[ColliderHandle]) -> bool {
+        self.touching_where(a, b, |_| true)
+    }
+
+    /// Whether a collider of `a` touches one of `b` in a contact manifold
+    /// that `keep` accepts.
+    fn touching_where(
+        &self,
+        a: &[ColliderHandle],
+        b: &[ColliderHandle],
+        keep: impl Fn(&ContactManifold) -> bool,
+    ) -> bool {
         a.iter().any(|&ca| {
             self.world.narrow_phase.contact_pairs_with(ca).any(|pair| {
                 let other = if pair.collider1 == ca { pair.collider2 } else { pair.collider1 };
-                b.contains(&other) && touching(pair)
+                b.contains(&other) && pair.manifolds().iter().any(|m| keep(m) && manifold_touches(m))
             })
         })
     }
@@ -410,16 +423,8 @@ impl SimWorld {
     /// force sensor would feel it. A contact on the object's side (a
     /// neighbour it slides past) does not count.
     pub fn object_lands(&self, i: usize) -> bool {
-        let others = self.scene_but(i);
-        self.objects[i].1.iter().any(|&ca| {
-            self.world.narrow_phase.contact_pairs_with(ca).any(|pair| {
-                let other = if pair.collider1 == ca { pair.collider2 } else { pair.collider1 };
-                others.contains(&other)
-                    && pair.manifolds().iter().any(|m| {
-                        m.data.normal.z.abs() as f64 >= std::f64::consts::FRAC_1_SQRT_2
-                            && m.points.iter().any(|p| (p.dist as f64) < TOUCH_DISTANCE)
-                    })
-            })
+        self.touching_where(&self.objects[i].1, &self.scene_but(i), |m| {
+            m.data.normal.z.abs() as f64 >= std::f64::consts::FRAC_1_SQRT_2
         })
     }
 
@@ -434,7 +439,11 @@ impl SimWorld {
 pub const TOUCH_DISTANCE: f64 = 0.001;
 
 fn touching(pair: &rapier3d::geometry::ContactPair) -> bool {
-    pair.manifolds().iter().any(|m| m.points.iter().any(|p| (p.dist as f64) < TOUCH_DISTANCE))
+    pair.manifolds().iter().any(manifold_touches)
+}
+
+fn manifold_touches(m: &ContactManifold) -> bool {
+    m.points.iter().any(|p| (p.dist as f64) < TOUCH_DISTANCE)
 }
 
 fn steps(seconds: f64, dt: f64) -> usize {
