@@ -61,8 +61,7 @@ fn nearest(p: &Point3<f64>, cloud: &[Point3<f64>]) -> f64 {
 /// table and, by brute force, against the place cloud; the motion's ends.
 fn recheck(plan: &Plan, clouds: &Clouds) {
     assert_eq!(plan.status, PlanStatus::Success, "{}", plan.reason);
-    let urdf = Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/robots/iiwa7_reflex/iiwa7_reflex.urdf");
-    let chain = Chain::new(&RobotModel::from_urdf_file(&urdf, &[]).unwrap(), "iiwa_link_0", "reflex_palm").unwrap();
+    let chain = fresh_chain();
     for (q, palm) in [(&plan.q_grasp, &plan.grasp_palm), (&plan.q_place, &plan.place_palm)] {
         let x = chain.tip_pose(q).unwrap();
         assert!((x.translation.vector - palm.translation.vector).norm() < 1e-9);
@@ -115,11 +114,16 @@ fn recheck(plan: &Plan, clouds: &Clouds) {
     }
 }
 
+/// The bundled arm's chain from a freshly parsed URDF, independent of the planner's.
+fn fresh_chain() -> Chain {
+    let urdf = Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/robots/iiwa7_reflex/iiwa7_reflex.urdf");
+    Chain::new(&RobotModel::from_urdf_file(&urdf, &[]).unwrap(), "iiwa_link_0", "reflex_palm").unwrap()
+}
+
 /// How far the transfer's palm rises above the higher of its two ends
 /// (metres), by a freshly parsed chain's forward kinematics.
 fn transfer_rise(plan: &Plan) -> f64 {
-    let urdf = Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/robots/iiwa7_reflex/iiwa7_reflex.urdf");
-    let chain = Chain::new(&RobotModel::from_urdf_file(&urdf, &[]).unwrap(), "iiwa_link_0", "reflex_palm").unwrap();
+    let chain = fresh_chain();
     let transfer = plan.trajectory.iter().find(|s| s.name == "transfer").unwrap();
     let z_of = |q: &Vec<f64>| chain.tip_pose(q).unwrap().translation.z;
     let ends = z_of(&transfer.positions[0]).max(z_of(transfer.positions.last().unwrap()));

@@ -106,12 +106,16 @@ fn plan(via: Vec<Waypoint>) -> ExecPlan {
     }
 }
 
+/// Executes `p` in `s` with the bundled hand and arm and the default settings.
+fn run(s: &Scene, p: &ExecPlan) -> jpp_sim::exec::ExecOutcome {
+    let (hand, arm) = (HandModel::bundled().unwrap(), ArmModel::bundled().unwrap());
+    execute(s, p, &hand, &arm, &SimParams::default(), &Thresholds::default()).unwrap()
+}
+
 #[test]
 fn a_clear_pick_and_place_succeeds_with_the_arm_collision_free() {
     let s = pick_and_place_scene();
-    let hand = HandModel::bundled().unwrap();
-    let arm = ArmModel::bundled().unwrap();
-    let out = execute(&s, &plan(vec![]), &hand, &arm, &SimParams::default(), &Thresholds::default()).unwrap();
+    let out = run(&s, &plan(vec![]));
     assert!(out.grasp.success, "{:?}", out.grasp);
     let place = out.place.as_ref().unwrap();
     assert!(place.success, "{place:?} {:?}", out.phases);
@@ -124,8 +128,6 @@ fn a_clear_pick_and_place_succeeds_with_the_arm_collision_free() {
 #[test]
 fn knocking_a_clutter_object_over_fails() {
     let s = pick_and_place_scene();
-    let hand = HandModel::bundled().unwrap();
-    let arm = ArmModel::bundled().unwrap();
     // Carry the box through the bottle at table height before placing.
     let through = |x: f64, y: f64| {
         let mut p = plan(vec![]).place;
@@ -135,7 +137,7 @@ fn knocking_a_clutter_object_over_fails() {
         p
     };
     let via = vec![through(0.62, 0.62), through(0.62, 0.36)];
-    let out = execute(&s, &plan(via), &hand, &arm, &SimParams::default(), &Thresholds::default()).unwrap();
+    let out = run(&s, &plan(via));
     assert!(out.grasp.success, "{:?}", out.grasp);
     let place = out.place.unwrap();
     assert!(!place.success, "{place:?}");
@@ -173,9 +175,7 @@ fn a_neighbour_brushed_on_the_way_down_does_not_stop_the_descent() {
         // Its −y face at y = 0.3445, where the box's +y face will be.
         ("block", "place", "wood_block", Isometry3::translation(0.45, 0.30 + 0.0445 + 0.0425, 0.0)),
     ]);
-    let hand = HandModel::bundled().unwrap();
-    let arm = ArmModel::bundled().unwrap();
-    let out = execute(&s, &plan(vec![]), &hand, &arm, &SimParams::default(), &Thresholds::default()).unwrap();
+    let out = run(&s, &plan(vec![]));
     assert!(out.grasp.success, "{:?}", out.grasp);
     let at = |phase: &str| out.phases.iter().find(|p| p.phase == phase).unwrap().clone();
     // The descent went the whole 10 cm (it stops 1 cm above the table,
@@ -194,13 +194,11 @@ fn setting_down_on_top_of_a_block_stops_the_descent_there() {
         ("target", "pick", "sugar_box", Isometry3::translation(0.5, -0.4, 0.0)),
         ("block", "place", "wood_block", Isometry3::translation(0.45, 0.30, 0.0)),
     ]);
-    let hand = HandModel::bundled().unwrap();
-    let arm = ArmModel::bundled().unwrap();
     let mut p = plan(vec![]);
-    let reach = HandReach::of(&hand);
+    let reach = HandReach::of(&HandModel::bundled().unwrap());
     let block_top = 0.2;
     p.place = Waypoint::Palm { palm: top_grasp(&reach, [0.45, 0.30], 0.175 + block_top - 0.05, 0.0, 0.08, 0.0).palm };
-    let out = execute(&s, &p, &hand, &arm, &SimParams::default(), &Thresholds::default()).unwrap();
+    let out = run(&s, &p);
     assert!(out.grasp.success, "{:?}", out.grasp);
     let at = |phase: &str| out.phases.iter().find(|p| p.phase == phase).unwrap().clone();
     let bottom = at("descend").object.position[2];
