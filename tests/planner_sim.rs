@@ -158,6 +158,55 @@ fn every_planner_plans_the_bundled_scene_and_the_plans_recheck() {
     assert!(rises.iter().filter(|r| **r >= clearance - 1e-6).count() >= 2, "{rises:?}");
 }
 
+/// The closest the carried object's collision points come to `cloud`
+/// along the transfer (brute force, fresh FK), leaving out the columns
+/// within `ends` (metres, horizontally) of the palm at either end, where
+/// the object rises from and comes down beside its neighbours.
+fn transfer_clearance_of(plan: &Plan, clouds: &Clouds, cloud: &[Point3<f64>], ends: f64) -> f64 {
+    let chain = fresh_chain();
+    let model = jpp_core::planner::SceneModel::build(clouds, &Default::default()).unwrap();
+    let in_palm: Vec<Point3<f64>> = model.object.points.iter().map(|p| plan.grasp_palm.inverse() * p).collect();
+    let transfer = plan.trajectory.iter().find(|s| s.name == "transfer").unwrap();
+    let palm = |q: &Vec<f64>| chain.tip_pose(q).unwrap();
+    let (a, b) = (palm(&transfer.positions[0]), palm(transfer.positions.last().unwrap()));
+    let mut best = f64::INFINITY;
+    for q in &transfer.positions {
+        let x = palm(q);
+        let off = |e: &Isometry3<f64>| (x.translation.vector - e.translation.vector).xy().norm();
+        if off(&a).min(off(&b)) < ends {
+            continue;
+        }
+        for p in &in_palm {
+            best = best.min(nearest(&(x * p), cloud));
+        }
+    }
+    best
+}
+
+#[test]
+fn the_transfer_carries_the_object_clear_of_tall_clutter_on_the_way() {
+    // A 25 cm chips can stands between the pick table and the place: the
+    // carried sugar box passes it with `carry_clearance` to spare, where
+    // without that clearance it skims it.
+    let scene = scene_with("sugar_box", &[("chips_can", 0.5, 0.2)]);
+    let clouds = observe(&scene, "target", "place", 3).unwrap();
+    let task = target(0.5, 0.45);
+    let cloud = clutter(&clouds.place, &clouds.table);
+    let ramp = 0.05;
+    let with = |carry_clearance: f64| {
+        let opts = PlannerOptions { carry_clearance, ..PlannerOptions::default() };
+        let p = Planner::bundled().unwrap().plan(&clouds, &task, PlannerKind::Joint, &opts).unwrap();
+        assert!(p.succeeded(), "{}", p.reason);
+        transfer_clearance_of(&p, &clouds, &cloud, ramp)
+    };
+    let clearance = PlannerOptions::default().carry_clearance;
+    let (kept, skimmed) = (with(clearance), with(0.0));
+    println!("carried object's clearance on the transfer: {kept:.4} m, {skimmed:.4} m without carry_clearance");
+    // SDF voxels are 5 mm: distances are exact to within half a diagonal.
+    assert!(kept >= clearance - 0.005, "{kept}");
+    assert!(skimmed < clearance - 0.005, "the can is not in the way: {skimmed}");
+}
+
 #[test]
 fn a_joint_plan_executes_in_physics() {
     let scene = bundled_scene();

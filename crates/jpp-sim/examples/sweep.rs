@@ -30,6 +30,7 @@ fn set(bench: &mut Bench, key: &str, v: f64) -> anyhow::Result<()> {
         "joint_grasp_pool" => o.joint_grasp_pool = v as usize,
         "grasp_samples" => o.grasp_samples = v as usize,
         "transfer_clearance" => o.transfer_clearance = v,
+        "carry_clearance" => o.carry_clearance = v,
         "max_outer" => o.solver.max_outer = v as usize,
         "max_inner" => o.solver.max_inner = v as usize,
         "transfer_speed" => t.transfer_speed = v,

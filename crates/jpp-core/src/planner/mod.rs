@@ -135,6 +135,11 @@ pub struct PlannerOptions {
     /// The transfer rises this much above the higher of the lift and the
     /// pre-place before it crosses over (metres); 0 for one straight line.
     pub transfer_clearance: f64,
+    /// On the transfer the carried object keeps this clearance from the
+    /// scene, except within 5 cm (horizontally) of its two ends, where it
+    /// falls to 0; the up-and-over crossing rises up to 0.2 m more for it.
+    /// Where no transfer can keep it, the planner falls back to none (metres).
+    pub carry_clearance: f64,
     /// The solve asks the pre-grasp and pre-place to be reachable this much
     /// farther out than the motion goes (metres), so that the straight
     /// segments stay inside the workspace.
@@ -208,6 +213,7 @@ impl Default for PlannerOptions {
             retreat_distance: 0.10,
             lift_height: 0.1,
             transfer_clearance: 0.1,
+            carry_clearance: 0.03,
             reach_slack: 0.03,
             motion_clearance: 0.002,
             max_velocity: 1.0,
@@ -252,6 +258,7 @@ impl PlannerOptions {
             ("retreat_distance", self.retreat_distance),
             ("lift_height", self.lift_height),
             ("transfer_clearance", self.transfer_clearance),
+            ("carry_clearance", self.carry_clearance),
             ("reach_slack", self.reach_slack),
             ("motion_clearance", self.motion_clearance),
             ("min_grasp_probability", self.min_grasp_probability),
@@ -300,6 +307,14 @@ impl PlannerOptions {
         Ok(())
     }
 }
+
+/// How much higher each try of the transfer's crossing goes (metres).
+const CROSSING_STEP: f64 = 0.05;
+/// How far above its first height the transfer's crossing may go (metres).
+const CROSSING_RISE: f64 = 0.2;
+/// Within this distance of the transfer's ends the carried object's
+/// clearance falls linearly from `carry_clearance` to 0 (metres).
+const CARRY_RAMP: f64 = 0.05;
 
 /// The planner: a robot and a grasp model, reused across requests.
 pub struct Planner {
@@ -781,7 +796,7 @@ impl Planner {
         sh: &Shared,
         q: &[f64],
         s: f64,
-        carried: Option<&[Point3<f64>]>,
+        carried: Option<(&[Point3<f64>], f64)>,
         object: bool,
         support: bool,
     ) -> bool {
@@ -814,11 +829,12 @@ impl Planner {
                 return false;
             }
         }
-        if let Some(points) = carried {
-            // The carried object comes down to the table at the place: its
-            // points need only stay out of the table, not a margin off it.
+        if let Some((points, clearance)) = carried {
+            // The carried object's points stay `clearance` more than the
+            // margin off the scene SDFs, and `clearance` off the table (0
+            // near the place, where it comes down to the table).
             let Ok(x) = self.robot.palm(q) else { return false };
-            return points.iter().all(|p| sdf_ok(&(x * p), 0.0, 0.0));
+            return points.iter().all(|p| sdf_ok(&(x * p), clearance, 0.0));
         }
         true
     }
@@ -864,8 +880,12 @@ impl Planner {
     }
 
     /// Three straight palm legs from `q_from` (palm at `from`) to `q_to`
-    /// (palm at `to`): up to `clearance` above the higher of the two, across
-    /// at that height, and down. None for a clearance of 0 or if a leg fails.
+    /// (palm at `to`): up, across and down. The crossing is `clearance`
+    /// above the higher of the two ends, or higher in steps of
+    /// [`CROSSING_STEP`] (at most [`CROSSING_RISE`] more) until the across
+    /// leg is `crossing`-valid: taller clutter in between is passed over,
+    /// not through. The up and down legs are `valid`. None for a clearance
+    /// of 0 or if no height works.
     #[allow(clippy::too_many_arguments)]
     fn over_the_top(
         &self,
@@ -875,18 +895,23 @@ impl Planner {
         q_to: &[f64],
         clearance: f64,
         valid: &dyn Fn(&[f64]) -> bool,
+        crossing: &dyn Fn(&[f64]) -> bool,
     ) -> Option<Vec<Vec<f64>>> {
         if clearance <= 0.0 {
             return None;
         }
-        let z = from.translation.z.max(to.translation.z) + clearance;
-        let at = |x: &Isometry3<f64>| {
-            Isometry3::from_parts(Translation3::new(x.translation.x, x.translation.y, z), x.rotation)
-        };
-        let up = self.cartesian(q_from, &at(from), None, valid)?;
-        let across = self.cartesian(up.last()?, &at(to), None, valid)?;
-        let down = self.cartesian(across.last()?, to, Some(q_to), valid)?;
-        Some(up.into_iter().chain(across.into_iter().skip(1)).chain(down.into_iter().skip(1)).collect())
+        let z0 = from.translation.z.max(to.translation.z) + clearance;
+        let rises = (CROSSING_RISE / CROSSING_STEP).round() as usize;
+        (0..=rises).find_map(|k| {
+            let z = z0 + k as f64 * CROSSING_STEP;
+            let at = |x: &Isometry3<f64>| {
+                Isometry3::from_parts(Translation3::new(x.translation.x, x.translation.y, z), x.rotation)
+            };
+            let up = self.cartesian(q_from, &at(from), None, valid)?;
+            let across = self.cartesian(up.last()?, &at(to), None, crossing)?;
+            let down = self.cartesian(across.last()?, to, Some(q_to), valid)?;
+            Some(up.into_iter().chain(across.into_iter().skip(1)).chain(down.into_iter().skip(1)).collect())
+        })
     }
 
     /// A straight palm path from pose `from` to the configuration `end`:
@@ -923,7 +948,7 @@ impl Planner {
         let (lo, hi) = (self.robot.arm().lower().to_vec(), self.robot.arm().upper().to_vec());
         let free_with_object = |q: &[f64]| self.clear(sh, q, s, None, true, true);
         let free = |q: &[f64]| self.clear(sh, q, s, None, false, true);
-        let carrying = |q: &[f64]| self.clear(sh, q, s, Some(&in_palm), false, false);
+        let carrying = |q: &[f64]| self.clear(sh, q, s, Some((&in_palm, 0.0)), false, false);
         let released = |q: &[f64]| self.clear(sh, q, s, None, false, false);
 
         let mut paths: Vec<(&str, bool, bool, Vec<Vec<f64>>)> = Vec::new();
@@ -955,19 +980,40 @@ impl Planner {
             return Ok(Err("descend: no straight, reachable, collision-free descent to the place".into()));
         };
         let q_preplace = descend[0].clone();
-        // Transfer, the object upright all the way: up to `transfer_clearance`
-        // above the higher of lift and pre-place, across, and down to the
-        // pre-place, so that an object that shifted in the hand clears the
-        // clutter it passes; else one straight palm path; else RRT-Connect.
-        match self.over_the_top(&q_lift, &lifted, &preplace, &q_preplace, opts.transfer_clearance, &carrying) {
-            Some(p) => paths.push(("transfer", true, false, p)),
-            None => match self.cartesian(&q_lift, &preplace, Some(&q_preplace), &carrying) {
-                Some(p) => paths.push(("transfer", true, true, p)),
-                None => match crate::motion::plan(&q_lift, &q_preplace, &lo, &hi, &carrying, &opts.motion)? {
-                    Ok(p) => paths.push(("transfer", true, false, p)),
-                    Err(e) => return Ok(Err(format!("transfer: {e}"))),
-                },
-            },
+        // Transfer: up to `transfer_clearance` above the higher of lift and
+        // pre-place, across, and down to the pre-place, the object upright
+        // all the way; else one straight palm path; else RRT-Connect. Each
+        // first with the carried object `carry_clearance` off the scene
+        // (`crossing`), so that an object a little off in the hand does not
+        // clip the clutter it passes, then without. Within CARRY_RAMP
+        // (horizontally) of the lift or the pre-place that margin falls to 0:
+        // the object rises from and comes down beside its neighbours there.
+        let ends = [lifted.translation.vector, preplace.translation.vector];
+        let crossing = |q: &[f64]| {
+            let Ok(x) = self.robot.palm(q) else { return false };
+            let d = ends.iter().map(|e| (x.translation.vector - e).xy().norm()).fold(f64::INFINITY, f64::min);
+            let margin = opts.carry_clearance * (d / CARRY_RAMP).min(1.0);
+            self.clear(sh, q, s, Some((&in_palm, margin)), false, false)
+        };
+        let mut transfer = self
+            .over_the_top(&q_lift, &lifted, &preplace, &q_preplace, opts.transfer_clearance, &carrying, &crossing)
+            .map(|p| (false, p));
+        let mut why = String::new();
+        for valid in [&crossing as &dyn Fn(&[f64]) -> bool, &carrying] {
+            if transfer.is_some() {
+                break;
+            }
+            transfer = self.cartesian(&q_lift, &preplace, Some(&q_preplace), valid).map(|p| (true, p));
+            if transfer.is_none() {
+                match crate::motion::plan(&q_lift, &q_preplace, &lo, &hi, valid, &opts.motion)? {
+                    Ok(p) => transfer = Some((false, p)),
+                    Err(e) => why = e.to_string(),
+                }
+            }
+        }
+        match transfer {
+            Some((cartesian, p)) => paths.push(("transfer", true, cartesian, p)),
+            None => return Ok(Err(format!("transfer: {why}"))),
         }
         paths.push(("descend", true, true, descend));
         let Some(retreat) = self.cartesian(qp, &back(&xp, opts.retreat_distance), None, &released) else {
