@@ -999,7 +999,10 @@ impl Planner {
             .over_the_top(&q_lift, &lifted, &preplace, &q_preplace, opts.transfer_clearance, &carrying, &crossing)
             .map(|p| (false, p));
         let mut why = String::new();
-        for valid in [&crossing as &dyn Fn(&[f64]) -> bool, &carrying] {
+        // With no carry clearance the two checks are the same: try once.
+        let checks: &[&dyn Fn(&[f64]) -> bool] =
+            if opts.carry_clearance > 0.0 { &[&crossing, &carrying] } else { &[&carrying] };
+        for valid in checks {
             if transfer.is_some() {
                 break;
             }
