@@ -207,6 +207,45 @@ fn the_transfer_carries_the_object_clear_of_tall_clutter_on_the_way() {
     assert!(skimmed < clearance - 0.005, "the can is not in the way: {skimmed}");
 }
 
+/// Along the transfer (fresh FK at every timed sample): the carried
+/// object's largest tilt from its upright at the grasp (radians), and the
+/// lowest of its collision points (metres).
+fn transfer_tilt_and_low_point(plan: &Plan, clouds: &Clouds) -> (f64, f64) {
+    let chain = fresh_chain();
+    let model = jpp_core::planner::SceneModel::build(clouds, &Default::default()).unwrap();
+    let in_palm: Vec<Point3<f64>> = model.object.points.iter().map(|p| plan.grasp_palm.inverse() * p).collect();
+    let transfer = plan.trajectory.iter().find(|s| s.name == "transfer").unwrap();
+    let (mut tilt, mut low) = (0.0f64, f64::INFINITY);
+    for q in &transfer.positions {
+        let x = chain.tip_pose(q).unwrap();
+        let up = x.rotation * plan.grasp_palm.rotation.inverse() * Vector3::z();
+        tilt = tilt.max(up.z.clamp(-1.0, 1.0).acos());
+        low = in_palm.iter().map(|p| (x * p).z).fold(low, f64::min);
+    }
+    (tilt, low)
+}
+
+#[test]
+fn the_transfer_keeps_the_carried_object_upright_and_above_the_pick_table() {
+    // Trial 5 of the unreachable-target suite, seed 7: the object goes from
+    // the pick table's near corner to the place table's far one. Its
+    // fingertip grasp holds it upright but let it slip when an unconstrained
+    // joint-space transfer swung it 68° sideways; a joint-space path kept
+    // level but blind to the pick table took it through that table.
+    let (scene, steps) = jpp_sim::bench::trial_scene(jpp_sim::bench::Suite::UnreachableTarget, 5, 7).unwrap();
+    let (id, task) = &steps[0];
+    let clouds = observe(&scene, id, "place", 7 ^ (5 * 16)).unwrap();
+    let opts = PlannerOptions::default();
+    let p = Planner::bundled().unwrap().plan(&clouds, task, PlannerKind::Joint, &opts).unwrap();
+    recheck(&p, &clouds);
+    let (tilt, low) = transfer_tilt_and_low_point(&p, &clouds);
+    // The pick surface: the object's lowest seen point.
+    let floor = clouds.object.iter().map(|p| p.z).fold(f64::INFINITY, f64::min).min(clouds.table.z);
+    println!("transfer: tilt up to {:.1}°, lowest point {low:.4} m (floor {floor:.4} m)", tilt.to_degrees());
+    assert!(tilt <= opts.carry_tilt + 1e-6, "tilted {:.1}°", tilt.to_degrees());
+    assert!(low >= floor - 1e-9, "the object dips to {low} below {floor}");
+}
+
 #[test]
 fn a_joint_plan_executes_in_physics() {
     let scene = bundled_scene();

@@ -24,9 +24,15 @@ fn stats(mut v: Vec<f64>) -> (f64, f64, f64, f64) {
 fn main() {
     let scenes: usize = std::env::args().skip(1).find_map(|a| a.parse().ok()).unwrap_or(12);
     let planner = Planner::bundled().unwrap();
-    let opts = PlannerOptions::default();
     let task = Task::Target { position: Point3::new(0.75, 0.6, 0.1), yaw: 0.0, yaw_weight: 0.01 };
-    let mut rows: Vec<(PlannerKind, Vec<Timings>, usize)> = PlannerKind::ALL.iter().map(|&k| (k, vec![], 0)).collect();
+    // The three planners with the defaults, then the joint planner without
+    // the level-transfer constraint, for what that constraint costs.
+    let untilted = PlannerOptions { carry_tilt: std::f64::consts::PI, ..PlannerOptions::default() };
+    let mut rows: Vec<(String, PlannerKind, PlannerOptions, Vec<Timings>, usize)> = PlannerKind::ALL
+        .iter()
+        .map(|&k| (k.name().to_string(), k, PlannerOptions::default(), vec![], 0))
+        .chain([("joint, carry_tilt off".to_string(), PlannerKind::Joint, untilted, vec![], 0)])
+        .collect();
     let mut failures: std::collections::BTreeMap<String, usize> = Default::default();
     let mut clutter = Vec::new();
     for s in 0..scenes as u64 {
@@ -39,13 +45,13 @@ fn main() {
         let scene = generate(&cfg).unwrap();
         let clouds = observe(&scene, "target", "place", s).unwrap();
         clutter.push(cfg.place_clutter);
-        for (kind, times, ok) in &mut rows {
-            let plan = planner.plan(&clouds, &task, *kind, &opts).unwrap();
+        for (label, kind, opts, times, ok) in &mut rows {
+            let plan = planner.plan(&clouds, &task, *kind, opts).unwrap();
             times.push(plan.timings);
             *ok += plan.succeeded() as usize;
             if !plan.succeeded() {
                 let what = plan.reason.split([';', '(']).next().unwrap_or("").trim().to_string();
-                *failures.entry(format!("{}: {}: {what}", kind.name(), plan.status.name())).or_default() += 1;
+                *failures.entry(format!("{label}: {}: {what}", plan.status.name())).or_default() += 1;
             }
         }
     }
@@ -58,13 +64,12 @@ fn main() {
     println!("| planner | plans found | total median | mean ± std | p95 | SDF | priors | solve | motion |");
     println!("|---|---|---|---|---|---|---|---|---|");
     let mut medians = Vec::new();
-    for (kind, times, ok) in &rows {
+    for (label, _, _, times, ok) in &rows {
         let total = stats(times.iter().map(|t| t.total).collect());
         let med = |f: fn(&Timings) -> f64| stats(times.iter().map(f).collect()).0;
         medians.push(total.0);
         println!(
-            "| {} | {ok}/{scenes} | {:.3} s | {:.3} ± {:.3} s | {:.3} s | {:.3} | {:.3} | {:.3} | {:.3} |",
-            kind.name(),
+            "| {label} | {ok}/{scenes} | {:.3} s | {:.3} ± {:.3} s | {:.3} s | {:.3} | {:.3} | {:.3} | {:.3} |",
             total.0,
             total.1,
             total.2,
@@ -80,8 +85,9 @@ fn main() {
         println!("- {what} ×{n}");
     }
     println!(
-        "\nmedian ratio joint / sequential = {:.2}, joint / sampling = {:.2}",
+        "\nmedian ratio joint / sequential = {:.2}, joint / sampling = {:.2}, joint / joint without carry_tilt = {:.2}",
         medians[0] / medians[1],
-        medians[0] / medians[2]
+        medians[0] / medians[2],
+        medians[0] / medians[3]
     );
 }

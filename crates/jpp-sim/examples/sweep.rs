@@ -7,6 +7,8 @@
 //! cargo run --release -p jpp-sim --example sweep -- unreachable-target joint 30 2026 \
 //!     prior_weight=1.0 transfer_speed=0.2
 //! ```
+//!
+//! `only=K` runs trial K alone.
 
 use jpp_core::planner::PlannerKind;
 use jpp_sim::bench::{Bench, Suite, TrialRecord};
@@ -31,7 +33,9 @@ fn set(bench: &mut Bench, key: &str, v: f64) -> anyhow::Result<()> {
         "grasp_samples" => o.grasp_samples = v as usize,
         "transfer_clearance" => o.transfer_clearance = v,
         "carry_clearance" => o.carry_clearance = v,
+        "carry_tilt" => o.carry_tilt = v.to_radians(),
         "max_outer" => o.solver.max_outer = v as usize,
+        "motion_iterations" => o.motion.max_iterations = v as usize,
         "max_inner" => o.solver.max_inner = v as usize,
         "transfer_speed" => t.transfer_speed = v,
         "lift_seconds" => t.lift_seconds = v,
@@ -58,20 +62,42 @@ fn main() -> anyhow::Result<()> {
     let kind: PlannerKind = planner.parse().map_err(anyhow::Error::msg)?;
     let (trials, seed): (usize, u64) = (trials.parse()?, seed.parse()?);
     let mut bench = Bench::bundled()?;
+    // `only=K` runs trial K alone (of the same scenes and seeds).
+    let mut only: Option<usize> = None;
     for kv in rest {
         let (k, v) = kv.split_once('=').ok_or_else(|| anyhow::anyhow!("{kv}: not key=value"))?;
-        set(&mut bench, k, v.parse()?)?;
+        match k {
+            "only" => only = Some(v.parse()?),
+            _ => set(&mut bench, k, v.parse()?)?,
+        }
     }
-    let records: Vec<TrialRecord> =
-        (0..trials).into_par_iter().map(|k| bench.run_trial(suite, k, seed, kind)).collect::<Result<_, _>>()?;
+    let records: Vec<TrialRecord> = (0..trials)
+        .into_par_iter()
+        .filter(|k| only.is_none_or(|o| o == *k))
+        .map(|k| bench.run_trial(suite, k, seed, kind))
+        .collect::<Result<_, _>>()?;
     // The report's own summary (steps attempted, failure kinds), plus the
     // likelihood the plans promised.
     let [sum] = summarise(&records).try_into().map_err(|_| anyhow::anyhow!("one suite and planner expected"))?;
     let steps = sum.steps.max(1);
     let planned = records.iter().flat_map(|r| &r.steps).map(|s| s.planned_likelihood).sum::<f64>() / steps as f64;
+    // Plan time (total) and its motion stage: medians over the steps.
+    let median = |i: usize| {
+        let mut v: Vec<f64> = records.iter().flat_map(|r| &r.steps).map(|s| s.plan_seconds[i]).collect();
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(0.0)
+    };
     println!(
-        "{} {} {rest:?}: grasp {}/{steps} place {}/{steps} likelihood {:.3} (planned {planned:.3}) shift median {:.3}",
-        sum.suite, sum.planner, sum.grasps, sum.places, sum.mean_likelihood, sum.median_in_hand_shift
+        "{} {} {rest:?}: grasp {}/{steps} place {}/{steps} likelihood {:.3} (planned {planned:.3}) shift median {:.3} \
+         plan median {:.2} s (motion {:.2} s)",
+        sum.suite,
+        sum.planner,
+        sum.grasps,
+        sum.places,
+        sum.mean_likelihood,
+        sum.median_in_hand_shift,
+        median(4),
+        median(3)
     );
     println!("  {:3} success", sum.places);
     for (c, k) in &sum.failures {
@@ -83,7 +109,8 @@ fn main() -> anyhow::Result<()> {
             "  trial {:2}: {}",
             r.trial,
             s.map(|s| format!(
-                "F={:.2} grasp offset {} release error {} | {}",
+                "{:>16} F={:.2} grasp offset {} release error {} | {}",
+                s.object,
                 s.grasp_probability,
                 s.grasp_offset.map_or("  -  ".into(), |v| format!("{v:.3}")),
                 s.release_error.map_or("  -  ".into(), |v| format!("{v:.3}")),

@@ -760,6 +760,8 @@ pub fn execute(
             .collect();
         drive_path(&mut sim, &path, &joints, th.transfer_speed, every, &mut watch);
         record(&sim, "transfer", &mut phases);
+        // Out of the hand by the pre-place: it fell on the way.
+        let dropped = !sim.hand_touches(obj);
         watch.phase = "descend";
         // The descent and the retreat are near the planned place configuration.
         if let Waypoint::Joints { q } = &plan.place {
@@ -782,7 +784,12 @@ pub fn execute(
         record(&sim, "retreat", &mut phases);
         hold(&mut sim, th.settle_seconds, every, &mut NoWatch);
         record(&sim, "settle", &mut phases);
-        Some(judge_place(&sim, scene, obj, &planned, &start, th))
+        let mut judged = judge_place(&sim, scene, obj, &planned, &start, th);
+        if dropped {
+            judged.success = false;
+            judged.reason = "the object fell out of the hand on the transfer".into();
+        }
+        Some(judged)
     } else {
         None
     };

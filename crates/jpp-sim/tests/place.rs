@@ -147,6 +147,31 @@ fn knocking_a_clutter_object_over_fails() {
 }
 
 #[test]
+fn an_object_stripped_from_the_hand_on_the_transfer_is_reported_as_fallen() {
+    let s = pick_and_place_scene();
+    // Down into the gap between the tables, then sideways into the place
+    // table's edge, 6 cm below its top: the table does not give, so the
+    // fingers lose the box, and the palm goes on.
+    let at = |x: f64, y: f64, z: f64| {
+        let mut p = plan(vec![]).place;
+        if let Waypoint::Palm { palm } = &mut p {
+            palm.position = [x, y, z];
+        }
+        p
+    };
+    let palm_z = match &plan(vec![]).place {
+        Waypoint::Palm { palm } => palm.position[2],
+        Waypoint::Joints { .. } => unreachable!(),
+    };
+    let via = vec![at(0.45, 0.0, palm_z - 0.06), at(0.45, 0.25, palm_z - 0.06), at(0.45, 0.3, palm_z + 0.1)];
+    let out = run(&s, &plan(via));
+    assert!(out.grasp.success, "{:?}", out.grasp);
+    let place = out.place.unwrap();
+    assert!(!place.success);
+    assert_eq!(place.reason, "the object fell out of the hand on the transfer", "{:?}", out.phases);
+}
+
+#[test]
 fn unknown_objects_and_bad_joint_vectors_are_errors() {
     let s = pick_and_place_scene();
     let hand = HandModel::bundled().unwrap();

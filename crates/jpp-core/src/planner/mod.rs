@@ -140,6 +140,12 @@ pub struct PlannerOptions {
     /// falls to 0; the up-and-over crossing rises up to 0.2 m more for it.
     /// Where no transfer can keep it, the planner falls back to none (metres).
     pub carry_clearance: f64,
+    /// On the transfer the carried object tilts at most this much from
+    /// upright (its orientation at the grasp), or from its tilt at the
+    /// place if that is more: a fingertip grasp that holds an object
+    /// upright can let it slip when swung sideways. Where no transfer
+    /// keeps it, the planner falls back to none (radians; π for none).
+    pub carry_tilt: f64,
     /// The solve asks the pre-grasp and pre-place to be reachable this much
     /// farther out than the motion goes (metres), so that the straight
     /// segments stay inside the workspace.
@@ -214,6 +220,7 @@ impl Default for PlannerOptions {
             lift_height: 0.1,
             transfer_clearance: 0.1,
             carry_clearance: 0.03,
+            carry_tilt: 30f64.to_radians(),
             reach_slack: 0.03,
             motion_clearance: 0.002,
             max_velocity: 1.0,
@@ -259,6 +266,7 @@ impl PlannerOptions {
             ("lift_height", self.lift_height),
             ("transfer_clearance", self.transfer_clearance),
             ("carry_clearance", self.carry_clearance),
+            ("carry_tilt", self.carry_tilt),
             ("reach_slack", self.reach_slack),
             ("motion_clearance", self.motion_clearance),
             ("min_grasp_probability", self.min_grasp_probability),
@@ -515,6 +523,12 @@ impl Planner {
                 match self.motion(&sh, &home, &sol.z, opts)? {
                     Ok(segments) => {
                         self.fill_solution(&sh, &full, sol, &mut plan)?;
+                        // The place configuration is where the descent
+                        // ends (the transfer may re-solve it on its branch).
+                        if let Some(q) = segments.iter().find(|g| g.name == "descend").and_then(|g| g.positions.last())
+                        {
+                            plan.q_place = q.clone();
+                        }
                         plan.trajectory = segments;
                         first_failure = None;
                         break;
@@ -790,7 +804,8 @@ impl Planner {
     /// `carried` are the object's points in the palm frame when it is in the
     /// hand; `object` makes the unpicked object an obstacle for the arm (the
     /// open hand near the pre-grasp straddles it, as on the approach);
-    /// `support` keeps the hand above the pick surface.
+    /// `floor` keeps the hand, and the carried points, above that height
+    /// (the pick surface is not in the grasp SDF).
     fn clear(
         &self,
         sh: &Shared,
@@ -798,7 +813,7 @@ impl Planner {
         s: f64,
         carried: Option<(&[Point3<f64>], f64)>,
         object: bool,
-        support: bool,
+        floor: Option<f64>,
     ) -> bool {
         let margin = sh.opts.motion_clearance;
         let free = sh.scene.options.truncation;
@@ -818,7 +833,7 @@ impl Planner {
             if !sdf_ok(c, r, margin) {
                 return false;
             }
-            if support && self.robot.on_hand[i] && c.z - r < sh.scene.object.support_z {
+            if floor.is_some_and(|z| self.robot.on_hand[i] && c.z - r < z) {
                 return false;
             }
             if object
@@ -834,7 +849,10 @@ impl Planner {
             // margin off the scene SDFs, and `clearance` off the table (0
             // near the place, where it comes down to the table).
             let Ok(x) = self.robot.palm(q) else { return false };
-            return points.iter().all(|p| sdf_ok(&(x * p), clearance, 0.0));
+            return points.iter().all(|p| {
+                let p = x * p;
+                floor.is_none_or(|z| p.z >= z) && sdf_ok(&p, clearance, 0.0)
+            });
         }
         true
     }
@@ -862,8 +880,15 @@ impl Planner {
             let p = x0.translation.vector.lerp(&to.translation.vector, t);
             let r = x0.rotation.slerp(&to.rotation, t);
             let x = Isometry3::from_parts(Translation3::from(p), r);
-            let q = self.robot.ik(&x, path.last()?, 3, k as u64)?;
+            // Towards a known end, each IK seed moves its share of the way
+            // from the last configuration to the end, so the arm drifts
+            // along its redundancy onto the end's branch, not away from it.
             let prev = path.last()?;
+            let seed: Vec<f64> = match end {
+                Some(e) => prev.iter().zip(e).map(|(a, b)| a + (b - a) / (steps - k + 1) as f64).collect(),
+                None => prev.clone(),
+            };
+            let q = self.robot.ik(&x, &seed, 3, k as u64)?;
             if max_jump(prev, &q) > 0.3 || !edge_is_valid(prev, &q, 0.02, valid) {
                 return None;
             }
@@ -946,10 +971,16 @@ impl Planner {
         };
         let back = |x: &Isometry3<f64>, d: f64| x * Isometry3::translation(-d, 0.0, 0.0);
         let (lo, hi) = (self.robot.arm().lower().to_vec(), self.robot.arm().upper().to_vec());
-        let free_with_object = |q: &[f64]| self.clear(sh, q, s, None, true, true);
-        let free = |q: &[f64]| self.clear(sh, q, s, None, false, true);
-        let carrying = |q: &[f64]| self.clear(sh, q, s, Some((&in_palm, 0.0)), false, false);
-        let released = |q: &[f64]| self.clear(sh, q, s, None, false, false);
+        let support = Some(sh.scene.object.support_z);
+        let free_with_object = |q: &[f64]| self.clear(sh, q, s, None, true, support);
+        let free = |q: &[f64]| self.clear(sh, q, s, None, false, support);
+        let carrying = |q: &[f64]| self.clear(sh, q, s, Some((&in_palm, 0.0)), false, None);
+        let released = |q: &[f64]| self.clear(sh, q, s, None, false, None);
+        // On the transfer the hand and the object stay above the lower of
+        // the pick surface and the table: the grasp SDF leaves the pick
+        // surface out, and a joint-space path could otherwise pass through it.
+        let floor = Some(sh.scene.object.support_z.min(sh.scene.table.z));
+        let transferring = |q: &[f64]| self.clear(sh, q, s, Some((&in_palm, 0.0)), false, floor);
 
         let mut paths: Vec<(&str, bool, bool, Vec<Vec<f64>>)> = Vec::new();
         // Pre-grasp by IK, reached by RRT-Connect with the object as an obstacle.
@@ -976,37 +1007,74 @@ impl Planner {
         let preplace = up(&xp, opts.lift_height);
         let descend =
             self.cartesian_to(&preplace, qp, &carrying).or_else(|| self.cartesian(l.qpp(z), &xp, Some(qp), &carrying));
-        let Some(descend) = descend else {
+        let Some(mut descend) = descend else {
             return Ok(Err("descend: no straight, reachable, collision-free descent to the place".into()));
         };
         let q_preplace = descend[0].clone();
         // Transfer: up to `transfer_clearance` above the higher of lift and
         // pre-place, across, and down to the pre-place, the object upright
-        // all the way; else one straight palm path; else RRT-Connect. Each
-        // first with the carried object `carry_clearance` off the scene
-        // (`crossing`), so that an object a little off in the hand does not
-        // clip the clutter it passes, then without. Within CARRY_RAMP
-        // (horizontally) of the lift or the pre-place that margin falls to 0:
-        // the object rises from and comes down beside its neighbours there.
+        // all the way; else one straight palm path; else that path onto the
+        // lift's IK branch, with the descent re-planned from it; else
+        // RRT-Connect. Each first with the carried object level (within
+        // `carry_tilt`) and `carry_clearance` off the scene (`crossing`), so
+        // that an object a little off in the hand does not clip the clutter
+        // it passes; then level only, then clear only, then neither. Within
+        // CARRY_RAMP (horizontally) of the lift or the pre-place the margin
+        // falls to 0: the object rises from and comes down beside its
+        // neighbours there.
         let ends = [lifted.translation.vector, preplace.translation.vector];
         let crossing = |q: &[f64]| {
             let Ok(x) = self.robot.palm(q) else { return false };
             let d = ends.iter().map(|e| (x.translation.vector - e).xy().norm()).fold(f64::INFINITY, f64::min);
             let margin = opts.carry_clearance * (d / CARRY_RAMP).min(1.0);
-            self.clear(sh, q, s, Some((&in_palm, margin)), false, false)
+            self.clear(sh, q, s, Some((&in_palm, margin)), false, floor)
         };
+        // The carried object's tilt from upright (its up axis was world z
+        // at the grasp); the transfer keeps it within `carry_tilt`, or the
+        // place's own tilt if that is more, where it can.
+        let tilt = |x: &Isometry3<f64>| (x.rotation * xg.rotation.inverse() * Vector3::z()).z.clamp(-1.0, 1.0).acos();
+        let max_tilt = opts.carry_tilt.max(tilt(&xp) + 1e-3);
+        let level = |q: &[f64]| self.robot.palm(q).is_ok_and(|x| tilt(&x) <= max_tilt);
+        let level_crossing = |q: &[f64]| level(q) && crossing(q);
+        let level_transferring = |q: &[f64]| level(q) && transferring(q);
+        let limit_tilt = max_tilt < std::f64::consts::PI;
+        let (over, across): (&dyn Fn(&[f64]) -> bool, &dyn Fn(&[f64]) -> bool) =
+            if limit_tilt { (&level_transferring, &level_crossing) } else { (&transferring, &crossing) };
         let mut transfer = self
-            .over_the_top(&q_lift, &lifted, &preplace, &q_preplace, opts.transfer_clearance, &carrying, &crossing)
+            .over_the_top(&q_lift, &lifted, &preplace, &q_preplace, opts.transfer_clearance, over, across)
             .map(|p| (false, p));
         let mut why = String::new();
-        // With no carry clearance the two checks are the same: try once.
-        let checks: &[&dyn Fn(&[f64]) -> bool] =
-            if opts.carry_clearance > 0.0 { &[&crossing, &carrying] } else { &[&carrying] };
+        // Most demanding first; a check the option turns off is not tried
+        // twice.
+        let mut checks: Vec<&dyn Fn(&[f64]) -> bool> = Vec::new();
+        if limit_tilt && opts.carry_clearance > 0.0 {
+            checks.push(&level_crossing);
+        }
+        if limit_tilt {
+            checks.push(&level_transferring);
+        }
+        if opts.carry_clearance > 0.0 {
+            checks.push(&crossing);
+        }
+        checks.push(&transferring);
         for valid in checks {
             if transfer.is_some() {
                 break;
             }
             transfer = self.cartesian(&q_lift, &preplace, Some(&q_preplace), valid).map(|p| (true, p));
+            // The same line, but onto the lift's branch of the redundant
+            // arm's IK, the descent re-planned from where it arrives: the
+            // solve's place configuration may lie on a branch no level
+            // path reaches.
+            if transfer.is_none()
+                && let Some(line) = self.cartesian(&q_lift, &preplace, None, valid)
+                && let Some(top) = line.last()
+                && let Some(q_end) = self.robot.ik_exact(&xp, top)
+                && let Some(down) = self.cartesian(top, &xp, Some(&q_end), &carrying)
+            {
+                descend = down;
+                transfer = Some((true, line));
+            }
             if transfer.is_none() {
                 match crate::motion::plan(&q_lift, &q_preplace, &lo, &hi, valid, &opts.motion)? {
                     Ok(p) => transfer = Some((false, p)),
@@ -1018,8 +1086,9 @@ impl Planner {
             Some((cartesian, p)) => paths.push(("transfer", true, cartesian, p)),
             None => return Ok(Err(format!("transfer: {why}"))),
         }
+        let q_place = descend.last().cloned().unwrap_or_else(|| qp.to_vec());
         paths.push(("descend", true, true, descend));
-        let Some(retreat) = self.cartesian(qp, &back(&xp, opts.retreat_distance), None, &released) else {
+        let Some(retreat) = self.cartesian(&q_place, &back(&xp, opts.retreat_distance), None, &released) else {
             return Ok(Err("retreat: no straight, reachable, collision-free retreat".into()));
         };
         paths.push(("retreat", false, true, retreat));

@@ -215,6 +215,22 @@ impl HandArm {
         (r.status == IkStatus::Converged).then_some(r.q)
     }
 
+    /// IK for a world palm pose from `seed`, without restarts, converged
+    /// to 1e-12 m and rad: a configuration that reaches the pose to
+    /// rounding, for a planned configuration found again on another branch.
+    pub fn ik_exact(&self, palm: &Isometry3<f64>, seed: &[f64]) -> Option<Vec<f64>> {
+        let target = IkTarget::pose(&(self.base.inverse() * palm));
+        let opts = IkOptions {
+            max_iterations: 100,
+            restarts: 0,
+            position_tolerance: 1e-12,
+            orientation_tolerance: 1e-12,
+            seed: 0,
+        };
+        let r = solve_ik(&self.arm, &target, seed, &opts).ok()?;
+        (r.status == IkStatus::Converged).then_some(r.q)
+    }
+
     /// Whether `q` is within the arm's joint limits (with `tol` radians of slack).
     pub fn within_limits(&self, q: &[f64], tol: f64) -> bool {
         q.len() == self.dof()
@@ -299,5 +315,26 @@ mod tests {
         let back = r.ik(&x, &r.home, 20, 1).unwrap();
         let y = r.palm(&back).unwrap();
         assert!((x.translation.vector - y.translation.vector).norm() < 1e-3);
+    }
+
+    #[test]
+    fn ik_exact_reaches_the_pose_to_rounding_on_the_seed_branch() {
+        let r = robot();
+        let q = [0.3, 0.5, -0.2, -1.2, 0.4, 0.9, 0.1];
+        let x = r.palm(&q).unwrap();
+        // From a seed a little off, and from the coarse IK's answer.
+        let seed: Vec<f64> = q.iter().map(|v| v + 0.05).collect();
+        let coarse = r.ik(&x, &seed, 0, 1).unwrap();
+        for from in [seed, coarse] {
+            let exact = r.ik_exact(&x, &from).unwrap();
+            let y = r.palm(&exact).unwrap();
+            assert!((x.translation.vector - y.translation.vector).norm() < 1e-10);
+            assert!(x.rotation.angle_to(&y.rotation) < 1e-10);
+            // It stays near the seed rather than jumping branch.
+            assert!(exact.iter().zip(&from).all(|(a, b)| (a - b).abs() < 0.2), "{exact:?}");
+        }
+        // An unreachable pose has no answer.
+        let far = Isometry3::translation(5.0, 0.0, 0.0) * x;
+        assert!(r.ik_exact(&far, &q).is_none());
     }
 }
