@@ -235,15 +235,21 @@ fn the_transfer_keeps_the_carried_object_upright_and_above_the_pick_table() {
     let (scene, steps) = jpp_sim::bench::trial_scene(jpp_sim::bench::Suite::UnreachableTarget, 5, 7).unwrap();
     let (id, task) = &steps[0];
     let clouds = observe(&scene, id, "place", 7 ^ (5 * 16)).unwrap();
-    let opts = PlannerOptions::default();
-    let p = Planner::bundled().unwrap().plan(&clouds, task, PlannerKind::Joint, &opts).unwrap();
-    recheck(&p, &clouds);
-    let (tilt, low) = transfer_tilt_and_low_point(&p, &clouds);
     // The pick surface: the object's lowest seen point.
     let floor = clouds.object.iter().map(|p| p.z).fold(f64::INFINITY, f64::min).min(clouds.table.z);
-    println!("transfer: tilt up to {:.1}°, lowest point {low:.4} m (floor {floor:.4} m)", tilt.to_degrees());
-    assert!(tilt <= opts.carry_tilt + 1e-6, "tilted {:.1}°", tilt.to_degrees());
-    assert!(low >= floor - 1e-9, "the object dips to {low} below {floor}");
+    // With the carried object kept within 30° of upright, and with the
+    // defaults (tilt free): then the straight line onto the lift's IK
+    // branch is level too, where the old RRT-Connect path reached 68°.
+    let level = 30f64.to_radians();
+    for carry_tilt in [level, PlannerOptions::default().carry_tilt] {
+        let opts = PlannerOptions { carry_tilt, ..PlannerOptions::default() };
+        let p = Planner::bundled().unwrap().plan(&clouds, task, PlannerKind::Joint, &opts).unwrap();
+        recheck(&p, &clouds);
+        let (tilt, low) = transfer_tilt_and_low_point(&p, &clouds);
+        println!("transfer: tilt up to {:.1}°, lowest point {low:.4} m (floor {floor:.4} m)", tilt.to_degrees());
+        assert!(tilt <= level, "tilted {:.1}° (carry_tilt {carry_tilt})", tilt.to_degrees());
+        assert!(low >= floor - 1e-9, "the object dips to {low} below {floor}");
+    }
 }
 
 #[test]

@@ -142,9 +142,11 @@ pub struct PlannerOptions {
     pub carry_clearance: f64,
     /// On the transfer the carried object tilts at most this much from
     /// upright (its orientation at the grasp), or from its tilt at the
-    /// place if that is more: a fingertip grasp that holds an object
-    /// upright can let it slip when swung sideways. Where no transfer
-    /// keeps it, the planner falls back to none (radians; π for none).
+    /// place if that is more: for a cup of coffee, or a grasp that holds
+    /// an object upright but not on its side. Where no transfer keeps it,
+    /// the planner falls back to none. Radians; the default, π, leaves the
+    /// tilt free: in jpp-sim a limit of 30° placed no more objects and
+    /// cost 11–22 % more plan time (docs/results_analysis.md, change 8).
     pub carry_tilt: f64,
     /// The solve asks the pre-grasp and pre-place to be reachable this much
     /// farther out than the motion goes (metres), so that the straight
@@ -220,7 +222,7 @@ impl Default for PlannerOptions {
             lift_height: 0.1,
             transfer_clearance: 0.1,
             carry_clearance: 0.03,
-            carry_tilt: 30f64.to_radians(),
+            carry_tilt: std::f64::consts::PI,
             reach_slack: 0.03,
             motion_clearance: 0.002,
             max_velocity: 1.0,
