@@ -158,14 +158,20 @@ fn every_planner_plans_the_bundled_scene_and_the_plans_recheck() {
     assert!(rises.iter().filter(|r| **r >= clearance - 1e-6).count() >= 2, "{rises:?}");
 }
 
+/// The object's collision points (its filled occupancy) in the palm frame
+/// of the plan's grasp: what the hand carries.
+fn carried_points(plan: &Plan, clouds: &Clouds) -> Vec<Point3<f64>> {
+    let model = jpp_core::planner::SceneModel::build(clouds, &Default::default()).unwrap();
+    model.object.points.iter().map(|p| plan.grasp_palm.inverse() * p).collect()
+}
+
 /// The closest the carried object's collision points come to `cloud`
 /// along the transfer (brute force, fresh FK), leaving out the columns
 /// within `ends` (metres, horizontally) of the palm at either end, where
 /// the object rises from and comes down beside its neighbours.
 fn transfer_clearance_of(plan: &Plan, clouds: &Clouds, cloud: &[Point3<f64>], ends: f64) -> f64 {
     let chain = fresh_chain();
-    let model = jpp_core::planner::SceneModel::build(clouds, &Default::default()).unwrap();
-    let in_palm: Vec<Point3<f64>> = model.object.points.iter().map(|p| plan.grasp_palm.inverse() * p).collect();
+    let in_palm = carried_points(plan, clouds);
     let transfer = plan.trajectory.iter().find(|s| s.name == "transfer").unwrap();
     let palm = |q: &Vec<f64>| chain.tip_pose(q).unwrap();
     let (a, b) = (palm(&transfer.positions[0]), palm(transfer.positions.last().unwrap()));
@@ -212,8 +218,7 @@ fn the_transfer_carries_the_object_clear_of_tall_clutter_on_the_way() {
 /// lowest of its collision points (metres).
 fn transfer_tilt_and_low_point(plan: &Plan, clouds: &Clouds) -> (f64, f64) {
     let chain = fresh_chain();
-    let model = jpp_core::planner::SceneModel::build(clouds, &Default::default()).unwrap();
-    let in_palm: Vec<Point3<f64>> = model.object.points.iter().map(|p| plan.grasp_palm.inverse() * p).collect();
+    let in_palm = carried_points(plan, clouds);
     let transfer = plan.trajectory.iter().find(|s| s.name == "transfer").unwrap();
     let (mut tilt, mut low) = (0.0f64, f64::INFINITY);
     for q in &transfer.positions {
