@@ -81,11 +81,11 @@ fn main() -> anyhow::Result<()> {
     let [sum] = summarise(&records).try_into().map_err(|_| anyhow::anyhow!("one suite and planner expected"))?;
     let steps = sum.steps.max(1);
     let planned = records.iter().flat_map(|r| &r.steps).map(|s| s.planned_likelihood).sum::<f64>() / steps as f64;
-    // Plan time (total) and its motion stage: medians over the steps.
-    let median = |i: usize| {
-        let mut v: Vec<f64> = records.iter().flat_map(|r| &r.steps).map(|s| s.plan_seconds[i]).collect();
+    // The motion stage's median plan time (the summary has the total's).
+    let motion_median = {
+        let mut v: Vec<f64> = records.iter().flat_map(|r| &r.steps).map(|s| s.plan_seconds[3]).collect();
         v.sort_by(f64::total_cmp);
-        v.get(v.len() / 2).copied().unwrap_or(0.0)
+        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
     };
     println!(
         "{} {} {rest:?}: grasp {}/{steps} place {}/{steps} likelihood {:.3} (planned {planned:.3}) shift median {:.3} \
@@ -96,8 +96,8 @@ fn main() -> anyhow::Result<()> {
         sum.places,
         sum.mean_likelihood,
         sum.median_in_hand_shift,
-        median(4),
-        median(3)
+        sum.plan_seconds[0],
+        motion_median
     );
     println!("  {:3} success", sum.places);
     for (c, k) in &sum.failures {
