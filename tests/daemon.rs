@@ -34,12 +34,23 @@ fn endpoint(port: u16) -> String {
     format!("tcp/127.0.0.1:{port}")
 }
 
-/// A daemon on loopback `port`, namespace `ns`.
-fn daemon(ns: &str, port: u16, log: Option<&Path>, workers: usize, queue: usize) -> Daemon {
+/// A daemon on a free loopback port, namespace `ns`, and that port. The
+/// port is free when asked for but may be taken before the daemon binds it
+/// (tests run in parallel processes), so a bind that fails so is retried
+/// on a new port.
+fn daemon(ns: &str, log: Option<&Path>, workers: usize, queue: usize) -> (Daemon, u16) {
     let mut cfg = Config { namespace: ns.into(), workers, queue, ..Config::default() };
-    cfg.zenoh.listen = vec![endpoint(port)];
     cfg.log.dir = log.map(Path::to_path_buf).unwrap_or_default();
-    Daemon::start(&cfg, planner()).unwrap()
+    for _ in 0..4 {
+        let port = free_port();
+        cfg.zenoh.listen = vec![endpoint(port)];
+        match Daemon::start(&cfg, planner()) {
+            Ok(d) => return (d, port),
+            Err(e) if e.to_string().contains("Address already in use") => continue,
+            Err(e) => panic!("daemon start: {e:#}"),
+        }
+    }
+    panic!("no free loopback port after 4 tries")
 }
 
 /// A client peer that listens nowhere and connects to `ports`.
@@ -124,8 +135,7 @@ fn code(s: &Option<pb::RpcStatus>) -> pb::Code {
 #[test]
 fn a_client_plans_in_a_persistent_scene_and_the_log_has_everything() {
     let dir = tempfile::tempdir().unwrap();
-    let port = free_port();
-    let d = daemon("persist", port, Some(dir.path()), 1, 4);
+    let (d, port) = daemon("persist", Some(dir.path()), 1, 4);
     let c = client("persist", &[port]);
 
     let r = c.update_scene(&bundled_scene("table1")).unwrap();
@@ -252,8 +262,7 @@ fn a_client_plans_in_a_persistent_scene_and_the_log_has_everything() {
 
 #[test]
 fn bad_requests_are_answered_with_errors_and_the_daemon_keeps_serving() {
-    let port = free_port();
-    let d = daemon("bad", port, None, 1, 4);
+    let (d, port) = daemon("bad", None, 1, 4);
     let c = client("bad", &[port]);
 
     // Not a protobuf at all.
@@ -324,8 +333,7 @@ fn bad_requests_are_answered_with_errors_and_the_daemon_keeps_serving() {
 
 #[test]
 fn eight_concurrent_requests_with_a_queue_of_four_are_all_answered() {
-    let port = free_port();
-    let d = daemon("queue", port, None, 1, 4);
+    let (d, port) = daemon("queue", None, 1, 4);
     let c = Arc::new(client("queue", &[port]));
     let req = Arc::new(plan_request("", inline_scene(), true));
     let handles: Vec<_> = (0..8)
@@ -367,9 +375,8 @@ fn eight_concurrent_requests_with_a_queue_of_four_are_all_answered() {
 
 #[test]
 fn two_daemons_share_a_namespace_and_one_can_stop_mid_run() {
-    let (pa, pb_) = (free_port(), free_port());
-    let a = daemon("pair", pa, None, 1, 0);
-    let b = daemon("pair", pb_, None, 1, 0);
+    let (a, pa) = daemon("pair", None, 1, 0);
+    let (b, pb_) = daemon("pair", None, 1, 0);
     let ids = [a.id().to_string(), b.id().to_string()];
     let c = Arc::new(client("pair", &[pa, pb_]));
     assert_eq!(c.statuses().unwrap().len(), 2);
