@@ -26,12 +26,17 @@ fn main() {
     let planner = Planner::bundled().unwrap();
     let task = Task::Target { position: Point3::new(0.75, 0.6, 0.1), yaw: 0.0, yaw_weight: 0.01 };
     // The three planners with the defaults, then the joint planner with
-    // the carried object kept within 30° of upright, for what that costs.
+    // the carried object kept within 30° of upright, and without backing
+    // the prior's samples off the object, for what those cost.
     let level = PlannerOptions { carry_tilt: 30f64.to_radians(), ..PlannerOptions::default() };
+    let drawn = PlannerOptions { grasp_backoff: 0.0, ..PlannerOptions::default() };
     let mut rows: Vec<(String, PlannerKind, PlannerOptions, Vec<Timings>, usize)> = PlannerKind::ALL
         .iter()
         .map(|&k| (k.name().to_string(), k, PlannerOptions::default(), vec![], 0))
-        .chain([("joint, carry_tilt 30°".to_string(), PlannerKind::Joint, level, vec![], 0)])
+        .chain([
+            ("joint, carry_tilt 30°".to_string(), PlannerKind::Joint, level, vec![], 0),
+            ("joint, grasp_backoff 0".to_string(), PlannerKind::Joint, drawn, vec![], 0),
+        ])
         .collect();
     let mut failures: std::collections::BTreeMap<String, usize> = Default::default();
     let mut clutter = Vec::new();
@@ -85,9 +90,11 @@ fn main() {
         println!("- {what} ×{n}");
     }
     println!(
-        "\nmedian ratio joint / sequential = {:.2}, joint / sampling = {:.2}, joint with carry_tilt 30° / joint = {:.2}",
+        "\nmedian ratio joint / sequential = {:.2}, joint / sampling = {:.2}, joint with carry_tilt 30° / joint = {:.2}, \
+         joint / joint with grasp_backoff 0 = {:.2}",
         medians[0] / medians[1],
         medians[0] / medians[2],
-        medians[3] / medians[0]
+        medians[3] / medians[0],
+        medians[0] / medians[4]
     );
 }

@@ -48,6 +48,13 @@ pub struct Thresholds {
     pub pregrasp_distance: f64,
     /// Palm speed on approach, descent and retreat (m/s).
     pub approach_speed: f64,
+    /// The guarded approach of an executed plan aims this far past the
+    /// grasp pose along the palm's +x, and stops at the hand's first touch
+    /// (m). A plan's grasp is where the open hand clears the planner's
+    /// object model, which errs outward (the mirrored partial cloud, voxel
+    /// centres), so aiming at it can leave the hand short of the real
+    /// object. Labelling ([`label_grasp`]) aims at the grasp pose itself.
+    pub approach_overshoot: f64,
     /// Time to close the fingers (s).
     pub close_seconds: f64,
     /// Lift after closing (m), straight up.
@@ -83,6 +90,7 @@ impl Default for Thresholds {
         Self {
             pregrasp_distance: 0.10,
             approach_speed: 0.25,
+            approach_overshoot: 0.03,
             close_seconds: 0.8,
             lift_height: 0.10,
             lift_seconds: 0.5,
@@ -128,6 +136,7 @@ impl Thresholds {
         }
         for (n, v) in [
             ("pregrasp_distance", self.pregrasp_distance),
+            ("approach_overshoot", self.approach_overshoot),
             ("lift_height", self.lift_height),
             ("max_slip", self.max_slip),
             ("retreat_distance", self.retreat_distance),
@@ -338,11 +347,12 @@ fn hold(sim: &mut SimWorld, seconds: f64, every: usize, w: &mut dyn Watch) {
 }
 
 /// Approach, close, lift, hold (and shake); the hand must already be at
-/// the pre-grasp pose. Returns the outcome and the palm pose at the end.
+/// the pre-grasp pose. The approach aims `overshoot` metres past `palm`.
 fn grasp_motion(
     sim: &mut SimWorld,
     obj: usize,
     palm: &Isometry3<f64>,
+    overshoot: f64,
     th: &Thresholds,
     shake: Option<(f64, f64)>,
     w: &mut dyn Watch,
@@ -351,7 +361,9 @@ fn grasp_motion(
     let speed = sim.params().finger_speed;
     // A guarded approach: the arm stops where the hand first touches
     // something (an object or a table), as a force-limited robot would.
-    let palm = &drive_until(sim, palm, th.pregrasp_distance / th.approach_speed, every, w, &|s| s.hand_in_contact());
+    let aim = palm * Isometry3::translation(overshoot, 0.0, 0.0);
+    let seconds = (th.pregrasp_distance + overshoot) / th.approach_speed;
+    let palm = &drive_until(sim, &aim, seconds, every, w, &|s| s.hand_in_contact());
     sim.drive_fingers(speed);
     hold(sim, th.close_seconds, every, w);
     let z0 = sim.object_pose(obj).translation.z;
@@ -443,7 +455,8 @@ pub fn label_grasp(
     let th = &opts.thresholds;
     sim.add_hand(hand, &backed_off(&palm, th.pregrasp_distance), grasp.preshape)?;
     let shake = (opts.shake_seconds > 0.0).then_some((opts.shake_amplitude, opts.shake_seconds));
-    Ok(grasp_motion(&mut sim, 0, &palm, th, shake, &mut NoWatch))
+    // The data set's grasps are commanded poses: aimed at, not past.
+    Ok(grasp_motion(&mut sim, 0, &palm, 0.0, th, shake, &mut NoWatch))
 }
 
 /// A place target or via point: a palm pose (world) or an arm
@@ -734,7 +747,7 @@ pub fn execute(
     let pregrasp = backed_off(&grasp, th.pregrasp_distance);
     sim.add_hand(hand, &pregrasp, plan.preshape)?;
     watch.see(&sim, &pregrasp);
-    let g = grasp_motion(&mut sim, obj, &grasp, th, None, &mut watch);
+    let g = grasp_motion(&mut sim, obj, &grasp, th.approach_overshoot, th, None, &mut watch);
     let mut phases = Vec::new();
     let record = |sim: &SimWorld, phase: &str, phases: &mut Vec<PhaseRecord>| {
         phases.push(PhaseRecord {

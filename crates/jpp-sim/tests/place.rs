@@ -164,7 +164,12 @@ fn an_object_stripped_from_the_hand_on_the_transfer_is_reported_as_fallen() {
         Waypoint::Joints { .. } => unreachable!(),
     };
     let via = vec![at(0.45, 0.0, palm_z - 0.06), at(0.45, 0.25, palm_z - 0.06), at(0.45, 0.3, palm_z + 0.1)];
-    let out = run(&s, &plan(via));
+    // The hand aimed at the grasp pose itself: the shallow fingertip grip
+    // the edge strips (aimed 3 cm past, the grip is deeper and the box
+    // stays in the hand).
+    let (hand, arm) = (HandModel::bundled().unwrap(), ArmModel::bundled().unwrap());
+    let th = Thresholds { approach_overshoot: 0.0, ..Thresholds::default() };
+    let out = execute(&s, &plan(via), &hand, &arm, &SimParams::default(), &th).unwrap();
     assert!(out.grasp.success, "{:?}", out.grasp);
     let place = out.place.unwrap();
     assert!(!place.success);
@@ -229,4 +234,33 @@ fn setting_down_on_top_of_a_block_stops_the_descent_there() {
     let bottom = at("descend").object.position[2];
     assert!((bottom - block_top).abs() < 0.01, "stopped with the box's base at {bottom:.3} m: {:?}", out.phases);
     assert!(out.place.as_ref().unwrap().resting, "{:?}", out.place);
+}
+
+#[test]
+fn the_executed_approach_aims_past_the_grasp_pose_and_stops_at_the_first_touch() {
+    let s = pick_and_place_scene();
+    let (hand, arm) = (HandModel::bundled().unwrap(), ArmModel::bundled().unwrap());
+    let reach = HandReach::of(&hand);
+    // The palm's height where the approach ended (the grasp failed there,
+    // fingers on air) or after the lift (it held: the same lift for both).
+    let ended = |depth: f64, overshoot: f64| {
+        let mut p = plan(vec![]);
+        p.grasp = Waypoint::Palm { palm: top_grasp(&reach, [0.5, -0.4], 0.175, 0.0, depth, 0.0).palm };
+        let th = Thresholds { approach_overshoot: overshoot, ..Thresholds::default() };
+        let out = execute(&s, &p, &hand, &arm, &SimParams::default(), &th).unwrap();
+        let z = out.phases.iter().find(|ph| ph.phase == "grasp").unwrap().palm.iso().translation.z;
+        (z, out.grasp)
+    };
+    // Fingertips 3 cm above the box's top: nothing is in the way, so the
+    // hand goes the whole 3 cm further, and the fingers still find nothing.
+    let ((z0, g0), (z3, g3)) = (ended(-0.03, 0.0), ended(-0.03, 0.03));
+    assert!(!g0.success && !g3.success, "{g0:?} {g3:?}");
+    assert!((z0 - z3 - 0.03).abs() < 0.003, "went {:.4} m further, not 0.03", z0 - z3);
+    // The palm face 1 cm above the top: it touches the box after about
+    // 1 cm and stops there, well short of the 3 cm it aimed past.
+    let depth = reach.fingertips - reach.palm_face - 0.01;
+    let ((z0, g0), (z3, g3)) = (ended(depth, 0.0), ended(depth, 0.03));
+    assert_eq!(g0.success, g3.success, "{g0:?} {g3:?}");
+    let further = z0 - z3;
+    assert!(further > 0.003 && further < 0.02, "went {further:.4} m further");
 }

@@ -90,6 +90,14 @@ pub struct PlannerOptions {
     pub rest_gap: [f64; 2],
     /// Grasps drawn from the MDN prior.
     pub grasp_samples: usize,
+    /// The prior's grasps are commanded palm poses: the arm approaches
+    /// along the palm's x axis and stops where the hand first touches (as
+    /// the data set's labeller did), so many lie inside the object model.
+    /// Each such sample is backed off along its approach, at most this far
+    /// (metres), until the open hand clears the object model by
+    /// `hand_object_clearance`, and is rated and refined there. 0 turns it
+    /// off (samples stay where drawn and the solve has to move them out).
+    pub grasp_backoff: f64,
     /// The grasp stays inside the prior's level set holding this share of
     /// its samples (where the classifier was trained).
     pub prior_mass: f64,
@@ -186,6 +194,7 @@ impl Default for PlannerOptions {
             upright_tolerance: 0.01,
             rest_gap: [0.002, 0.012],
             grasp_samples: 64,
+            grasp_backoff: 0.15,
             prior_mass: 0.9,
             grasp_starts: 3,
             places_per_grasp: 2,
@@ -272,6 +281,7 @@ impl PlannerOptions {
             ("reach_slack", self.reach_slack),
             ("motion_clearance", self.motion_clearance),
             ("min_grasp_probability", self.min_grasp_probability),
+            ("grasp_backoff", self.grasp_backoff),
         ];
         if let Some((name, v)) = non_negative.iter().find(|c| !(c.1.is_finite() && c.1 >= 0.0)) {
             return Err(Error::InvalidInput(format!("planner option {name} must be finite and ≥ 0, got {v}")));
@@ -592,6 +602,13 @@ impl Planner {
         opts: &PlannerOptions,
     ) -> Result<Vec<GraspStart>> {
         let frame = sh.scene.object.frame;
+        let backed;
+        let samples = if opts.grasp_backoff > 0.0 && opts.hand_object_clearance.is_finite() {
+            backed = prior::backed_off(sh, samples, home);
+            &backed[..]
+        } else {
+            samples
+        };
         let reached: Vec<(Vec<f64>, f64)> = samples
             .par_iter()
             .enumerate()

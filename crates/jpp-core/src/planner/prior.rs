@@ -10,14 +10,21 @@
 //! and the object's cells stay on the table, are collision-free placements.
 //! They are ranked by the task cost H and thinned so that the kept ones are
 //! spread out.
+//!
+//! **Grasp samples at contact.** An MDN sample is a commanded palm pose,
+//! and the approach to it stops at the first touch; samples inside the
+//! object model are backed off to that point ([`backed_off`]) before IK,
+//! so that they start feasible on the grasp side.
 
 use std::collections::HashSet;
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use rayon::prelude::*;
 
 use super::costs::PoseGradient;
 use super::problem::Shared;
 use super::robot::SpherePoses;
+use crate::grasp::GraspConfig;
 
 /// Turns tried by the footprint prior.
 pub const YAWS: usize = 12;
@@ -167,6 +174,81 @@ fn candidates(sh: &Shared, q_g: &[f64], s: f64, max: usize, avoid_clutter: bool)
     out
 }
 
+/// The prior's samples are commanded palm poses: the data set's labeller,
+/// like a force-limited arm, approaches each along the palm's x axis and
+/// stops where the hand first touches something, so many of the prior's
+/// best lie inside the object model, where the grasp-side constraints
+/// reject them. Each such sample is backed off to where its approach stops
+/// ([`at_contact`], at most `grasp_backoff`); one that cannot be is kept
+/// as drawn.
+pub(crate) fn backed_off(sh: &Shared, samples: &[GraspConfig], home: &[f64]) -> Vec<GraspConfig> {
+    let (frame, o) = (&sh.scene.object.frame, &sh.opts);
+    samples
+        .par_iter()
+        .map(|g| {
+            let local = hand_spheres_in_palm(sh, home, g.preshape)?;
+            let x = at_contact(sh, &g.palm_world(frame), &local, o.hand_object_clearance, o.grasp_backoff)?;
+            Some(GraspConfig::from_world(frame, &x, g.preshape))
+        })
+        .zip(samples)
+        .map(|(b, g)| b.unwrap_or(*g))
+        .collect()
+}
+
+/// The open hand's spheres on the hand, in the palm frame, at preshape
+/// `s`: (centre, radius).
+pub(crate) fn hand_spheres_in_palm(sh: &Shared, home: &[f64], s: f64) -> Option<Vec<(Point3<f64>, f64)>> {
+    let palm = sh.robot.palm(home).ok()?;
+    let mut sp = SpherePoses::default();
+    sh.robot.spheres(home, s, &mut sp).ok()?;
+    let inv = palm.inverse();
+    let r = sh.robot.radii();
+    Some((0..r.len()).filter(|&i| sh.robot.on_hand[i]).map(|i| (inv * sp.centers[i], r[i])).collect())
+}
+
+/// Backs `palm` off along its approach (the palm's x axis) until the hand's
+/// spheres (`local`, palm frame) clear the object model by `clearance`:
+/// where an approach that stops at the first touch stops. `None` when it is
+/// still inside after `max_back` metres.
+pub(crate) fn at_contact(
+    sh: &Shared,
+    palm: &Isometry3<f64>,
+    local: &[(Point3<f64>, f64)],
+    clearance: f64,
+    max_back: f64,
+) -> Option<Isometry3<f64>> {
+    let Some(sdf) = sh.scene.object_sdf.as_ref() else { return Some(*palm) };
+    let free = sh.scene.options.truncation;
+    let back = |t: f64| palm * Isometry3::translation(-t, 0.0, 0.0);
+    let margin = |t: f64| {
+        let x = back(t);
+        local
+            .iter()
+            .map(|(p, r)| super::scene::scene_distance(Some(sdf), &(x * p), free).0 - r - clearance)
+            .fold(f64::INFINITY, f64::min)
+    };
+    if margin(0.0) >= 0.0 {
+        return Some(*palm);
+    }
+    const STEP: f64 = 0.005;
+    let mut lo = 0.0;
+    let mut t = STEP;
+    while t <= max_back + 1e-12 {
+        if margin(t) >= 0.0 {
+            // Bisect to 0.3 mm, keeping the clear end.
+            let mut hi = t;
+            while hi - lo > 3e-4 {
+                let mid = 0.5 * (lo + hi);
+                if margin(mid) >= 0.0 { hi = mid } else { lo = mid }
+            }
+            return Some(back(hi));
+        }
+        lo = t;
+        t += STEP;
+    }
+    None
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -207,5 +289,43 @@ mod tests {
         // The best is the free cell nearest the target (the target is free here).
         let best = (found[0].t * sh.scene.object.frame.pose).translation.vector;
         assert!((best.xy() - nalgebra::Vector2::new(0.45, 0.2)).norm() < 0.03, "{best:?}");
+    }
+
+    /// The margin of the hand's spheres off the object model, computed
+    /// here from the SDF directly.
+    fn clearance(sh: &Shared, palm: &Isometry3<f64>, local: &[(Point3<f64>, f64)]) -> f64 {
+        let sdf = sh.scene.object_sdf.as_ref().unwrap();
+        local.iter().map(|(p, r)| sdf.field().sample(&(palm * p)).distance - r).fold(f64::INFINITY, f64::min)
+    }
+
+    #[test]
+    fn a_grasp_inside_the_object_is_backed_off_to_where_its_approach_stops() {
+        let sh = shared(&Task::Target { position: Point3::new(0.45, 0.2, 0.09), yaw: 0.0, yaw_weight: 0.0 });
+        let robot = HandArm::bundled(Isometry3::identity()).unwrap();
+        let local = hand_spheres_in_palm(&sh, &robot.home, 0.3).unwrap();
+        // The test object is a 4 × 9 × 17.5 cm box; a top grasp with the
+        // palm 5 cm below its top, approaching down.
+        let c = sh.scene.object.frame.pose.translation.vector;
+        let top = sh.scene.object.points.iter().map(|p| p.z).fold(f64::NEG_INFINITY, f64::max);
+        let rot = crate::grasp::palm_rotation(&-Vector3::z(), &Vector3::x()).unwrap();
+        let palm = Isometry3::from_parts(Translation3::new(c.x, c.y, top - 0.05), rot);
+        assert!(clearance(&sh, &palm, &local) < -0.02, "the start should be well inside");
+        let x = at_contact(&sh, &palm, &local, 0.0, 0.3).expect("backed off");
+        // Same orientation, moved straight back along the approach (up).
+        assert!(x.rotation.angle_to(&palm.rotation) < 1e-12);
+        let d = x.translation.vector - palm.translation.vector;
+        assert!(d.xy().norm() < 1e-12 && d.z > 0.0, "{d:?}");
+        assert!(clearance(&sh, &x, &local) >= 0.0);
+        // Brute force: the first clear offset on a 0.1 mm grid.
+        let back = |t: f64| palm * Isometry3::translation(-t, 0.0, 0.0);
+        let first = (0..3000).map(|k| k as f64 * 1e-4).find(|&t| clearance(&sh, &back(t), &local) >= 0.0).unwrap();
+        assert!((d.z - first).abs() < 5e-4, "backed off {:.4} m, brute force {first:.4} m", d.z);
+        // A clearance asks for more room; a grasp already clear is kept.
+        let x2 = at_contact(&sh, &palm, &local, 0.01, 0.3).unwrap();
+        assert!(x2.translation.z > x.translation.z + 0.005);
+        let above = back(first + 0.05);
+        assert_eq!(at_contact(&sh, &above, &local, 0.0, 0.3), Some(above));
+        // Too little room to back off: none.
+        assert_eq!(at_contact(&sh, &palm, &local, 0.0, first * 0.5), None);
     }
 }
