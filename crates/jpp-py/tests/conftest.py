@@ -83,28 +83,42 @@ class Daemon:
 
 
 def start_daemon(log_dir: Path, namespace: str, connect: list[str] | None = None) -> Daemon:
-    """`jpp serve` on a free loopback port (multicast scouting is off by default), answering."""
+    """`jpp serve` on a free loopback port (multicast scouting is off by default), answering.
+
+    The port is picked before the daemon binds it, so another process may
+    take it in between: a daemon that exits saying so is started again on
+    a new port (up to 4 tries). Its stderr goes to a file in `log_dir`.
+    """
     from jpp.client import PlannerClient
 
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    cmd = [str(jpp_bin()), "serve", "--listen", endpoint, "--namespace", namespace, "--log-dir", str(log_dir)]
-    for peer in connect or []:
-        cmd += ["--connect", peer]
-    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=sys.stderr)
-    d = Daemon(proc, endpoint, namespace, log_dir)
-    try:
-        with PlannerClient(namespace=namespace, connect=[endpoint], status_timeout=0.5) as c:
-            deadline = time.monotonic() + 60
-            while not c.statuses():
-                if proc.poll() is not None:
-                    raise RuntimeError(f"jpp serve exited with {proc.returncode}")
-                if time.monotonic() > deadline:
-                    raise RuntimeError("jpp serve did not answer within 60 s")
-                time.sleep(0.1)
-    except BaseException:
-        d.stop()
-        raise
-    return d
+    log_dir.mkdir(parents=True, exist_ok=True)
+    for attempt in range(4):
+        endpoint = f"tcp/127.0.0.1:{free_port()}"
+        cmd = [str(jpp_bin()), "serve", "--listen", endpoint, "--namespace", namespace, "--log-dir", str(log_dir)]
+        for peer in connect or []:
+            cmd += ["--connect", peer]
+        err_path = log_dir / f"serve-{namespace}-{attempt}.stderr"
+        with open(err_path, "wb") as err:
+            proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=err)
+        d = Daemon(proc, endpoint, namespace, log_dir)
+        try:
+            with PlannerClient(namespace=namespace, connect=[endpoint], status_timeout=0.5) as c:
+                deadline = time.monotonic() + 60
+                while not c.statuses():
+                    if proc.poll() is not None:
+                        break
+                    if time.monotonic() > deadline:
+                        raise RuntimeError("jpp serve did not answer within 60 s")
+                    time.sleep(0.1)
+        except BaseException:
+            d.stop()
+            raise
+        if proc.poll() is None:
+            return d
+        text = err_path.read_text(errors="replace")
+        if "Address already in use" not in text:
+            raise RuntimeError(f"jpp serve exited with {proc.returncode}: {text[-2000:]}")
+    raise RuntimeError("jpp serve found no free loopback port in 4 tries")
 
 
 @pytest.fixture(scope="module")

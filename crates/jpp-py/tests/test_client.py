@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import socket
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -13,6 +14,7 @@ import jpp
 from jpp import proto
 from jpp.client import DaemonError, InvalidRequestError, NoDaemonError, PlannerClient, pose_message
 
+import conftest
 from conftest import BundledScene, Daemon, start_daemon
 
 
@@ -180,3 +182,22 @@ def test_two_daemons(tmp_path: Path, scene: BundledScene) -> None:
     finally:
         b.stop()
         a.stop()
+
+
+def test_a_daemon_whose_port_was_taken_starts_again_on_another(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # The race start_daemon guards against, made certain: its first pick is
+    # a loopback port another process is already listening on.
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as blocker:
+        blocker.bind(("127.0.0.1", 0))
+        blocker.listen()
+        taken = [blocker.getsockname()[1]]
+        real = conftest.free_port
+        monkeypatch.setattr(conftest, "free_port", lambda: taken.pop() if taken else real())
+        d = start_daemon(tmp_path, "taken")
+        try:
+            assert d.endpoint != f"tcp/127.0.0.1:{blocker.getsockname()[1]}"
+            assert "Address already in use" in (tmp_path / "serve-taken-0.stderr").read_text()
+            with PlannerClient(namespace="taken", connect=[d.endpoint]) as c:
+                assert len(c.status()) == 1
+        finally:
+            d.stop()
