@@ -218,14 +218,10 @@ pub(crate) fn at_contact(
     max_back: f64,
 ) -> Option<Isometry3<f64>> {
     let Some(sdf) = sh.scene.object_sdf.as_ref() else { return Some(*palm) };
-    let free = sh.scene.options.truncation;
     let back = |t: f64| palm * Isometry3::translation(-t, 0.0, 0.0);
     let margin = |t: f64| {
         let x = back(t);
-        local
-            .iter()
-            .map(|(p, r)| super::scene::scene_distance(Some(sdf), &(x * p), free).0 - r - clearance)
-            .fold(f64::INFINITY, f64::min)
+        local.iter().map(|(p, r)| sdf.field().sample(&(x * p)).distance - r - clearance).fold(f64::INFINITY, f64::min)
     };
     if margin(0.0) >= 0.0 {
         return Some(*palm);
