@@ -55,6 +55,13 @@ pub struct Thresholds {
     /// centres), so aiming at it can leave the hand short of the real
     /// object. Labelling ([`label_grasp`]) aims at the grasp pose itself.
     pub approach_overshoot: f64,
+    /// The guarded descent to the place pose aims this far below it and
+    /// stops where the held object sets down, or the hand touches a table
+    /// (m). The object sits in the hand where the guarded approach and the
+    /// closing fingers left it, not where the plan put it (with the
+    /// approach overshoot, higher in the hand on a top grasp), so a descent
+    /// that stops at the place pose can let go of it in the air.
+    pub descent_overshoot: f64,
     /// Time to close the fingers (s).
     pub close_seconds: f64,
     /// Lift after closing (m), straight up.
@@ -91,6 +98,7 @@ impl Default for Thresholds {
             pregrasp_distance: 0.10,
             approach_speed: 0.25,
             approach_overshoot: 0.03,
+            descent_overshoot: 0.05,
             close_seconds: 0.8,
             lift_height: 0.10,
             lift_seconds: 0.5,
@@ -137,6 +145,7 @@ impl Thresholds {
         for (n, v) in [
             ("pregrasp_distance", self.pregrasp_distance),
             ("approach_overshoot", self.approach_overshoot),
+            ("descent_overshoot", self.descent_overshoot),
             ("lift_height", self.lift_height),
             ("max_slip", self.max_slip),
             ("retreat_distance", self.retreat_distance),
@@ -781,11 +790,16 @@ pub fn execute(
             watch.reseed(q);
         }
         // A guarded descent: stop when the held object sets down on
-        // something (the table, or the objects it is stacked on). A
-        // neighbour it brushes on the way down does not stop it.
-        let place = drive_until(&mut sim, &place, th.lift_height / th.approach_speed, every, &mut watch, &|s| {
-            s.object_lands(obj)
-        });
+        // something (the table, or the objects it is stacked on), or the
+        // hand touches a table. A neighbour the object brushes on the way
+        // down does not stop it. Not down by the place pose, it goes on at
+        // half the speed, up to `descent_overshoot` below it.
+        let landed = |s: &SimWorld| s.object_lands(obj) || s.hand_touches_a_table();
+        let mut place = drive_until(&mut sim, &place, th.lift_height / th.approach_speed, every, &mut watch, &landed);
+        if th.descent_overshoot > 0.0 && !landed(&sim) {
+            let seconds = 2.0 * th.descent_overshoot / th.approach_speed;
+            place = drive_until(&mut sim, &raised(&place, -th.descent_overshoot), seconds, every, &mut watch, &landed);
+        }
         record(&sim, "descend", &mut phases);
         watch.phase = "open";
         sim.drive_fingers(-sim.params().finger_speed);

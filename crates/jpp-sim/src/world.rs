@@ -407,6 +407,11 @@ impl SimWorld {
         self.hand.as_ref().is_some_and(|h| self.touching(&self.objects[i].1, &h.colliders))
     }
 
+    /// True if any part of the hand touches a table.
+    pub fn hand_touches_a_table(&self) -> bool {
+        self.hand.as_ref().is_some_and(|h| self.touching(&h.colliders, &self.tables))
+    }
+
     /// True if any part of the hand touches an object or a table.
     pub fn hand_in_contact(&self) -> bool {
         let Some(h) = &self.hand else { return false };

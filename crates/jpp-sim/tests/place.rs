@@ -264,3 +264,31 @@ fn the_executed_approach_aims_past_the_grasp_pose_and_stops_at_the_first_touch()
     let further = z0 - z3;
     assert!(further > 0.003 && further < 0.02, "went {further:.4} m further");
 }
+
+#[test]
+fn a_descent_not_down_by_the_place_pose_goes_on_until_the_object_sets_down() {
+    // The box is planned to be let go `above` metres over the place table
+    // (the hand holds it higher than the plan thinks, say). The guarded
+    // descent goes on past the place pose, at most `descent_overshoot`,
+    // and stops where the box sets down.
+    let s = pick_and_place_scene();
+    let reach = HandReach::of(&HandModel::bundled().unwrap());
+    let (hand, arm) = (HandModel::bundled().unwrap(), ArmModel::bundled().unwrap());
+    let base_at_descent = |above: f64, overshoot: f64| {
+        let mut p = plan(vec![]);
+        p.place = Waypoint::Palm { palm: top_grasp(&reach, [0.45, 0.30], 0.175 + above, 0.0, 0.08, 0.0).palm };
+        let th = Thresholds { approach_overshoot: 0.0, descent_overshoot: overshoot, ..Thresholds::default() };
+        let out = execute(&s, &p, &hand, &arm, &SimParams::default(), &th).unwrap();
+        assert!(out.grasp.success, "{:?}", out.grasp);
+        out.phases.iter().find(|ph| ph.phase == "descend").unwrap().object.position[2]
+    };
+    // Stopping at the place pose, the box is let go 3 cm up.
+    let z = base_at_descent(0.03, 0.0);
+    assert!((z - 0.03).abs() < 0.006, "the box's base was at {z:.3} m");
+    // Going on, it is let go on the table.
+    let z = base_at_descent(0.03, 0.05);
+    assert!(z.abs() < 0.006, "the box's base was at {z:.3} m");
+    // No further than the overshoot: 8 cm up, it stops 3 cm up.
+    let z = base_at_descent(0.08, 0.05);
+    assert!((z - 0.03).abs() < 0.006, "the box's base was at {z:.3} m");
+}

@@ -43,6 +43,13 @@ pub trait PlaceCost: Send + Sync {
     fn free_orientation(&self) -> bool {
         false
     }
+    /// Whether the object is meant to rest on the place scene (stacking)
+    /// rather than on the table beside it: its points then keep
+    /// `PlannerOptions::stack_clearance` from the place SDF, not the wider
+    /// `object_clearance`, so that it can sit on what it is stacked on.
+    fn rests_on_the_scene(&self) -> bool {
+        false
+    }
     /// H at object pose `pose` with its collision points `points` there
     /// (world); writes the gradient into `grad` (zeroed by the caller).
     fn eval(&self, pose: &Isometry3<f64>, points: &[Point3<f64>], grad: &mut PoseGradient) -> f64;
@@ -256,6 +263,9 @@ impl PlaceCost for StackCost {
         self.alpha
     }
     fn free_orientation(&self) -> bool {
+        true
+    }
+    fn rests_on_the_scene(&self) -> bool {
         true
     }
     fn eval(&self, pose: &Isometry3<f64>, points: &[Point3<f64>], grad: &mut PoseGradient) -> f64 {

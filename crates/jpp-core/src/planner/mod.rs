@@ -68,8 +68,18 @@ pub struct PlannerOptions {
     /// (sequential 49 and 54), on `clutter-pack` (80 trials) 29 and 28
     /// (sequential 24 and 23; `docs/results_analysis.md`).
     pub place_weight: f64,
-    /// SDF clearance of the placed object's points (metres).
+    /// SDF clearance of the placed object's points (metres). It covers the
+    /// models' errors (the place SDF's unseen backs, the mirrored object
+    /// cloud) and where the object really sits in the hand: after the
+    /// guarded approach and the closing fingers, 1–3 cm and a few degrees
+    /// from the plan. In jpp-sim over six seeds (276 trials) 1, 1.5, 2, 3
+    /// and 4 cm placed 200, 205, 220, 228 and (unreachable-target only)
+    /// 130 of 180 against 147 (`docs/results_analysis.md`, change 10).
     pub object_clearance: f64,
+    /// SDF clearance of the placed object's points when the task rests it
+    /// on the place scene (stacking, `PlaceCost::rests_on_the_scene`):
+    /// there the SDF's nearest surface is the support itself (metres).
+    pub stack_clearance: f64,
     /// SDF clearance of the robot's spheres (metres).
     pub hand_clearance: f64,
     /// SDF clearance of the open hand's spheres from the object at the grasp
@@ -185,7 +195,8 @@ impl Default for PlannerOptions {
             prior_weight: 0.25,
             min_grasp_probability: 0.0,
             place_weight: 1.0,
-            object_clearance: 0.01,
+            object_clearance: 0.03,
+            stack_clearance: 0.01,
             hand_clearance: 0.01,
             hand_object_clearance: 0.0,
             table_margin: 0.005,
@@ -267,6 +278,7 @@ impl PlannerOptions {
             ("prior_weight", self.prior_weight),
             ("place_weight", self.place_weight),
             ("object_clearance", self.object_clearance),
+            ("stack_clearance", self.stack_clearance),
             ("hand_clearance", self.hand_clearance),
             ("table_margin", self.table_margin),
             ("joint_margin", self.joint_margin),

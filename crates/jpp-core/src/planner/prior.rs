@@ -69,7 +69,7 @@ fn candidates(sh: &Shared, q_g: &[f64], s: f64, max: usize, avoid_clutter: bool)
     };
     // Clutter occupancy, dilated by the clearance.
     let mut blocked = vec![false; nx * ny];
-    let dilate = (sh.opts.object_clearance / cell).ceil() as isize;
+    let dilate = (sh.object_clearance() / cell).ceil() as isize;
     let mut top = t.z;
     for p in &sh.scene.clutter {
         top = top.max(p.z);

@@ -64,6 +64,13 @@ pub(crate) struct Shared {
     pub opts: PlannerOptions,
 }
 
+impl Shared {
+    /// The SDF clearance of the placed object's points for this task.
+    pub fn object_clearance(&self) -> f64 {
+        if self.cost.rests_on_the_scene() { self.opts.stack_clearance } else { self.opts.object_clearance }
+    }
+}
+
 /// Index ranges of z.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Layout {
@@ -746,7 +753,7 @@ pub(crate) fn build(shared: &Arc<Shared>, parts: Parts, fixed: &[(usize, f64)]) 
             "object_clearance",
             PlacedPoints(shared.clone(), PointKind::Clearance),
             &pair_vars,
-            &rep(o.object_clearance, m),
+            &rep(shared.object_clearance(), m),
             &rep(inf, m),
         )?;
         p.add_constraint(
@@ -940,6 +947,26 @@ pub(crate) mod tests {
         let above = worst_at(Isometry3::from_parts(nalgebra::Translation3::new(0.5, -0.4, 0.5), down));
         assert!(inside < -0.01, "palm inside the object: {inside}");
         assert!(above > 0.0, "palm 30 cm above it: {above}");
+    }
+
+    /// Stacking rests the object on the place scene, so its points keep the
+    /// stack clearance from the place SDF; every other task the wider one.
+    #[test]
+    fn a_stacked_object_keeps_the_stack_clearance_and_others_the_object_clearance() {
+        let lower_bounds = |task: &Task| {
+            let sh = shared(task);
+            let p = build(&sh, Parts::Joint, &[]).unwrap();
+            let (lo, _) = p.constraint_bounds();
+            let v: Vec<f64> =
+                (0..lo.len()).filter(|&r| p.row_name(r).unwrap().0 == "object_clearance").map(|r| lo[r]).collect();
+            assert!(!v.is_empty(), "{task:?} has no object_clearance rows");
+            (v, sh.opts.clone())
+        };
+        let (v, o) = lower_bounds(&Task::Pack);
+        assert!(o.object_clearance != o.stack_clearance);
+        assert!(v.iter().all(|&b| b == o.object_clearance), "{v:?}");
+        let (v, o) = lower_bounds(&Task::Stack { xy: [0.45, 0.4] });
+        assert!(v.iter().all(|&b| b == o.stack_clearance), "{v:?}");
     }
 
     #[test]
