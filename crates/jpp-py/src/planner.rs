@@ -346,21 +346,35 @@ fn table_of(table: &Bound<'_, PyAny>) -> PyResult<core::Table> {
 }
 
 /// What a request says of the scene besides the object, checked: the place
-/// cloud, the clutter at the pick, the table and the camera origin.
-type PlaceSide = (Vec<Point3<f64>>, Option<Vec<Point3<f64>>>, core::Table, Option<Point3<f64>>);
+/// cloud, the clutter at the pick, the table, and the camera origins of the
+/// place and the grasp cloud.
+struct PlaceSide {
+    place: Vec<Point3<f64>>,
+    grasp: Option<Vec<Point3<f64>>>,
+    table: core::Table,
+    camera: Option<Point3<f64>>,
+    grasp_camera: Option<Point3<f64>>,
+}
 
+/// `camera` saw both clouds unless `grasp_camera` says where the grasp
+/// cloud was seen from.
 fn place_side(
     place_cloud: &Bound<'_, PyAny>,
     grasp_cloud: Option<Bound<'_, PyAny>>,
     table: &Bound<'_, PyAny>,
     camera: Option<Bound<'_, PyAny>>,
+    grasp_camera: Option<Bound<'_, PyAny>>,
 ) -> PyResult<PlaceSide> {
-    Ok((
-        arrays::points(place_cloud, "place_cloud", true)?,
-        grasp_cloud.map(|g| arrays::points(&g, "grasp_cloud", true)).transpose()?,
-        table_of(table)?,
-        camera.map(|c| arrays::fixed::<3>(&c, "camera").map(Point3::from)).transpose()?,
-    ))
+    let origin =
+        |c: Option<Bound<'_, PyAny>>, name: &str| c.map(|c| arrays::fixed::<3>(&c, name).map(Point3::from)).transpose();
+    let camera = origin(camera, "camera")?;
+    Ok(PlaceSide {
+        place: arrays::points(place_cloud, "place_cloud", true)?,
+        grasp: grasp_cloud.map(|g| arrays::points(&g, "grasp_cloud", true)).transpose()?,
+        table: table_of(table)?,
+        camera,
+        grasp_camera: origin(grasp_camera, "grasp_camera")?.or(camera),
+    })
 }
 
 /// A persistent placement scene, for several picks and places in a row:
@@ -377,6 +391,7 @@ struct SceneState {
     grasp: Option<Vec<Point3<f64>>>,
     table: core::Table,
     camera: Option<Point3<f64>>,
+    grasp_camera: Option<Point3<f64>>,
     placed: usize,
     /// The planner's model of the scene, once built (its pick side is replaced per plan).
     model: Option<core::SceneModel>,
@@ -391,17 +406,21 @@ impl PlaceScene {
 #[pymethods]
 impl PlaceScene {
     /// The place scene's cloud ((N, 3), world), its `table`, and optionally
-    /// the clutter at the pick (`grasp_cloud`) and the camera origin.
+    /// the clutter at the pick (`grasp_cloud`), the camera origin of the
+    /// clouds (`camera`) and, if another camera saw the grasp cloud, its
+    /// origin (`grasp_camera`).
     #[new]
-    #[pyo3(signature = (place_cloud, table, grasp_cloud=None, camera=None))]
+    #[pyo3(signature = (place_cloud, table, grasp_cloud=None, camera=None, grasp_camera=None))]
     fn new(
         place_cloud: &Bound<'_, PyAny>,
         table: &Bound<'_, PyAny>,
         grasp_cloud: Option<Bound<'_, PyAny>>,
         camera: Option<Bound<'_, PyAny>>,
+        grasp_camera: Option<Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
-        let (place, grasp, table, camera) = place_side(place_cloud, grasp_cloud, table, camera)?;
-        let state = SceneState { place, grasp, table, camera, placed: 0, model: None };
+        let PlaceSide { place, grasp, table, camera, grasp_camera } =
+            place_side(place_cloud, grasp_cloud, table, camera, grasp_camera)?;
+        let state = SceneState { place, grasp, table, camera, grasp_camera, placed: 0, model: None };
         Ok(Self { state: Mutex::new(state) })
     }
 
@@ -615,14 +634,15 @@ impl Planner {
     /// `Table` (or `(x0, y0, x1, y1, z)`), `task` one of `TargetPose`,
     /// `Pack`, `Stack`, `Inline` or a `CustomCost`; `planner` is `"joint"`,
     /// `"sequential"` or `"sampling"`. `camera` (x, y, z) is where the
-    /// clouds were seen from, if known. The same `seed` gives the same plan.
+    /// clouds were seen from, if known; `grasp_camera`, where the grasp
+    /// cloud was, if another camera saw it. The same `seed` gives the same plan.
     /// `grasp_weight` and `place_weight` weigh the objective's two terms,
     /// −w_g ln P(grasp) − w_p ln L(placement) (default 1 and 1, the
     /// paper's; a higher `place_weight` buys placements nearer the task's
     /// optimum with grasps less likely to hold).
     /// A plan that is infeasible, unreachable or without a path is returned
     /// with that `status` and a `reason`; bad input raises.
-    #[pyo3(signature = (object_cloud, place_cloud, grasp_cloud=None, *, table, task, planner="joint", camera=None, seed=0, deadline=None, plan_motion=true, start=None, grasp_weight=None, place_weight=None))]
+    #[pyo3(signature = (object_cloud, place_cloud, grasp_cloud=None, *, table, task, planner="joint", camera=None, grasp_camera=None, seed=0, deadline=None, plan_motion=true, start=None, grasp_weight=None, place_weight=None))]
     #[allow(clippy::too_many_arguments)]
     fn plan(
         &self,
@@ -634,6 +654,7 @@ impl Planner {
         task: &Bound<'_, PyAny>,
         planner: &str,
         camera: Option<Bound<'_, PyAny>>,
+        grasp_camera: Option<Bound<'_, PyAny>>,
         seed: u64,
         deadline: Option<f64>,
         plan_motion: bool,
@@ -644,8 +665,9 @@ impl Planner {
         let weights = Weights { grasp: grasp_weight, place: place_weight };
         let (kind, task, py_cost, opts) = self.request(planner, task, seed, deadline, plan_motion, start, weights)?;
         let object = arrays::points(object_cloud, "object_cloud", true)?;
-        let (place, grasp, table, camera) = place_side(place_cloud, grasp_cloud, table, camera)?;
-        let scene = Scene { object, place, grasp, table, camera };
+        let PlaceSide { place, grasp, table, camera, grasp_camera } =
+            place_side(place_cloud, grasp_cloud, table, camera, grasp_camera)?;
+        let scene = Scene { object, place, grasp, table, camera, grasp_camera };
         let planner = self.inner.clone();
         let result = interruptible(py, move || planner.plan(&scene, &task, kind, &opts))?;
         self.finish(py, result, py_cost)
@@ -688,6 +710,7 @@ impl Planner {
                     grasp: st.grasp.clone(),
                     table: st.table,
                     camera: st.camera,
+                    grasp_camera: st.grasp_camera,
                 };
                 match &st.model {
                     Some(m) => {

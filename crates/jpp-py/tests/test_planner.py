@@ -245,6 +245,9 @@ def test_bad_input_raises_and_infeasible_does_not(planner: jpp.Planner, scene: B
         planner.plan(scene.object, scene.place, table=scene.table, task=scene.task, deadline=-1.0)
     with pytest.raises(jpp.InvalidInputError, match=r"start must have shape \(7,\)"):
         planner.plan(scene.object, scene.place, table=scene.table, task=scene.task, start=np.zeros(3))
+    with pytest.raises(jpp.InvalidInputError, match=r"grasp_camera\[0\] is not finite"):
+        planner.plan(scene.object, scene.place, scene.grasp, table=scene.table, task=scene.task,
+                     camera=(0.0, 0.0, 1.0), grasp_camera=(np.nan, 0.0, 1.0), plan_motion=False)
     # A table out of the arm's reach is a plan that says so, not an exception.
     far = jpp.Table((2.5, 2.5), (3.0, 3.0), 0.0)
     p = planner.plan(scene.object, scene.place, table=far, task=jpp.TargetPose((2.75, 2.75, 0.1)), plan_motion=False)

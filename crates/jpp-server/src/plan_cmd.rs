@@ -122,6 +122,7 @@ pub fn run(args: &PlanArgs) -> Result<(Plan, String)> {
         grasp: args.grasp_cloud.as_deref().map(read).transpose()?,
         table,
         camera: None,
+        grasp_camera: None,
     };
     let model = match &args.robot {
         Some(urdf) => RobotModel::from_urdf_file(urdf, &[]).with_context(|| format!("robot {}", urdf.display()))?,

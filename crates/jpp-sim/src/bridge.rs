@@ -53,6 +53,7 @@ pub fn observe(scene: &Scene, object: &str, place_table: &str, seed: u64) -> Res
             z: place.height,
         },
         camera: None,
+        grasp_camera: None,
     })
 }
 

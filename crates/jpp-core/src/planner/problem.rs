@@ -822,6 +822,7 @@ pub(crate) mod tests {
             grasp: Some(box_cloud([0.58, -0.45, 0.0], [0.03, 0.03, 0.05])),
             table: Table { min: [0.25, 0.1], max: [0.75, 0.6], z: 0.0 },
             camera: None,
+            grasp_camera: None,
         };
         let scene = SceneModel::build(&scene, &SceneOptions::default()).unwrap();
         let model = Arc::new(GraspModel::bundled().unwrap());

@@ -76,9 +76,14 @@ pub struct Scene {
     pub grasp: Option<Vec<Point3<f64>>>,
     /// The placement table.
     pub table: Table,
-    /// Camera origin of the clouds, if known: scene voxels are then filled
-    /// behind what the camera saw (`occlusion`); else down to the table (`support`).
+    /// Camera origin of the place cloud, if known: the place SDF's voxels
+    /// are then filled behind what the camera saw (`occlusion`); else down
+    /// to the table (`support`).
     pub camera: Option<Point3<f64>>,
+    /// Camera origin of the grasp cloud, if known (the same fill for the
+    /// grasp SDF). The pick and place views often come from different
+    /// cameras; one camera that saw both is given twice.
+    pub grasp_camera: Option<Point3<f64>>,
 }
 
 /// Sizes used to build a [`SceneModel`].
@@ -252,10 +257,12 @@ impl SceneModel {
         if let Some(g) = &scene.grasp {
             check_cloud("grasp", g, true)?;
         }
-        if let Some(c) = scene.camera
-            && !c.coords.iter().all(|v| v.is_finite())
-        {
-            return Err(Error::InvalidInput("camera origin is not finite".into()));
+        for (name, c) in [("camera", scene.camera), ("grasp camera", scene.grasp_camera)] {
+            if let Some(c) = c
+                && !c.coords.iter().all(|v| v.is_finite())
+            {
+                return Err(Error::InvalidInput(format!("{name} origin is not finite")));
+            }
         }
         for (name, v) in [
             ("voxel_size", opts.voxel_size),
@@ -300,7 +307,7 @@ impl SceneModel {
         let place_sdf = scene_sdf(&clutter, fill_for(scene.camera, table.z, opts), opts)?;
         let grasp_clutter: Vec<Point3<f64>> =
             scene.grasp.iter().flatten().filter(|p| p.z > support_z + opts.plane_band).copied().collect();
-        let grasp_sdf = scene_sdf(&grasp_clutter, fill_for(scene.camera, support_z, opts), opts)?;
+        let grasp_sdf = scene_sdf(&grasp_clutter, fill_for(scene.grasp_camera, support_z, opts), opts)?;
         Ok(Self {
             table,
             object,
@@ -408,6 +415,7 @@ mod tests {
             grasp: None,
             table: Table { min: [0.25, 0.1], max: [0.75, 0.6], z: 0.0 },
             camera: None,
+            grasp_camera: None,
         };
         let m = SceneModel::build(&scene, &SceneOptions::default()).unwrap();
         // The back half (x > centre) was never seen; the filled shell covers it.
@@ -421,10 +429,46 @@ mod tests {
         assert!(inside < 0.0, "{inside}");
     }
 
+    /// The grasp SDF is filled from the grasp cloud's camera, not the place
+    /// cloud's: a wall seen from −x at the pick fills behind it (+x) only
+    /// when its own camera is given.
+    #[test]
+    fn the_grasp_sdf_is_filled_from_the_grasp_clouds_camera() {
+        let mut wall = Vec::new();
+        for i in 0..=20 {
+            for j in 0..=20 {
+                wall.push(Point3::new(0.6, -0.5 + 0.01 * i as f64, 0.02 + 0.005 * j as f64));
+            }
+        }
+        let scene = |grasp_camera: Option<Point3<f64>>| Scene {
+            object: can(0.45, -0.4, 0.03, 0.1),
+            place: can(0.5, 0.35, 0.04, 0.12),
+            grasp: Some(wall.clone()),
+            table: Table { min: [0.25, 0.1], max: [0.75, 0.6], z: 0.0 },
+            // The place camera looks from the far side (+x) of the pick.
+            camera: Some(Point3::new(1.2, -0.4, 0.07)),
+            grasp_camera,
+        };
+        let at = |grasp_camera, x: f64| {
+            let m = SceneModel::build(&scene(grasp_camera), &SceneOptions::default()).unwrap();
+            m.grasp_sdf.as_ref().unwrap().field().sample(&Point3::new(x, -0.4, 0.07)).distance
+        };
+        // Seen from −x: 2 cm behind the wall is filled (distance 0 there),
+        // 2 cm before it is 2 cm clear.
+        let from_front = Some(Point3::new(0.0, -0.4, 0.07));
+        assert!(at(from_front, 0.62) <= 0.0, "{}", at(from_front, 0.62));
+        assert!(at(from_front, 0.58) > 0.015, "{}", at(from_front, 0.58));
+        // No grasp camera: the support fill (the wall alone), whatever the
+        // place camera saw; the place camera's fill would take 0.58 in.
+        assert!(at(None, 0.58) > 0.015 && at(None, 0.62) > 0.015, "{} {}", at(None, 0.58), at(None, 0.62));
+        let e = SceneModel::build(&scene(Some(Point3::new(f64::NAN, 0.0, 1.0))), &SceneOptions::default()).unwrap_err();
+        assert!(e.to_string().contains("grasp camera origin is not finite"), "{e}");
+    }
+
     #[test]
     fn bad_clouds_are_errors() {
         let t = Table { min: [0.0, 0.0], max: [1.0, 1.0], z: 0.0 };
-        let empty = Scene { object: vec![], place: vec![], grasp: None, table: t, camera: None };
+        let empty = Scene { object: vec![], place: vec![], grasp: None, table: t, camera: None, grasp_camera: None };
         let e = SceneModel::build(&empty, &SceneOptions::default()).unwrap_err();
         assert!(e.to_string().contains("object cloud is empty"), "{e}");
         let mut nan = Scene { object: can(0.5, 0.5, 0.03, 0.1), ..empty.clone() };

@@ -167,6 +167,7 @@ class Scene:
         table: Table | Sequence[float],
         grasp_cloud: npt.ArrayLike | None = None,
         camera: npt.ArrayLike | None = None,
+        grasp_camera: npt.ArrayLike | None = None,
     ) -> Scene: ...
     def placed(self, object_cloud: npt.ArrayLike, place_transform: npt.ArrayLike) -> None: ...
     @property
@@ -198,6 +199,7 @@ class Planner:
         task: TargetPose | Pack | Stack | Inline | CustomCost,
         planner: str = "joint",
         camera: npt.ArrayLike | None = None,
+        grasp_camera: npt.ArrayLike | None = None,
         seed: int = 0,
         deadline: float | None = None,
         plan_motion: bool = True,

@@ -39,7 +39,9 @@ impl Default for ServiceOptions {
 #[derive(Clone, Default)]
 struct StoredScene {
     table: Option<Table>,
+    /// Camera origins of the place and the grasp cloud.
     camera: Option<Point3<f64>>,
+    grasp_camera: Option<Point3<f64>>,
     place: Vec<Point3<f64>>,
     grasp: Option<Vec<Point3<f64>>>,
     /// Placed objects' points (world), in the order they were reported.
@@ -86,7 +88,14 @@ impl StoredScene {
         let table = self.table.ok_or_else(|| ApiError::invalid("the scene has no table: send a set_table op first"))?;
         let mut place = self.place.clone();
         place.extend(self.placed.iter().flatten());
-        Ok(Scene { object, place, grasp: self.grasp.clone(), table, camera: self.camera })
+        Ok(Scene {
+            object,
+            place,
+            grasp: self.grasp.clone(),
+            table,
+            camera: self.camera,
+            grasp_camera: self.grasp_camera,
+        })
     }
 }
 
@@ -187,6 +196,7 @@ impl Service {
                         }
                         Ok(pb::CloudRole::Grasp) => {
                             s.grasp = Some(api::cloud_points(cloud, "grasp").map_err(at)?);
+                            s.grasp_camera = api::camera_origin(cloud).map_err(at)?.or(s.grasp_camera);
                         }
                         _ => {
                             return Err(at(ApiError::invalid(format!(
@@ -309,6 +319,7 @@ impl Service {
                     grasp: s.grasp.as_ref().map(|g| api::cloud_points(g, "grasp")).transpose()?,
                     table: api::table_from(table)?,
                     camera: api::camera_origin(place)?,
+                    grasp_camera: s.grasp.as_ref().map(api::camera_origin).transpose()?.flatten(),
                 };
                 SceneModel::build(&scene, &opts.scene)?
             }
