@@ -387,11 +387,9 @@ pub struct PlaceScene {
 }
 
 struct SceneState {
-    place: Vec<Point3<f64>>,
-    grasp: Option<Vec<Point3<f64>>>,
-    table: core::Table,
-    camera: Option<Point3<f64>>,
-    grasp_camera: Option<Point3<f64>>,
+    /// The clouds, the table and the cameras; the place cloud grows with
+    /// the placements.
+    side: PlaceSide,
     placed: usize,
     /// The planner's model of the scene, once built (its pick side is replaced per plan).
     model: Option<core::SceneModel>,
@@ -418,9 +416,8 @@ impl PlaceScene {
         camera: Option<Bound<'_, PyAny>>,
         grasp_camera: Option<Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
-        let PlaceSide { place, grasp, table, camera, grasp_camera } =
-            place_side(place_cloud, grasp_cloud, table, camera, grasp_camera)?;
-        let state = SceneState { place, grasp, table, camera, grasp_camera, placed: 0, model: None };
+        let side = place_side(place_cloud, grasp_cloud, table, camera, grasp_camera)?;
+        let state = SceneState { side, placed: 0, model: None };
         Ok(Self { state: Mutex::new(state) })
     }
 
@@ -441,7 +438,7 @@ impl PlaceScene {
             if let Some(m) = &mut st.model {
                 m.add_placed(&moved)?;
             }
-            st.place.extend(moved);
+            st.side.place.extend(moved);
             st.placed += 1;
             Ok(())
         })
@@ -451,7 +448,7 @@ impl PlaceScene {
     /// Points of the place cloud, placed objects included.
     #[getter]
     fn place_points(&self) -> usize {
-        self.lock().place.len()
+        self.lock().side.place.len()
     }
 
     /// Placements added with `placed`.
@@ -469,7 +466,7 @@ impl PlaceScene {
     /// The table.
     #[getter]
     fn table(&self) -> Table {
-        Table { inner: self.lock().table }
+        Table { inner: self.lock().side.table }
     }
 }
 
@@ -706,11 +703,11 @@ impl Planner {
                 let mut st = scene.lock();
                 let request = Scene {
                     object,
-                    place: st.place.clone(),
-                    grasp: st.grasp.clone(),
-                    table: st.table,
-                    camera: st.camera,
-                    grasp_camera: st.grasp_camera,
+                    place: st.side.place.clone(),
+                    grasp: st.side.grasp.clone(),
+                    table: st.side.table,
+                    camera: st.side.camera,
+                    grasp_camera: st.side.grasp_camera,
                 };
                 match &st.model {
                     Some(m) => {
