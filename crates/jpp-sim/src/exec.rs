@@ -57,10 +57,11 @@ pub struct Thresholds {
     pub approach_overshoot: f64,
     /// The guarded descent to the place pose stops where the held object
     /// sets down, or the hand touches a table; not down by the place pose,
-    /// it goes on at half speed, at most this far below it (m). The object sits in the hand where the guarded approach and the
-    /// closing fingers left it, not where the plan put it (with the
-    /// approach overshoot, higher in the hand on a top grasp), so a descent
-    /// that stops at the place pose can let go of it in the air.
+    /// it goes on at half speed, at most this far below it (m). The object
+    /// sits in the hand where the guarded approach and the closing fingers
+    /// left it, not where the plan put it (with the approach overshoot,
+    /// higher in the hand on a top grasp), so a descent that stops at the
+    /// place pose can let go of it in the air.
     pub descent_overshoot: f64,
     /// Time to close the fingers (s).
     pub close_seconds: f64,

@@ -272,8 +272,8 @@ fn a_descent_not_down_by_the_place_pose_goes_on_until_the_object_sets_down() {
     // descent goes on past the place pose, at most `descent_overshoot`,
     // and stops where the box sets down.
     let s = pick_and_place_scene();
-    let reach = HandReach::of(&HandModel::bundled().unwrap());
     let (hand, arm) = (HandModel::bundled().unwrap(), ArmModel::bundled().unwrap());
+    let reach = HandReach::of(&hand);
     let base_at_descent = |above: f64, overshoot: f64| {
         let mut p = plan(vec![]);
         p.place = Waypoint::Palm { palm: top_grasp(&reach, [0.45, 0.30], 0.175 + above, 0.0, 0.08, 0.0).palm };
