@@ -83,7 +83,7 @@ fn recheck(plan: &Plan, clouds: &Clouds) {
         assert!(p.x >= table.min[0] && p.x <= table.max[0] && p.y >= table.min[1] && p.y <= table.max[1], "{p:?}");
         assert!(p.z >= table.z - 1e-3, "{p:?} below the table");
         let d = nearest(&p, &scene_points);
-        assert!(d >= opts.object_clearance - slack, "placed point {p:?} is {d:.4} m from the place cloud");
+        assert!(d >= plan.object_clearance - slack, "placed point {p:?} is {d:.4} m from the place cloud");
     }
     // The placed object stays upright for an upright task.
     let up = plan.place_transform.rotation * Vector3::z();
@@ -387,7 +387,45 @@ fn a_table_with_no_room_is_infeasible_and_says_what_is_in_the_way() {
     let p = plan(&clouds, &target(0.5, 0.35), PlannerKind::Joint);
     assert_eq!(p.status, PlanStatus::Infeasible, "{}", p.reason);
     assert!(p.reason.contains("clearance"), "{}", p.reason);
+    assert!(p.reason.contains("nor with the fallback clearance of 0.01 m"), "{}", p.reason);
+    assert_eq!(p.object_clearance, PlannerOptions::default().object_clearance, "the first attempt's");
     assert!(p.margins.iter().any(|m| m.margin < 0.0));
+}
+
+#[test]
+fn a_gap_too_narrow_for_the_clearance_is_planned_with_the_fallback_clearance() {
+    // Two 8 cm walls fill the place table but for a channel 10.5 cm wide
+    // along y at x = 0.5: a Rubik's cube (5.7 cm) fits it with 1 cm to
+    // spare, not with 3 cm. Seen as the walls' tops and inner faces.
+    let scene = scene_with("rubiks_cube", &[]);
+    let mut clouds = observe(&scene, "target", "place", 3).unwrap();
+    let t = clouds.table;
+    let (half, h) = (0.0525, 0.08);
+    clouds.place.clear();
+    for j in 0..=50 {
+        let y = t.min[1] + (t.max[1] - t.min[1]) * j as f64 / 50.0;
+        for i in 0..=20 {
+            let a = 0.2 * i as f64 / 20.0;
+            clouds.place.push(Point3::new(0.5 - half - a, y, h));
+            clouds.place.push(Point3::new(0.5 + half + a, y, h));
+        }
+        for k in 0..=16 {
+            let z = h * k as f64 / 16.0;
+            clouds.place.push(Point3::new(0.5 - half, y, z));
+            clouds.place.push(Point3::new(0.5 + half, y, z));
+        }
+    }
+    let planner = Planner::bundled().unwrap();
+    let task = target(0.5, 0.35);
+    let strict = PlannerOptions { fallback_clearance: 0.0, ..Default::default() };
+    let p = planner.plan(&clouds, &task, PlannerKind::Joint, &strict).unwrap();
+    assert_eq!(p.status, PlanStatus::Infeasible, "{}", p.reason);
+    assert_eq!(p.object_clearance, strict.object_clearance);
+    let p = plan(&clouds, &task, PlannerKind::Joint);
+    recheck(&p, &clouds);
+    assert_eq!(p.object_clearance, PlannerOptions::default().fallback_clearance);
+    let x = p.object_pose.translation.x;
+    assert!((x - 0.5).abs() < 0.015, "the cube's centre at x = {x:.3}, not in the channel");
 }
 
 #[test]

@@ -161,6 +161,14 @@ impl Plan {
         arrays::matrix(py, &self.inner.object_pose)
     }
 
+    /// The SDF clearance the placed object keeps from the place scene
+    /// (metres): the object clearance, or the narrower fallback where no
+    /// plan kept that.
+    #[getter]
+    fn object_clearance(&self) -> f64 {
+        self.inner.object_clearance
+    }
+
     /// Predicted grasp success probability F.
     #[getter]
     fn grasp_probability(&self) -> f64 {

@@ -30,6 +30,8 @@ def test_plan_on_the_bundled_scene(plan: jpp.Plan, scene: BundledScene) -> None:
     # The task puts the object's centroid at the target (x, y): Eq. 6.
     assert np.linalg.norm(plan.object_pose[:2, 3] - scene.target[:2]) < 0.01
     assert 0 < plan.grasp_probability <= 1 and plan.place_likelihood > 0.9
+    # The bundled scene has room for the object's full clearance (3 cm).
+    assert plan.object_clearance == 0.03
     assert all(m.margin >= -1e-3 for m in plan.margins), plan.margins
     names = [s.name for s in plan.trajectory]
     assert names == ["to_pregrasp", "approach", "lift", "transfer", "descend", "retreat"]

@@ -27,6 +27,7 @@ fn set(bench: &mut Bench, key: &str, v: f64) -> anyhow::Result<()> {
         "footprint_margin" => o.footprint_margin = v,
         "object_clearance" => o.object_clearance = v,
         "stack_clearance" => o.stack_clearance = v,
+        "fallback_clearance" => o.fallback_clearance = v,
         "hand_object_clearance" => o.hand_object_clearance = v,
         "grasp_starts" => o.grasp_starts = v as usize,
         "places_per_grasp" => o.places_per_grasp = v as usize,

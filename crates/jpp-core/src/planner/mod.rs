@@ -80,6 +80,17 @@ pub struct PlannerOptions {
     /// on the place scene (stacking, `PlaceCost::rests_on_the_scene`):
     /// there the SDF's nearest surface is the support itself (metres).
     pub stack_clearance: f64,
+    /// Where no plan keeps the object's clearance (`object_clearance`, or
+    /// `stack_clearance` for a stacking task), the planner tries once more
+    /// with this narrower one (metres; 0, or one no narrower, turns the
+    /// retry off). It retries when the solve found nothing feasible or no
+    /// collision-free reachable placement; not after a timeout, a grasp
+    /// out of the arm's reach or a failed motion. [`Plan::object_clearance`]
+    /// says which the plan keeps. In jpp-sim over six seeds (276 trials)
+    /// 1 cm turned 2 of the joint planner's 9 trials without a plan into
+    /// successes, and 7 of sequential's 34 (`docs/results_analysis.md`,
+    /// change 11).
+    pub fallback_clearance: f64,
     /// SDF clearance of the robot's spheres (metres).
     pub hand_clearance: f64,
     /// SDF clearance of the open hand's spheres from the object at the grasp
@@ -197,6 +208,7 @@ impl Default for PlannerOptions {
             place_weight: 1.0,
             object_clearance: 0.03,
             stack_clearance: 0.01,
+            fallback_clearance: 0.01,
             hand_clearance: 0.01,
             hand_object_clearance: 0.0,
             table_margin: 0.005,
@@ -279,6 +291,7 @@ impl PlannerOptions {
             ("place_weight", self.place_weight),
             ("object_clearance", self.object_clearance),
             ("stack_clearance", self.stack_clearance),
+            ("fallback_clearance", self.fallback_clearance),
             ("hand_clearance", self.hand_clearance),
             ("table_margin", self.table_margin),
             ("joint_margin", self.joint_margin),
@@ -429,7 +442,9 @@ impl Planner {
     }
 
     /// Plans in a scene built earlier (a daemon's cached scene); `start` is
-    /// when the request arrived, for the timings and the deadline.
+    /// when the request arrived, for the timings and the deadline. Where no
+    /// plan keeps the object's clearance, it tries once more with
+    /// [`PlannerOptions::fallback_clearance`].
     pub fn plan_in(
         &self,
         scene: SceneModel,
@@ -438,6 +453,51 @@ impl Planner {
         opts: &PlannerOptions,
         start: Instant,
     ) -> Result<Plan> {
+        let (first, retry) = self.plan_once(scene, task, kind, opts, start)?;
+        let Some(sh) = retry else { return Ok(first) };
+        let (kept, narrower) = (sh.object_clearance(), opts.fallback_clearance);
+        if !(narrower > 0.0 && narrower < kept) {
+            return Ok(first);
+        }
+        let o = PlannerOptions {
+            object_clearance: opts.object_clearance.min(narrower),
+            stack_clearance: opts.stack_clearance.min(narrower),
+            fallback_clearance: 0.0,
+            ..opts.clone()
+        };
+        // The scene back from the first attempt (cloned only if a problem
+        // still holds it).
+        let scene = Arc::try_unwrap(sh).map_or_else(|sh| sh.scene.clone(), |sh| sh.scene);
+        let (mut second, _) = self.plan_once(scene, task, kind, &o, start)?;
+        // Both attempts' work counts.
+        let add = |p: &mut Plan, q: &Plan| {
+            p.timings.priors += q.timings.priors;
+            p.timings.solve += q.timings.solve;
+            p.timings.motion += q.timings.motion;
+            p.starts += q.starts;
+            p.feasible_starts += q.feasible_starts;
+        };
+        if second.succeeded() {
+            add(&mut second, &first);
+            return Ok(second);
+        }
+        let mut plan = first;
+        add(&mut plan, &second);
+        plan.timings.total = second.timings.total;
+        plan.reason = format!("{}; nor with the fallback clearance of {narrower} m: {}", plan.reason, second.reason);
+        Ok(plan)
+    }
+
+    /// One attempt; with it, where a narrower object clearance might have
+    /// found a plan (nothing feasible, or no placement), its problem data.
+    fn plan_once(
+        &self,
+        scene: SceneModel,
+        task: &Task,
+        kind: PlannerKind,
+        opts: &PlannerOptions,
+        start: Instant,
+    ) -> Result<(Plan, Option<Arc<Shared>>)> {
         opts.validate(&scene.table)?;
         // The deadline also bounds each solve, not only the stages between them.
         let solver =
@@ -487,10 +547,10 @@ impl Planner {
             plan.status = PlanStatus::Unreachable;
             plan.reason = format!("none of {} sampled grasps is reachable by the arm", samples.len());
             plan.timings.total = start.elapsed().as_secs_f64();
-            return Ok(plan);
+            return Ok((plan, None));
         }
         if timed_out(&mut plan) {
-            return Ok(plan);
+            return Ok((plan, None));
         }
         let t_solve = Instant::now();
         let outcome = match kind {
@@ -506,7 +566,8 @@ impl Planner {
                 plan.reason = reason;
                 plan.starts = starts;
                 plan.timings.total = start.elapsed().as_secs_f64();
-                return Ok(plan);
+                let narrower_may_help = matches!(status, PlanStatus::Infeasible | PlanStatus::Unreachable);
+                return Ok((plan, narrower_may_help.then_some(sh)));
             }
             Ok(x) => x,
         };
@@ -516,7 +577,7 @@ impl Planner {
         self.fill_solution(&sh, &full, best, &mut plan)?;
         // A solve cut short by the deadline is a timeout, feasible or not.
         if timed_out(&mut plan) {
-            return Ok(plan);
+            return Ok((plan, None));
         }
         if best.violation > opts.feasibility_tolerance {
             plan.status = PlanStatus::Infeasible;
@@ -528,7 +589,7 @@ impl Planner {
                 missed.iter().map(|m| format!("{} by {:.4}", m.name, -m.margin)).collect::<Vec<_>>().join(", ")
             );
             plan.timings.total = start.elapsed().as_secs_f64();
-            return Ok(plan);
+            return Ok((plan, Some(sh)));
         }
         if opts.plan_motion {
             // The motion of the best feasible solution, else of the next
@@ -571,14 +632,14 @@ impl Planner {
                     reason
                 };
                 plan.timings.total = start.elapsed().as_secs_f64();
-                return Ok(plan);
+                return Ok((plan, None));
             }
         }
         // A plan finished after the deadline is still a plan: the deadline
         // only stops stages from starting.
         plan.status = PlanStatus::Success;
         plan.timings.total = start.elapsed().as_secs_f64();
-        Ok(plan)
+        Ok((plan, None))
     }
 
     fn empty_plan(&self, kind: PlannerKind, sh: &Shared, home: &[f64], timings: Timings) -> Plan {
@@ -593,6 +654,7 @@ impl Planner {
             q_place: home.to_vec(),
             place_transform: Isometry3::identity(),
             object_pose: sh.scene.object.frame.pose,
+            object_clearance: sh.object_clearance(),
             grasp_probability: f64::NAN,
             place_cost: f64::NAN,
             place_likelihood: 0.0,

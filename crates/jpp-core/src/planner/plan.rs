@@ -137,6 +137,10 @@ pub struct Plan {
     pub place_transform: Isometry3<f64>,
     /// The object frame's pose at the place.
     pub object_pose: Isometry3<f64>,
+    /// The SDF clearance the placed object keeps from the place scene
+    /// (metres): the options' `object_clearance` (`stack_clearance` for a
+    /// stacking task), or their `fallback_clearance` where no plan kept it.
+    pub object_clearance: f64,
     /// Predicted grasp success probability F.
     pub grasp_probability: f64,
     /// Placement cost H and likelihood G = exp(−α H).
@@ -188,6 +192,7 @@ impl Plan {
             "q_place": self.q_place,
             "place_transform": pose_json(&self.place_transform),
             "object_pose": pose_json(&self.object_pose),
+            "object_clearance": self.object_clearance,
             "grasp_probability": finite(self.grasp_probability),
             "place_cost": finite(self.place_cost),
             "place_likelihood": finite(self.place_likelihood),
