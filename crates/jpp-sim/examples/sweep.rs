@@ -42,6 +42,7 @@ fn set(bench: &mut Bench, key: &str, v: f64) -> anyhow::Result<()> {
         "max_inner" => o.solver.max_inner = v as usize,
         "transfer_speed" => t.transfer_speed = v,
         "approach_overshoot" => t.approach_overshoot = v,
+        "approach_stop_force" => t.approach_stop_force = v,
         "descent_overshoot" => t.descent_overshoot = v,
         "lift_seconds" => t.lift_seconds = v,
         "hold_seconds" => t.hold_seconds = v,

@@ -1,8 +1,9 @@
 //! Executing grasps and plans in the physics world, and judging them.
 //!
 //! Grasp (as the paper counts it): from a pre-grasp pose backed off along
-//! the palm's −x, approach (a guarded move that stops at the first contact
-//! of the hand with anything), close the fingers, lift `lift_height` and hold
+//! the palm's −x, approach (a guarded move: labelling stops it at the
+//! hand's first contact with anything, an executed plan where the contact
+//! force on the hand passes `approach_stop_force`), close the fingers, lift `lift_height` and hold
 //! for `hold_seconds` (labelling adds a short shake). Success: the object
 //! rose at least `min_lift_fraction` of the lift, touches the hand and
 //! not the table, and slid at most `max_slip` in the hand during the lift
@@ -63,6 +64,15 @@ pub struct Thresholds {
     /// higher in the hand on a top grasp), so a descent that stops at the
     /// place pose can let go of it in the air.
     pub descent_overshoot: f64,
+    /// The guarded approach of an executed plan stops where the contact
+    /// force on the hand (low-passed over [`FORCE_FILTER_SECONDS`]) passes
+    /// this (N; 0: at the first touch, as labelling does). A fingertip
+    /// that grazes the object's top edge on the way down bends and slides
+    /// off it, and a force-guarded arm goes on; stopped at that touch, the
+    /// palm was left 2–9 cm short of its grasp and the fingers closed over
+    /// the edge and off it (5 of 8 grasps of the benchmark that closed on
+    /// air, `docs/results_analysis.md`, change 12).
+    pub approach_stop_force: f64,
     /// Time to close the fingers (s).
     pub close_seconds: f64,
     /// Lift after closing (m), straight up.
@@ -100,6 +110,7 @@ impl Default for Thresholds {
             approach_speed: 0.25,
             approach_overshoot: 0.03,
             descent_overshoot: 0.05,
+            approach_stop_force: 10.0,
             close_seconds: 0.8,
             lift_height: 0.10,
             lift_seconds: 0.5,
@@ -143,6 +154,7 @@ impl Thresholds {
         for (n, v) in [("approach_speed", self.approach_speed), ("transfer_speed", self.transfer_speed)] {
             check_range(n, v, 1e-3, 5.0)?;
         }
+        check_range("approach_stop_force", self.approach_stop_force, 0.0, 1e4)?;
         for (n, v) in [
             ("pregrasp_distance", self.pregrasp_distance),
             ("approach_overshoot", self.approach_overshoot),
@@ -356,24 +368,45 @@ fn hold(sim: &mut SimWorld, seconds: f64, every: usize, w: &mut dyn Watch) {
     }
 }
 
+/// Time constant of the low-pass filter on the hand's contact force that
+/// the guarded approach reads (s): a wrist force-torque sensor's few tens
+/// of milliseconds. rapier's contact impulses spike for a step where a
+/// kinematic body meets a dynamic one; the filter passes a sustained push.
+pub const FORCE_FILTER_SECONDS: f64 = 0.025;
+
 /// Approach, close, lift, hold (and shake); the hand must already be at
-/// the pre-grasp pose. The approach aims `overshoot` metres past `palm`.
+/// the pre-grasp pose. The approach aims `overshoot` metres past `palm`
+/// and stops at the first touch, or with `stop_force`, where the contact
+/// force on the hand passes it (N).
+#[allow(clippy::too_many_arguments)]
 fn grasp_motion(
     sim: &mut SimWorld,
     obj: usize,
     palm: &Isometry3<f64>,
     overshoot: f64,
+    stop_force: Option<f64>,
     th: &Thresholds,
     shake: Option<(f64, f64)>,
     w: &mut dyn Watch,
 ) -> GraspOutcome {
     let every = th.arm_check_every;
     let speed = sim.params().finger_speed;
-    // A guarded approach: the arm stops where the hand first touches
-    // something (an object or a table), as a force-limited robot would.
     let aim = palm * Isometry3::translation(overshoot, 0.0, 0.0);
     let seconds = (th.pregrasp_distance + overshoot) / th.approach_speed;
-    let palm = &drive_until(sim, &aim, seconds, every, w, &|s| s.hand_in_contact());
+    // A guarded approach: the arm stops where the hand first touches
+    // something (an object or a table), or, with a stop force, where the
+    // contact force it feels (low-passed, as a wrist sensor's) passes it.
+    let palm = &match stop_force {
+        Some(limit) => {
+            let felt = std::cell::Cell::new(0.0);
+            let a = (sim.params().dt / FORCE_FILTER_SECONDS).min(1.0);
+            drive_until(sim, &aim, seconds, every, w, &|s| {
+                felt.set(felt.get() + a * (s.hand_contact_force() - felt.get()));
+                felt.get() > limit
+            })
+        }
+        None => drive_until(sim, &aim, seconds, every, w, &|s| s.hand_in_contact()),
+    };
     sim.drive_fingers(speed);
     hold(sim, th.close_seconds, every, w);
     let z0 = sim.object_pose(obj).translation.z;
@@ -466,7 +499,7 @@ pub fn label_grasp(
     sim.add_hand(hand, &backed_off(&palm, th.pregrasp_distance), grasp.preshape)?;
     let shake = (opts.shake_seconds > 0.0).then_some((opts.shake_amplitude, opts.shake_seconds));
     // The data set's grasps are commanded poses: aimed at, not past.
-    Ok(grasp_motion(&mut sim, 0, &palm, 0.0, th, shake, &mut NoWatch))
+    Ok(grasp_motion(&mut sim, 0, &palm, 0.0, None, th, shake, &mut NoWatch))
 }
 
 /// A place target or via point: a palm pose (world) or an arm
@@ -757,7 +790,8 @@ pub fn execute(
     let pregrasp = backed_off(&grasp, th.pregrasp_distance);
     sim.add_hand(hand, &pregrasp, plan.preshape)?;
     watch.see(&sim, &pregrasp);
-    let g = grasp_motion(&mut sim, obj, &grasp, th.approach_overshoot, th, None, &mut watch);
+    let stop_force = (th.approach_stop_force > 0.0).then_some(th.approach_stop_force);
+    let g = grasp_motion(&mut sim, obj, &grasp, th.approach_overshoot, stop_force, th, None, &mut watch);
     let mut phases = Vec::new();
     let record = |sim: &SimWorld, phase: &str, phases: &mut Vec<PhaseRecord>| {
         phases.push(PhaseRecord {

@@ -418,6 +418,20 @@ impl SimWorld {
         h.colliders.iter().any(|&c| self.world.narrow_phase.contact_pairs_with(c).any(touching))
     }
 
+    /// The contact force on the hand from objects and tables in the last
+    /// step (N): the sum of its contacts' impulses over the time step, as a
+    /// wrist force-torque sensor would feel it (sum of magnitudes).
+    pub fn hand_contact_force(&self) -> f64 {
+        let Some(h) = &self.hand else { return 0.0 };
+        let impulse: f64 = h
+            .colliders
+            .iter()
+            .flat_map(|&c| self.world.narrow_phase.contact_pairs_with(c))
+            .map(|p| p.total_impulse_magnitude() as f64)
+            .sum();
+        impulse / self.params.dt
+    }
+
     /// True if object `i` touches a table or another object.
     pub fn object_touches_scene(&self, i: usize) -> bool {
         self.touching(&self.objects[i].1, &self.scene_but(i))

@@ -136,3 +136,48 @@ fn a_held_box_does_not_creep_out_of_the_hand() {
     let rapier_default = slip_after(6.0, false) - slip_after(1.0, false);
     assert!(rapier_default > 2.0 * creep.max(0.001), "rapier's default crept {rapier_default} m, ours {creep} m");
 }
+
+/// The contact force that the executor's guarded approach reads
+/// (`SimWorld::hand_contact_force`), against Newton: a cube resting on the
+/// upturned palm presses on it with its weight, and nothing touching is 0.
+#[test]
+fn the_hand_feels_the_weight_of_a_cube_resting_on_its_palm() {
+    use jpp_sim::scene::{Scene, SceneObject, Table};
+    use jpp_sim::world::{SimParams, SimWorld};
+    use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+    let (hand, reach, _) = setup();
+    let cube = ycb_like().into_iter().find(|o| o.name == "rubiks_cube").unwrap();
+    // The palm faces up (its +x, the approach axis, along world +z), its
+    // face at 0.3 m; the cube starts 1 mm above it, between the open fingers.
+    let face = 0.3;
+    let palm = Isometry3::from_parts(
+        Vector3::new(0.0, 0.0, face - reach.palm_face).into(),
+        UnitQuaternion::from_axis_angle(&Vector3::y_axis(), -std::f64::consts::FRAC_PI_2),
+    );
+    let scene = Scene {
+        robot_base: Pose::default(),
+        tables: vec![Table { name: "floor".into(), centre: [2.0, 2.0], size: [1.0, 1.0], height: 0.0, friction: 0.8 }],
+        objects: vec![SceneObject {
+            id: "cube".into(),
+            table: "floor".into(),
+            object: cube.clone(),
+            pose: Pose::at(0.0, 0.0, face + 0.001),
+        }],
+        target: None,
+    };
+    let params = SimParams::default();
+    let mut sim = SimWorld::new(&scene, &params).unwrap();
+    sim.add_hand(&hand, &palm, 0.0).unwrap();
+    sim.step();
+    assert_eq!(sim.hand_contact_force(), 0.0, "nothing touches the hand yet");
+    sim.wait(1.0);
+    assert!(sim.hand_touches(0), "the cube rests on the palm");
+    let steps = 120;
+    let mut mean = 0.0;
+    for _ in 0..steps {
+        sim.wait(params.dt);
+        mean += sim.hand_contact_force() / steps as f64;
+    }
+    let weight = cube.mass * 9.81;
+    assert!((mean - weight).abs() < 0.1 * weight, "felt {mean:.3} N, the cube weighs {weight:.3} N");
+}

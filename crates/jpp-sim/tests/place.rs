@@ -237,7 +237,7 @@ fn setting_down_on_top_of_a_block_stops_the_descent_there() {
 }
 
 #[test]
-fn the_executed_approach_aims_past_the_grasp_pose_and_stops_at_the_first_touch() {
+fn the_executed_approach_aims_past_the_grasp_pose_and_stops_where_the_hand_pushes() {
     let s = pick_and_place_scene();
     let (hand, arm) = (HandModel::bundled().unwrap(), ArmModel::bundled().unwrap());
     let reach = HandReach::of(&hand);
@@ -263,6 +263,22 @@ fn the_executed_approach_aims_past_the_grasp_pose_and_stops_at_the_first_touch()
     assert_eq!(g0.success, g3.success, "{g0:?} {g3:?}");
     let further = z0 - z3;
     assert!(further > 0.003 && further < 0.02, "went {further:.4} m further");
+    // A fingertip coming down on the box's top face (the grasp 3 cm off
+    // its centre, across the box's 3.8 cm) pushes the box into the table:
+    // the force-guarded approach (the default) stops there, as one that
+    // stops at the first touch does, 2 cm into the 13 cm it would go.
+    let stop = |force: f64| {
+        let mut p = plan(vec![]);
+        p.grasp = Waypoint::Palm { palm: top_grasp(&reach, [0.53, -0.4], 0.175, 0.0, 0.08, 0.0).palm };
+        let th = Thresholds { approach_stop_force: force, ..Thresholds::default() };
+        let out = execute(&s, &p, &hand, &arm, &SimParams::default(), &th).unwrap();
+        assert!(!out.grasp.success, "{:?}", out.grasp);
+        out.phases.iter().find(|ph| ph.phase == "grasp").unwrap().palm.iso().translation.z
+    };
+    let (touch, pushed) = (stop(0.0), stop(Thresholds::default().approach_stop_force));
+    let pregrasp = 0.175 - 0.08 + reach.fingertips + 0.10;
+    assert!(pregrasp - touch < 0.03, "the first touch stopped it {:.3} m in", pregrasp - touch);
+    assert!((touch - pushed).abs() < 0.005, "stopped at {pushed:.3} m, the first touch at {touch:.3} m");
 }
 
 #[test]
