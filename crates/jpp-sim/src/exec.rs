@@ -3,11 +3,11 @@
 //! Grasp (as the paper counts it): from a pre-grasp pose backed off along
 //! the palm's −x, approach (a guarded move: labelling stops it at the
 //! hand's first contact with anything, an executed plan where the contact
-//! force on the hand passes `approach_stop_force`), close the fingers, lift `lift_height` and hold
-//! for `hold_seconds` (labelling adds a short shake). Success: the object
-//! rose at least `min_lift_fraction` of the lift, touches the hand and
-//! not the table, and slid at most `max_slip` in the hand during the lift
-//! and hold.
+//! force on the hand passes `approach_stop_force`), close the fingers,
+//! lift `lift_height` and hold for `hold_seconds` (labelling adds a short
+//! shake). Success: the object rose at least `min_lift_fraction` of the
+//! lift, touches the hand and not the table, and slid at most `max_slip`
+//! in the hand during the lift and hold.
 //!
 //! Place: transfer to the pre-place pose (`lift_height` above the place
 //! pose), descend (guarded: it stops when the object sets down on the table
