@@ -77,6 +77,11 @@ fn recheck(plan: &Plan, clouds: &Clouds) {
     let table = clouds.table;
     let scene_points = clutter(&clouds.place, &table);
     let opts = PlannerOptions::default();
+    assert!(
+        [opts.object_clearance, opts.fallback_clearance].contains(&plan.object_clearance),
+        "planned with a clearance of {} m",
+        plan.object_clearance
+    );
     // SDF voxels are 5 mm: distances are exact to within half a diagonal.
     let slack = 0.005;
     for p in model.object.points.iter().map(|p| plan.place_transform * p) {
@@ -386,7 +391,7 @@ fn a_table_with_no_room_is_infeasible_and_says_what_is_in_the_way() {
     }
     let p = plan(&clouds, &target(0.5, 0.35), PlannerKind::Joint);
     assert_eq!(p.status, PlanStatus::Infeasible, "{}", p.reason);
-    assert!(p.reason.contains("clearance"), "{}", p.reason);
+    assert!(p.reason.contains("clearance by"), "{}", p.reason);
     assert!(p.reason.contains("nor with the fallback clearance of 0.01 m"), "{}", p.reason);
     assert_eq!(p.object_clearance, PlannerOptions::default().object_clearance, "the first attempt's");
     assert!(p.margins.iter().any(|m| m.margin < 0.0));

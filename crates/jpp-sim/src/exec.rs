@@ -50,8 +50,8 @@ pub struct Thresholds {
     /// Palm speed on approach, descent and retreat (m/s).
     pub approach_speed: f64,
     /// The guarded approach of an executed plan aims this far past the
-    /// grasp pose along the palm's +x, and stops at the hand's first touch
-    /// (m). A plan's grasp is where the open hand clears the planner's
+    /// grasp pose along the palm's +x, and stops where the hand pushes
+    /// (`approach_stop_force`) (m). A plan's grasp is where the open hand clears the planner's
     /// object model, which errs outward (the mirrored partial cloud, voxel
     /// centres), so aiming at it can leave the hand short of the real
     /// object. Labelling ([`label_grasp`]) aims at the grasp pose itself.

@@ -419,8 +419,11 @@ impl SimWorld {
     }
 
     /// The contact force on the hand from objects and tables in the last
-    /// step (N): the sum of its contacts' impulses over the time step, as a
-    /// wrist force-torque sensor would feel it (sum of magnitudes).
+    /// step (N): the sum of the magnitudes of its contacts' normal impulses
+    /// over the time step. Unlike a wrist sensor's net force, a squeeze
+    /// adds up instead of cancelling; on an approach, before the fingers
+    /// close, it is the push back. The kinematic palm has no contacts with
+    /// the fixed tables in rapier: only the fingers feel a table.
     pub fn hand_contact_force(&self) -> f64 {
         let Some(h) = &self.hand else { return 0.0 };
         let impulse: f64 = h

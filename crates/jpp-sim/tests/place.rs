@@ -4,7 +4,7 @@
 
 use jpp_sim::arm::ArmModel;
 use jpp_sim::exec::{ExecPlan, Thresholds, Waypoint, execute, judge_place};
-use jpp_sim::grasps::{HandReach, top_grasp};
+use jpp_sim::grasps::{HandReach, side_grasp, top_grasp};
 use jpp_sim::hand::HandModel;
 use jpp_sim::object::{ObjectSpec, ycb_like};
 use jpp_sim::pose::Pose;
@@ -307,4 +307,30 @@ fn a_descent_not_down_by_the_place_pose_goes_on_until_the_object_sets_down() {
     // No further than the overshoot: 8 cm up, it stops 3 cm up.
     let z = base_at_descent(0.08, 0.05);
     assert!((z - 0.03).abs() < 0.006, "the box's base was at {z:.3} m");
+}
+
+#[test]
+fn the_force_guarded_approach_pushes_on_past_the_first_touch_until_the_push_builds() {
+    // A side grasp aimed 4 cm into the sugar box (0.51 kg, µ 0.8: it slides
+    // on the table under about 4 N). Stopped at the first touch, the palm
+    // stays where it met the box. Force-guarded (10 N, the default), it
+    // pushes on while the box gives way, and stops once the push, which
+    // must also speed the box up to the palm's, builds past 10 N: well
+    // short of the 4 cm an unguarded move would go.
+    let s = pick_and_place_scene();
+    let (hand, arm) = (HandModel::bundled().unwrap(), ArmModel::bundled().unwrap());
+    let reach = HandReach::of(&hand);
+    let palm_x = |force: f64| {
+        let mut p = plan(vec![]);
+        // From −x: the palm face 2.1 cm past the box's axis, at mid-height.
+        let g = side_grasp(&reach, [0.5, -0.4], 0.09, std::f64::consts::PI, -0.021, 0.0);
+        p.grasp = Waypoint::Palm { palm: g.palm };
+        let th = Thresholds { approach_stop_force: force, approach_overshoot: 0.0, ..Thresholds::default() };
+        let out = execute(&s, &p, &hand, &arm, &SimParams::default(), &th).unwrap();
+        assert!(out.grasp.success, "{:?}", out.grasp);
+        // After the lift, which is straight up.
+        out.phases.iter().find(|ph| ph.phase == "grasp").unwrap().palm.position[0]
+    };
+    let further = palm_x(Thresholds::default().approach_stop_force) - palm_x(0.0);
+    assert!(further > 0.003 && further < 0.03, "went {further:.4} m past the first touch");
 }

@@ -84,9 +84,11 @@ pub struct PlannerOptions {
     /// `stack_clearance` for a stacking task), the planner tries once more
     /// with this narrower one (metres; 0, or one no narrower, turns the
     /// retry off). It retries when the solve found nothing feasible or no
-    /// collision-free reachable placement; not after a timeout, a grasp
-    /// out of the arm's reach or a failed motion. [`Plan::object_clearance`]
-    /// says which the plan keeps. In jpp-sim over six seeds (276 trials)
+    /// collision-free reachable placement, and the deadline has not passed;
+    /// not after a grasp out of the arm's reach, no grasp meeting the
+    /// grasp-side constraints, or a failed motion. [`Plan::object_clearance`]
+    /// says which the plan keeps; its timings and start counts are both
+    /// attempts'. In jpp-sim over six seeds (276 trials)
     /// 1 cm turned 2 of the joint planner's 9 trials without a plan into
     /// successes, and 7 of sequential's 34 (`docs/results_analysis.md`,
     /// change 11).
@@ -456,7 +458,8 @@ impl Planner {
         let (first, retry) = self.plan_once(scene, task, kind, opts, start)?;
         let Some(sh) = retry else { return Ok(first) };
         let (kept, narrower) = (sh.object_clearance(), opts.fallback_clearance);
-        if !(narrower > 0.0 && narrower < kept) {
+        let late = opts.deadline.is_some_and(|d| start.elapsed() > d);
+        if late || !(narrower > 0.0 && narrower < kept) {
             return Ok(first);
         }
         let o = PlannerOptions {
@@ -477,8 +480,13 @@ impl Planner {
             p.starts += q.starts;
             p.feasible_starts += q.feasible_starts;
         };
-        if second.succeeded() {
+        // A plan at the narrower clearance, or one that got as far as the
+        // motion there, says more than the first attempt's failure.
+        if second.succeeded() || second.status == PlanStatus::NoPath {
             add(&mut second, &first);
+            if !second.succeeded() {
+                second.reason = format!("at the fallback clearance of {narrower} m: {}", second.reason);
+            }
             return Ok(second);
         }
         let mut plan = first;
@@ -566,7 +574,9 @@ impl Planner {
                 plan.reason = reason;
                 plan.starts = starts;
                 plan.timings.total = start.elapsed().as_secs_f64();
-                let narrower_may_help = matches!(status, PlanStatus::Infeasible | PlanStatus::Unreachable);
+                // No placement: a narrower clearance leaves more room. (An
+                // infeasible grasp stage, sequential's, it does not change.)
+                let narrower_may_help = status == PlanStatus::Unreachable;
                 return Ok((plan, narrower_may_help.then_some(sh)));
             }
             Ok(x) => x,

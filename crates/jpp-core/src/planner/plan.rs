@@ -156,7 +156,9 @@ pub struct Plan {
     /// Seconds per stage.
     pub timings: Timings,
     /// Candidates tried: solver starts (joint; sequential: both stages
-    /// together), or sampled grasp × placement pairs (sampling).
+    /// together), or sampled grasp × placement pairs (sampling); both
+    /// attempts' where the planner retried at the fallback clearance (as
+    /// are the timings).
     pub starts: usize,
     /// Solves that ended feasible (sequential: of the placement stage;
     /// sampling: of the refined pairs).
