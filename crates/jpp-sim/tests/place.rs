@@ -3,7 +3,7 @@
 #![allow(clippy::unwrap_used)]
 
 use jpp_sim::arm::ArmModel;
-use jpp_sim::exec::{ExecPlan, Thresholds, Waypoint, execute, judge_place};
+use jpp_sim::exec::{ExecPlan, Grasp, GraspOutcome, Thresholds, Waypoint, execute, judge_place};
 use jpp_sim::grasps::{HandReach, side_grasp, top_grasp};
 use jpp_sim::hand::HandModel;
 use jpp_sim::object::{ObjectSpec, ycb_like};
@@ -107,6 +107,23 @@ fn plan(via: Vec<Waypoint>) -> ExecPlan {
 }
 
 /// Executes `p` in `s` with the bundled hand and arm and the default settings.
+/// Executes the default plan with its grasp at `grasp` and the thresholds
+/// `th`: the palm where the grasp phase ended (where the approach stopped
+/// if the grasp failed there, else after the lift, which is straight up),
+/// and the grasp's outcome.
+fn grasp_at(
+    s: &Scene,
+    hand: &HandModel,
+    arm: &ArmModel,
+    grasp: &Grasp,
+    th: &Thresholds,
+) -> (Isometry3<f64>, GraspOutcome) {
+    let mut p = plan(vec![]);
+    p.grasp = Waypoint::Palm { palm: grasp.palm };
+    let out = execute(s, &p, hand, arm, &SimParams::default(), th).unwrap();
+    (out.phases.iter().find(|ph| ph.phase == "grasp").unwrap().palm.iso(), out.grasp)
+}
+
 fn run(s: &Scene, p: &ExecPlan) -> jpp_sim::exec::ExecOutcome {
     let (hand, arm) = (HandModel::bundled().unwrap(), ArmModel::bundled().unwrap());
     execute(s, p, &hand, &arm, &SimParams::default(), &Thresholds::default()).unwrap()
@@ -244,12 +261,10 @@ fn the_executed_approach_aims_past_the_grasp_pose_and_stops_where_the_hand_pushe
     // The palm's height where the approach ended (the grasp failed there,
     // fingers on air) or after the lift (it held: the same lift for both).
     let ended = |depth: f64, overshoot: f64| {
-        let mut p = plan(vec![]);
-        p.grasp = Waypoint::Palm { palm: top_grasp(&reach, [0.5, -0.4], 0.175, 0.0, depth, 0.0).palm };
+        let g = top_grasp(&reach, [0.5, -0.4], 0.175, 0.0, depth, 0.0);
         let th = Thresholds { approach_overshoot: overshoot, ..Thresholds::default() };
-        let out = execute(&s, &p, &hand, &arm, &SimParams::default(), &th).unwrap();
-        let z = out.phases.iter().find(|ph| ph.phase == "grasp").unwrap().palm.iso().translation.z;
-        (z, out.grasp)
+        let (palm, outcome) = grasp_at(&s, &hand, &arm, &g, &th);
+        (palm.translation.z, outcome)
     };
     // Fingertips 3 cm above the box's top: nothing is in the way, so the
     // hand goes the whole 3 cm further, and the fingers still find nothing.
@@ -268,12 +283,11 @@ fn the_executed_approach_aims_past_the_grasp_pose_and_stops_where_the_hand_pushe
     // the force-guarded approach (the default) stops there, as one that
     // stops at the first touch does, 2 cm into the 13 cm it would go.
     let stop = |force: f64| {
-        let mut p = plan(vec![]);
-        p.grasp = Waypoint::Palm { palm: top_grasp(&reach, [0.53, -0.4], 0.175, 0.0, 0.08, 0.0).palm };
+        let g = top_grasp(&reach, [0.53, -0.4], 0.175, 0.0, 0.08, 0.0);
         let th = Thresholds { approach_stop_force: force, ..Thresholds::default() };
-        let out = execute(&s, &p, &hand, &arm, &SimParams::default(), &th).unwrap();
-        assert!(!out.grasp.success, "{:?}", out.grasp);
-        out.phases.iter().find(|ph| ph.phase == "grasp").unwrap().palm.iso().translation.z
+        let (palm, outcome) = grasp_at(&s, &hand, &arm, &g, &th);
+        assert!(!outcome.success, "{outcome:?}");
+        palm.translation.z
     };
     let (touch, pushed) = (stop(0.0), stop(Thresholds::default().approach_stop_force));
     let pregrasp = 0.175 - 0.08 + reach.fingertips + 0.10;
@@ -321,15 +335,12 @@ fn the_force_guarded_approach_pushes_on_past_the_first_touch_until_the_push_buil
     let (hand, arm) = (HandModel::bundled().unwrap(), ArmModel::bundled().unwrap());
     let reach = HandReach::of(&hand);
     let palm_x = |force: f64| {
-        let mut p = plan(vec![]);
         // From −x: the palm face 2.1 cm past the box's axis, at mid-height.
         let g = side_grasp(&reach, [0.5, -0.4], 0.09, std::f64::consts::PI, -0.021, 0.0);
-        p.grasp = Waypoint::Palm { palm: g.palm };
         let th = Thresholds { approach_stop_force: force, approach_overshoot: 0.0, ..Thresholds::default() };
-        let out = execute(&s, &p, &hand, &arm, &SimParams::default(), &th).unwrap();
-        assert!(out.grasp.success, "{:?}", out.grasp);
-        // After the lift, which is straight up.
-        out.phases.iter().find(|ph| ph.phase == "grasp").unwrap().palm.position[0]
+        let (palm, outcome) = grasp_at(&s, &hand, &arm, &g, &th);
+        assert!(outcome.success, "{outcome:?}");
+        palm.translation.x
     };
     let further = palm_x(Thresholds::default().approach_stop_force) - palm_x(0.0);
     assert!(further > 0.003 && further < 0.03, "went {further:.4} m past the first touch");
