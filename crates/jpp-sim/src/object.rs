@@ -77,6 +77,45 @@ impl Primitive {
         }
     }
 
+    /// The shapes rapier simulates the part with, in the part frame: the
+    /// [`shared_shape`](Self::shared_shape), except for a cylinder. parry
+    /// makes a cylinder's cap contacts from a square turned to face the
+    /// contact; as a standing cylinder rocks, the square turns with it and
+    /// feeds the rocking, so a bottle let go 10° off upright (its tipping
+    /// angle is 23°) rocks harder until it falls over. A cylinder here is
+    /// the cylinder shortened by [`CAP_INSET`] at each end, which keeps the
+    /// sides and the rim, plus, at each end, [`CAP_SQUARES`] thin squares
+    /// inscribed in the cap and turned evenly: fixed polygons that it
+    /// stands on on a table, as a box does, so rocking dies out as on a
+    /// real table. The squares are massless and touch only the tables
+    /// (two cans' squares would hold them overlapping). The camera still
+    /// sees the true cylinder.
+    pub fn sim_shapes(&self) -> Vec<SimShape> {
+        let Primitive::Cylinder { radius, length } = *self else {
+            let (shape, pose) = self.shared_shape();
+            return vec![SimShape { shape, pose, volume: self.volume(), tables_only: false }];
+        };
+        let e = CAP_INSET.min(length / 8.0);
+        let to_z = Isometry3::rotation(Vector3::x() * FRAC_PI_2); // y → z
+        let body = SharedShape::cylinder((length / 2.0 - e) as f32, radius as f32);
+        let mut v = vec![SimShape { shape: body, pose: to_z, volume: self.volume(), tables_only: false }];
+        let half = (radius * std::f64::consts::FRAC_1_SQRT_2) as f32;
+        for end in [-1.0, 1.0] {
+            for k in 0..CAP_SQUARES {
+                let turn = FRAC_PI_2 * k as f64 / CAP_SQUARES as f64;
+                let pose = Isometry3::translation(0.0, 0.0, end * (length / 2.0 - e))
+                    * Isometry3::rotation(Vector3::z() * turn);
+                v.push(SimShape {
+                    shape: SharedShape::cuboid(half, half, e as f32),
+                    pose,
+                    volume: 0.0,
+                    tables_only: true,
+                });
+            }
+        }
+        v
+    }
+
     fn check(&self) -> Result<(), String> {
         let dims: Vec<f64> = match *self {
             Primitive::Box { size } => size.to_vec(),
@@ -93,6 +132,30 @@ impl Primitive {
         }
         Ok(())
     }
+}
+
+/// How far a simulated cylinder's own caps sit inside its ends, where
+/// the cap squares take over ([`Primitive::contact_shapes`]; m). Tilted
+/// less than about 20° a bottle stands on the squares, further on its rim.
+pub const CAP_INSET: f64 = 0.001;
+
+/// Squares per simulated cylinder cap: 2 make its footprint a regular
+/// octagon inscribed in the cap, within 8 % of the radius.
+pub const CAP_SQUARES: usize = 2;
+
+/// A shape rapier simulates an object part with
+/// ([`Primitive::sim_shapes`]).
+#[derive(Clone)]
+pub struct SimShape {
+    /// The shape.
+    pub shape: SharedShape,
+    /// Its pose in the part's (or, from [`ObjectSpec::sim_shapes`], the
+    /// object's) frame.
+    pub pose: Isometry3<f64>,
+    /// The volume the object's mass is shared out by (m³; 0: massless).
+    pub volume: f64,
+    /// Collides with the tables only.
+    pub tables_only: bool,
 }
 
 /// One solid part of an object, posed in the object frame.
@@ -188,6 +251,18 @@ impl ObjectSpec {
             .map(|p| {
                 let (s, local) = p.shape.shared_shape();
                 (s, p.pose.iso() * local)
+            })
+            .collect()
+    }
+
+    /// Parts as the shapes rapier simulates ([`Primitive::sim_shapes`]),
+    /// posed in the object frame.
+    pub fn sim_shapes(&self) -> Vec<SimShape> {
+        self.parts
+            .iter()
+            .flat_map(|p| {
+                let part = p.pose.iso();
+                p.shape.sim_shapes().into_iter().map(move |s| SimShape { pose: part * s.pose, ..s })
             })
             .collect()
     }

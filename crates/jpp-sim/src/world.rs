@@ -178,15 +178,17 @@ impl SimWorld {
                     .can_sleep(false)
                     .additional_solver_iterations(params.finger_extra_iterations),
             );
-            let total = o.object.volume();
+            let shapes = o.object.sim_shapes();
+            let total: f64 = shapes.iter().map(|s| s.volume).sum();
             let mut cs = Vec::new();
-            for (shape, local) in o.object.shapes() {
-                let part_mass = o.object.mass * shape_volume(&shape) / total;
-                let c = ColliderBuilder::new(shape)
-                    .position(to_rapier(&local))
+            for s in shapes {
+                let part_mass = o.object.mass * s.volume / total;
+                let with = if s.tables_only { TABLES } else { TABLES | OBJECTS | HAND };
+                let c = ColliderBuilder::new(s.shape)
+                    .position(to_rapier(&s.pose))
                     .mass(part_mass as f32)
                     .friction(o.object.friction as f32)
-                    .collision_groups(groups(OBJECTS, TABLES | OBJECTS | HAND));
+                    .collision_groups(groups(OBJECTS, with));
                 cs.push(world.insert_collider(c, Some(body)));
             }
             objects.push((body, cs));
@@ -470,8 +472,4 @@ fn manifold_touches(m: &ContactManifold) -> bool {
 
 fn steps(seconds: f64, dt: f64) -> usize {
     (seconds / dt).round().max(1.0) as usize
-}
-
-fn shape_volume(s: &rapier3d::parry::shape::SharedShape) -> f64 {
-    s.mass_properties(1.0).mass() as f64
 }

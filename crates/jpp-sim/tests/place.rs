@@ -6,7 +6,7 @@ use jpp_sim::arm::ArmModel;
 use jpp_sim::exec::{ExecPlan, Grasp, GraspOutcome, Thresholds, Waypoint, execute, judge_place};
 use jpp_sim::grasps::{HandReach, side_grasp, top_grasp};
 use jpp_sim::hand::HandModel;
-use jpp_sim::object::{ObjectSpec, ycb_like};
+use jpp_sim::object::{ObjectSpec, Primitive, ycb_like};
 use jpp_sim::pose::Pose;
 use jpp_sim::scene::{Scene, SceneObject, default_tables};
 use jpp_sim::world::{SimParams, SimWorld};
@@ -344,4 +344,84 @@ fn the_force_guarded_approach_pushes_on_past_the_first_touch_until_the_push_buil
     };
     let further = palm_x(Thresholds::default().approach_stop_force) - palm_x(0.0);
     assert!(further > 0.003 && further < 0.03, "went {further:.4} m past the first touch");
+}
+
+/// The tilt (rad) past which an upright cylinder-based object tips over:
+/// where its centre of mass passes over the rim of its base, atan(r / z).
+fn tipping_angle(o: &ObjectSpec) -> f64 {
+    let (mut v, mut vz) = (0.0, 0.0);
+    for p in &o.parts {
+        v += p.shape.volume();
+        vz += p.shape.volume() * p.pose.iso().translation.z;
+    }
+    let Primitive::Cylinder { radius, .. } = o.parts[0].shape else { panic!("{}: base is not a cylinder", o.name) };
+    (radius / (vz / v)).atan()
+}
+
+/// Tilt (degrees) of object 0's z axis and its speed after `seconds`,
+/// let go at rest on the place table tilted `tilt` (rad) about x, its
+/// base's rim on the table.
+fn let_go_tilted(o: &ObjectSpec, tilt: f64, seconds: f64) -> (f64, f64) {
+    let Primitive::Cylinder { radius, .. } = o.parts[0].shape else { panic!("{}: base is not a cylinder", o.name) };
+    let x = Isometry3::from_parts(
+        Translation3::new(0.5, 0.35, radius * tilt.sin() + 0.0005),
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), tilt),
+    );
+    let s = Scene {
+        robot_base: Pose::default(),
+        tables: default_tables(),
+        objects: vec![SceneObject {
+            id: "o".into(),
+            table: "place".into(),
+            object: o.clone(),
+            pose: Pose::from_iso(&x),
+        }],
+        target: None,
+    };
+    let mut sim = SimWorld::new(&s, &SimParams::default()).unwrap();
+    sim.wait(seconds);
+    let z = sim.object_pose(0).rotation * Vector3::z();
+    (z.z.clamp(-1.0, 1.0).acos().to_degrees(), sim.object_speed(0))
+}
+
+#[test]
+fn a_standing_cylinder_let_go_short_of_its_tipping_angle_rights_itself_and_past_it_falls() {
+    // Before the cap squares, rapier's cylinder rocked harder and harder
+    // from 10° (the bottle) and 5° (the chips can) until it fell over.
+    for name in ["bottle", "chips_can"] {
+        let o = obj(name);
+        let tip = tipping_angle(&o);
+        for f in [0.3, 0.45, 0.6] {
+            let (tilt, speed) = let_go_tilted(&o, f * tip, 5.0);
+            assert!(
+                tilt < 1.0 && speed < 0.005,
+                "{name} let go at {:.1}°: {tilt:.1}° at {speed:.3} m/s",
+                (f * tip).to_degrees()
+            );
+        }
+        let (tilt, _) = let_go_tilted(&o, tip + 4f64.to_radians(), 3.0);
+        assert!(tilt > 60.0, "{name} let go 4° past its tipping angle stands at {tilt:.1}°");
+    }
+}
+
+#[test]
+fn a_simulated_cylinder_lies_within_the_true_one_and_stands_on_its_base() {
+    let o = obj("bottle");
+    let Primitive::Cylinder { radius, length } = o.parts[0].shape else { panic!("bottle base is not a cylinder") };
+    let shapes = o.parts[0].shape.sim_shapes();
+    let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+    for s in &shapes {
+        let a = s.shape.compute_aabb(&jpp_sim::pose::to_rapier(&s.pose));
+        for k in 0..3 {
+            lo[k] = lo[k].min(a.mins[k] as f64);
+            hi[k] = hi[k].max(a.maxs[k] as f64);
+        }
+    }
+    // Part frame: centred, axis along z.
+    let tol = 1e-6;
+    assert!(hi[0] <= radius + tol && hi[1] <= radius + tol && lo[0] >= -radius - tol, "{lo:?} {hi:?}");
+    assert!((lo[2] + length / 2.0).abs() < tol && (hi[2] - length / 2.0).abs() < tol, "{lo:?} {hi:?}");
+    // The mass goes by the true cylinder's volume.
+    let v: f64 = shapes.iter().map(|s| s.volume).sum();
+    assert!((v - o.parts[0].shape.volume()).abs() < 1e-12);
 }
