@@ -78,40 +78,38 @@ impl Primitive {
     }
 
     /// The shapes rapier simulates the part with, in the part frame: the
-    /// [`shared_shape`](Self::shared_shape), except for a cylinder. parry
-    /// makes a cylinder's cap contacts from a square turned to face the
-    /// contact; as a standing cylinder rocks, the square turns with it and
-    /// feeds the rocking, so a bottle let go 10° off upright (its tipping
-    /// angle is 23°) rocks harder until it falls over. A cylinder here is
-    /// the cylinder shortened by [`CAP_INSET`] at each end, which keeps the
-    /// sides and the rim, plus, at each end, [`CAP_SQUARES`] thin squares
-    /// inscribed in the cap and turned evenly: fixed polygons that it
-    /// stands on on a table, as a box does, so rocking dies out as on a
-    /// real table. The squares are massless and touch only the tables
-    /// (two cans' squares would hold them overlapping). The camera still
-    /// sees the true cylinder.
-    pub fn sim_shapes(&self) -> Vec<SimShape> {
-        let Primitive::Cylinder { radius, length } = *self else {
+    /// [`shared_shape`](Self::shared_shape), except for a cylinder that
+    /// the object stands on, `base` being the sign (±1) of the part-frame
+    /// z of the end it stands on. parry makes a cylinder's cap contacts
+    /// from a square turned to face the contact; as a standing cylinder
+    /// rocks, the square turns with it and feeds the rocking, so a bottle
+    /// let go 10° off upright (its tipping angle is 23°) rocks harder
+    /// until it falls over. Such a cylinder here is the cylinder shortened
+    /// by [`CAP_INSET`] at its base, which keeps the sides, the top and
+    /// the rim, plus [`CAP_SQUARES`] thin squares inscribed in the base
+    /// and turned evenly: fixed polygons that it stands on, as a box does,
+    /// so rocking dies out as on a real table. The squares are massless
+    /// and touch the tables only (two cans' squares would hold them
+    /// overlapping; the hand does not reach the bottom 4 mm). The camera
+    /// still sees the true cylinder.
+    pub fn sim_shapes(&self, base: Option<f64>) -> Vec<SimShape> {
+        let (Primitive::Cylinder { radius, length }, Some(side)) = (*self, base) else {
             let (shape, pose) = self.shared_shape();
             return vec![SimShape { shape, pose, volume: self.volume(), tables_only: false }];
         };
+        let side = side.signum();
         let e = CAP_INSET.min(length / 8.0);
-        let to_z = Isometry3::rotation(Vector3::x() * FRAC_PI_2); // y → z
-        let body = SharedShape::cylinder((length / 2.0 - e) as f32, radius as f32);
+        // The body runs from the top end to `e` short of the base.
+        let to_z = Isometry3::translation(0.0, 0.0, -side * e / 2.0) * Isometry3::rotation(Vector3::x() * FRAC_PI_2); // y → z
+        let body = SharedShape::cylinder(((length - e) / 2.0) as f32, radius as f32);
         let mut v = vec![SimShape { shape: body, pose: to_z, volume: self.volume(), tables_only: false }];
         let half = (radius * std::f64::consts::FRAC_1_SQRT_2) as f32;
-        for end in [-1.0, 1.0] {
-            for k in 0..CAP_SQUARES {
-                let turn = FRAC_PI_2 * k as f64 / CAP_SQUARES as f64;
-                let pose = Isometry3::translation(0.0, 0.0, end * (length / 2.0 - e))
-                    * Isometry3::rotation(Vector3::z() * turn);
-                v.push(SimShape {
-                    shape: SharedShape::cuboid(half, half, e as f32),
-                    pose,
-                    volume: 0.0,
-                    tables_only: true,
-                });
-            }
+        for k in 0..CAP_SQUARES {
+            let turn = FRAC_PI_2 * k as f64 / CAP_SQUARES as f64;
+            // From the base up to `e` into the body.
+            let pose =
+                Isometry3::translation(0.0, 0.0, side * (length / 2.0 - e)) * Isometry3::rotation(Vector3::z() * turn);
+            v.push(SimShape { shape: SharedShape::cuboid(half, half, e as f32), pose, volume: 0.0, tables_only: true });
         }
         v
     }
@@ -134,13 +132,16 @@ impl Primitive {
     }
 }
 
-/// How far a simulated cylinder's own caps sit inside its ends, where
-/// the cap squares take over ([`Primitive::contact_shapes`]; m). Tilted
-/// less than about 20° a bottle stands on the squares, further on its rim.
-pub const CAP_INSET: f64 = 0.001;
+/// How far a simulated standing cylinder's own base sits inside it, where
+/// the cap squares take over ([`Primitive::sim_shapes`]; m). Tilted less
+/// than atan(inset / (r (1 − cos(π / 8)))) from upright, a cylinder of
+/// radius r stands on the squares, further on its rim: 37° for the
+/// 7 cm pitcher, 46° for the coffee can, more for narrower ones, each
+/// past its tipping angle.
+pub const CAP_INSET: f64 = 0.004;
 
-/// Squares per simulated cylinder cap: 2 make its footprint a regular
-/// octagon inscribed in the cap, within 8 % of the radius.
+/// Squares in a simulated standing cylinder's base: 2 make its footprint
+/// a regular octagon inscribed in the base, within 8 % of the radius.
 pub const CAP_SQUARES: usize = 2;
 
 /// A shape rapier simulates an object part with
@@ -256,13 +257,23 @@ impl ObjectSpec {
     }
 
     /// Parts as the shapes rapier simulates ([`Primitive::sim_shapes`]),
-    /// posed in the object frame.
+    /// posed in the object frame. A cylinder part stands the object on
+    /// the table when its axis is vertical and one of its ends lies in the
+    /// object's base plane (z = 0).
     pub fn sim_shapes(&self) -> Vec<SimShape> {
         self.parts
             .iter()
             .flat_map(|p| {
                 let part = p.pose.iso();
-                p.shape.sim_shapes().into_iter().map(move |s| SimShape { pose: part * s.pose, ..s })
+                let base = match p.shape {
+                    Primitive::Cylinder { length, .. } => {
+                        let axis = part.rotation * Vector3::z();
+                        let low_end = part.translation.z - axis.z.abs() * length / 2.0;
+                        (axis.z.abs() > 0.999 && low_end.abs() < 1e-4).then(|| -axis.z.signum())
+                    }
+                    _ => None,
+                };
+                p.shape.sim_shapes(base).into_iter().map(move |s| SimShape { pose: part * s.pose, ..s })
             })
             .collect()
     }

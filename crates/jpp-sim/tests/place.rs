@@ -359,13 +359,14 @@ fn tipping_angle(o: &ObjectSpec) -> f64 {
 }
 
 /// Tilt (degrees) of object 0's z axis and its speed after `seconds`,
-/// let go at rest on the place table tilted `tilt` (rad) about x, its
-/// base's rim on the table.
-fn let_go_tilted(o: &ObjectSpec, tilt: f64, seconds: f64) -> (f64, f64) {
+/// let go at rest on the place table tilted `tilt` (rad) about the
+/// horizontal axis at `azimuth` (rad) from x, its base's rim on the table.
+fn let_go_tilted(o: &ObjectSpec, azimuth: f64, tilt: f64, seconds: f64) -> (f64, f64) {
     let Primitive::Cylinder { radius, .. } = o.parts[0].shape else { panic!("{}: base is not a cylinder", o.name) };
+    let axis = nalgebra::Unit::new_normalize(Vector3::new(azimuth.cos(), azimuth.sin(), 0.0));
     let x = Isometry3::from_parts(
         Translation3::new(0.5, 0.35, radius * tilt.sin() + 0.0005),
-        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), tilt),
+        UnitQuaternion::from_axis_angle(&axis, tilt),
     );
     let s = Scene {
         robot_base: Pose::default(),
@@ -388,27 +389,34 @@ fn let_go_tilted(o: &ObjectSpec, tilt: f64, seconds: f64) -> (f64, f64) {
 fn a_standing_cylinder_let_go_short_of_its_tipping_angle_rights_itself_and_past_it_falls() {
     // Before the cap squares, rapier's cylinder rocked harder and harder
     // from 10° (the bottle) and 5° (the chips can) until it fell over.
-    for name in ["bottle", "chips_can"] {
+    // Tilted about x, the low side is at a corner of the cap squares;
+    // about an axis turned half a corner spacing, midway between two.
+    let midway = std::f64::consts::PI / (4 * jpp_sim::object::CAP_SQUARES) as f64;
+    for name in ["bottle", "chips_can", "coffee_can"] {
         let o = obj(name);
         let tip = tipping_angle(&o);
-        for f in [0.3, 0.45, 0.6] {
-            let (tilt, speed) = let_go_tilted(&o, f * tip, 5.0);
-            assert!(
-                tilt < 1.0 && speed < 0.005,
-                "{name} let go at {:.1}°: {tilt:.1}° at {speed:.3} m/s",
-                (f * tip).to_degrees()
-            );
+        for azimuth in [0.0, midway] {
+            for f in [0.3, 0.45, 0.6] {
+                let (tilt, speed) = let_go_tilted(&o, azimuth, f * tip, 5.0);
+                assert!(
+                    tilt < 1.0 && speed < 0.005,
+                    "{name} let go at {:.1}° about {:.2} rad: {tilt:.1}° at {speed:.3} m/s",
+                    (f * tip).to_degrees(),
+                    azimuth
+                );
+            }
+            let (tilt, _) = let_go_tilted(&o, azimuth, tip + 4f64.to_radians(), 3.0);
+            assert!(tilt > 60.0, "{name} let go 4° past its tipping angle stands at {tilt:.1}°");
         }
-        let (tilt, _) = let_go_tilted(&o, tip + 4f64.to_radians(), 3.0);
-        assert!(tilt > 60.0, "{name} let go 4° past its tipping angle stands at {tilt:.1}°");
     }
 }
 
 #[test]
 fn a_simulated_cylinder_lies_within_the_true_one_and_stands_on_its_base() {
+    // The bottle: a body standing on the table and a neck on top of it.
     let o = obj("bottle");
-    let Primitive::Cylinder { radius, length } = o.parts[0].shape else { panic!("bottle base is not a cylinder") };
-    let shapes = o.parts[0].shape.sim_shapes();
+    let Primitive::Cylinder { radius, .. } = o.parts[0].shape else { panic!("bottle base is not a cylinder") };
+    let shapes = o.sim_shapes();
     let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
     for s in &shapes {
         let a = s.shape.compute_aabb(&jpp_sim::pose::to_rapier(&s.pose));
@@ -417,11 +425,35 @@ fn a_simulated_cylinder_lies_within_the_true_one_and_stands_on_its_base() {
             hi[k] = hi[k].max(a.maxs[k] as f64);
         }
     }
-    // Part frame: centred, axis along z.
-    let tol = 1e-6;
-    assert!(hi[0] <= radius + tol && hi[1] <= radius + tol && lo[0] >= -radius - tol, "{lo:?} {hi:?}");
-    assert!((lo[2] + length / 2.0).abs() < tol && (hi[2] - length / 2.0).abs() < tol, "{lo:?} {hi:?}");
-    // The mass goes by the true cylinder's volume.
+    // As far as the true object reaches, no further: the base and the
+    // top are flush.
+    let (tlo, thi) = o.local_aabb();
+    for k in 0..3 {
+        assert!((lo[k] - tlo[k]).abs() < 1e-6 && (hi[k] - thi[k]).abs() < 1e-6, "{lo:?} {hi:?} against {tlo} {thi}");
+    }
+    // Only the body's base gets squares: the neck is parry's cylinder.
+    let squares: Vec<_> = shapes.iter().filter(|s| s.tables_only).collect();
+    assert_eq!(squares.len(), jpp_sim::object::CAP_SQUARES);
+    assert_eq!(shapes.len(), 2 + squares.len());
+    // Every corner of a square's underside lies on the base's rim, at the
+    // table; together they span the rim evenly.
+    let mut azimuths = vec![];
+    for s in &squares {
+        let h = s.shape.as_cuboid().unwrap().half_extents;
+        for (sx, sy) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)] {
+            let c = s.pose * nalgebra::Point3::new(sx * h.x as f64, sy * h.y as f64, -h.z as f64);
+            let r = (c.x * c.x + c.y * c.y).sqrt();
+            assert!((r - radius).abs() < 1e-6 && c.z.abs() < 1e-6, "corner at r {r}, z {} of a {radius} cylinder", c.z);
+            azimuths.push(c.y.atan2(c.x).rem_euclid(std::f64::consts::TAU));
+        }
+    }
+    azimuths.sort_by(f64::total_cmp);
+    let n = 4 * jpp_sim::object::CAP_SQUARES;
+    assert_eq!(azimuths.len(), n, "{azimuths:?}");
+    for w in azimuths.windows(2) {
+        assert!((w[1] - w[0] - std::f64::consts::TAU / n as f64).abs() < 1e-6, "{azimuths:?}");
+    }
+    // The mass goes by the true parts' volumes.
     let v: f64 = shapes.iter().map(|s| s.volume).sum();
-    assert!((v - o.parts[0].shape.volume()).abs() < 1e-12);
+    assert!((v - o.volume()).abs() < 1e-12);
 }
