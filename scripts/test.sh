@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The whole test suite, exactly as CI runs it (.ci/run calls this):
-# formatting, lints, unit + integration + end-to-end tests, doc tests, and
+# formatting, lints, unit + integration + end-to-end tests, doc tests, the
+# API docs without rustdoc warnings, and
 # the README's demo and the daemon as smoke tests, then the Python package
 # (its wheel built by maturin, pytest, stubs). Needs the Rust toolchain and
 # Python 3 with pip (the Python steps install their packages).
@@ -33,6 +34,9 @@ fi
 
 step "doc tests"
 cargo test --locked --doc
+
+step "API docs (rustdoc warnings are errors: broken links, stray HTML)"
+RUSTDOCFLAGS="-D warnings" cargo doc --locked --workspace --no-deps --quiet
 
 step "demo (README quickstart)"
 bash scripts/demo.sh

@@ -26,7 +26,7 @@ use nalgebra::Point3;
 
 use crate::{Error, Grid, Result};
 
-/// How observed points become occupied voxels. See the [module docs](self).
+/// How observed points become occupied voxels. See the [module docs](crate::fill).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Fill {
     /// Only voxels that hold points (`none`).

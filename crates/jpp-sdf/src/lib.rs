@@ -36,7 +36,7 @@
 mod edt;
 mod error;
 mod field;
-mod fill;
+pub mod fill;
 mod grid;
 mod point;
 mod sdf;

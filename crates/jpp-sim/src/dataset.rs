@@ -12,10 +12,10 @@
 //! from a random cloud point along the approach axis). Preshape 0 for 70 %,
 //! else uniform in [0, π/2].
 //!
-//! Files (`write`): `voxels.npy` u8 [V, 32, 32, 32]; `extents.npy` f32
-//! [V, 3] (the cloud's box in its frame); `grasps.npy` f32 [N, 10]
-//! (`GraspConfig` vectors); `labels.npy` u8 [N]; `grasp_view.npy` u32
-//! [N]; `family.npy` u8 [N] (0 top, 1 side, 2 uniform); `views.json`
+//! Files (`write`): `voxels.npy` u8 `[V, 32, 32, 32]`; `extents.npy` f32
+//! `[V, 3]` (the cloud's box in its frame); `grasps.npy` f32 `[N, 10]`
+//! (`GraspConfig` vectors); `labels.npy` u8 `[N]`; `grasp_view.npy` u32
+//! `[N]`; `family.npy` u8 `[N]` (0 top, 1 side, 2 uniform); `views.json`
 //! (object name and split, camera, point count per view); `summary.json`.
 
 use std::f64::consts::{FRAC_PI_2, PI, TAU};

@@ -11,7 +11,7 @@
 //! - [`exec`]: grasp labelling and plan execution with the paper's
 //!   success criteria; [`arm`]: the arm's collisions along a motion;
 //! - [`bridge`]: the planner's inputs from a scene's cameras, and a plan
-//!   as something to execute; [`bench`] and [`report`]: the paper's
+//!   as something to execute; [`bench`](mod@bench) and [`report`]: the paper's
 //!   experiments as suites of trials, and their tables and plots.
 //!
 //! The planner (`jpp-core`) does not depend on this crate; this crate uses

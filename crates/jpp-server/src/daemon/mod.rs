@@ -4,7 +4,7 @@
 //! - [`server`]: Zenoh queryables, the worker pool, shutdown.
 //! - [`client`]: a Rust client of the daemons of a namespace.
 //! - [`log`]: MCAP logs with Foxglove schemas.
-//! - [`replay`]: re-running a log.
+//! - [`replay`](mod@replay): re-running a log.
 //! - [`config`]: the TOML configuration.
 
 pub mod client;
@@ -32,7 +32,7 @@ pub struct ServeArgs {
     /// Print the commented default configuration and exit.
     #[arg(long)]
     pub print_config: bool,
-    /// Key-expression namespace (jpp/<namespace>/…).
+    /// Key-expression namespace (`jpp/<namespace>/…`).
     #[arg(long)]
     pub namespace: Option<String>,
     /// Endpoint to listen on (repeatable; replaces the configured ones).
