@@ -100,9 +100,9 @@ impl Primitive {
         let side = side.signum();
         let e = CAP_INSET.min(length / 8.0);
         // The body runs from the top end to `e` short of the base.
-        let to_z = Isometry3::translation(0.0, 0.0, -side * e / 2.0) * Isometry3::rotation(Vector3::x() * FRAC_PI_2); // y → z
-        let body = SharedShape::cylinder(((length - e) / 2.0) as f32, radius as f32);
-        let mut v = vec![SimShape { shape: body, pose: to_z, volume: self.volume(), tables_only: false }];
+        let (body, along_z) = Primitive::Cylinder { radius, length: length - e }.shared_shape();
+        let pose = Isometry3::translation(0.0, 0.0, -side * e / 2.0) * along_z;
+        let mut v = vec![SimShape { shape: body, pose, volume: self.volume(), tables_only: false }];
         let half = (radius * std::f64::consts::FRAC_1_SQRT_2) as f32;
         for k in 0..CAP_SQUARES {
             let turn = FRAC_PI_2 * k as f64 / CAP_SQUARES as f64;

@@ -358,28 +358,18 @@ fn tipping_angle(o: &ObjectSpec) -> f64 {
     (radius / (vz / v)).atan()
 }
 
-/// Tilt (degrees) of object 0's z axis and its speed after `seconds`,
-/// let go at rest on the place table tilted `tilt` (rad) about the
-/// horizontal axis at `azimuth` (rad) from x, its base's rim on the table.
-fn let_go_tilted(o: &ObjectSpec, azimuth: f64, tilt: f64, seconds: f64) -> (f64, f64) {
-    let Primitive::Cylinder { radius, .. } = o.parts[0].shape else { panic!("{}: base is not a cylinder", o.name) };
+/// Tilt (degrees) of object `name`'s z axis and its speed after
+/// `seconds`, let go at rest on the place table tilted `tilt` (rad) about
+/// the horizontal axis at `azimuth` (rad) from x, its base's rim on the
+/// table.
+fn let_go_tilted(name: &str, azimuth: f64, tilt: f64, seconds: f64) -> (f64, f64) {
+    let Primitive::Cylinder { radius, .. } = obj(name).parts[0].shape else { panic!("{name}: base is not a cylinder") };
     let axis = nalgebra::Unit::new_normalize(Vector3::new(azimuth.cos(), azimuth.sin(), 0.0));
     let x = Isometry3::from_parts(
         Translation3::new(0.5, 0.35, radius * tilt.sin() + 0.0005),
         UnitQuaternion::from_axis_angle(&axis, tilt),
     );
-    let s = Scene {
-        robot_base: Pose::default(),
-        tables: default_tables(),
-        objects: vec![SceneObject {
-            id: "o".into(),
-            table: "place".into(),
-            object: o.clone(),
-            pose: Pose::from_iso(&x),
-        }],
-        target: None,
-    };
-    let mut sim = SimWorld::new(&s, &SimParams::default()).unwrap();
+    let mut sim = SimWorld::new(&scene(vec![("target", "place", name, x)]), &SimParams::default()).unwrap();
     sim.wait(seconds);
     let z = sim.object_pose(0).rotation * Vector3::z();
     (z.z.clamp(-1.0, 1.0).acos().to_degrees(), sim.object_speed(0))
@@ -393,11 +383,10 @@ fn a_standing_cylinder_let_go_short_of_its_tipping_angle_rights_itself_and_past_
     // about an axis turned half a corner spacing, midway between two.
     let midway = std::f64::consts::PI / (4 * jpp_sim::object::CAP_SQUARES) as f64;
     for name in ["bottle", "chips_can", "coffee_can"] {
-        let o = obj(name);
-        let tip = tipping_angle(&o);
+        let tip = tipping_angle(&obj(name));
         for azimuth in [0.0, midway] {
             for f in [0.3, 0.45, 0.6] {
-                let (tilt, speed) = let_go_tilted(&o, azimuth, f * tip, 5.0);
+                let (tilt, speed) = let_go_tilted(name, azimuth, f * tip, 5.0);
                 assert!(
                     tilt < 1.0 && speed < 0.005,
                     "{name} let go at {:.1}° about {:.2} rad: {tilt:.1}° at {speed:.3} m/s",
@@ -405,7 +394,7 @@ fn a_standing_cylinder_let_go_short_of_its_tipping_angle_rights_itself_and_past_
                     azimuth
                 );
             }
-            let (tilt, _) = let_go_tilted(&o, azimuth, tip + 4f64.to_radians(), 3.0);
+            let (tilt, _) = let_go_tilted(name, azimuth, tip + 4f64.to_radians(), 3.0);
             assert!(tilt > 60.0, "{name} let go 4° past its tipping angle stands at {tilt:.1}°");
         }
     }
