@@ -218,6 +218,20 @@ fn the_transfer_carries_the_object_clear_of_tall_clutter_on_the_way() {
     assert!(skimmed < clearance - 0.005, "the can is not in the way: {skimmed}");
 }
 
+/// Executes the plan for object `id` in jpp-sim with the bundled hand and
+/// arm and the default physics and thresholds.
+fn execute_in_sim(scene: &Scene, plan: &Plan, id: &str) -> jpp_sim::exec::ExecOutcome {
+    execute(
+        scene,
+        &exec_plan(plan, id).unwrap(),
+        &HandModel::bundled().unwrap(),
+        &ArmModel::bundled().unwrap(),
+        &SimParams::default(),
+        &Thresholds::default(),
+    )
+    .unwrap()
+}
+
 /// Along the transfer (fresh FK at every timed sample): the carried
 /// object's largest tilt from its upright at the grasp (radians), and the
 /// lowest of its collision points (metres).
@@ -264,21 +278,63 @@ fn the_transfer_keeps_the_carried_object_upright_and_above_the_pick_table() {
     }
 }
 
+/// Along the transfer (fresh FK at every timed sample): how far the palm
+/// moves (metres) and how far it turns (radians, summed); and the straight
+/// distance and the turn between the transfer's two ends.
+fn transfer_palm_travel(plan: &Plan) -> ([f64; 2], [f64; 2]) {
+    let chain = fresh_chain();
+    let transfer = plan.trajectory.iter().find(|s| s.name == "transfer").unwrap();
+    let palms: Vec<Isometry3<f64>> = transfer.positions.iter().map(|q| chain.tip_pose(q).unwrap()).collect();
+    let (mut moved, mut turned) = (0.0, 0.0);
+    for w in palms.windows(2) {
+        moved += (w[1].translation.vector - w[0].translation.vector).norm();
+        turned += w[0].rotation.angle_to(&w[1].rotation);
+    }
+    let (a, b) = (palms[0], palms[palms.len() - 1]);
+    ([moved, turned], [(b.translation.vector - a.translation.vector).norm(), a.rotation.angle_to(&b.rotation)])
+}
+
+#[test]
+fn a_transfer_between_far_ik_branches_goes_the_short_way_and_places_the_object() {
+    // Trial 8 of clutter-pack (seed 1) and trial 12 of unreachable-target
+    // (seed 11): the solve put the place configuration on another branch of
+    // the arm's IK than the lift's (the wrist flipped, joints 2-5 rad
+    // apart). The straight joint-space edge between them was free and was
+    // taken: it swung the palm 1.9 m and turned it 5.4 rad to cover 0.84 m
+    // and 1.6 rad, and 1.4 m and 4.9 rad for 1.0 m and 0.02 rad; both
+    // bottles fell out of the hand on the way.
+    use jpp_sim::bench::Suite;
+    let planner = Planner::bundled().unwrap();
+    for (suite, k, seed) in [(Suite::ClutterPack, 8, 1u64), (Suite::UnreachableTarget, 12, 11)] {
+        let (scene, steps) = jpp_sim::bench::trial_scene(suite, k, seed).unwrap();
+        let (id, task) = &steps[0];
+        let clouds = observe(&scene, id, "place", seed ^ (k as u64 * 16)).unwrap();
+        let p = planner.plan(&clouds, task, PlannerKind::Joint, &PlannerOptions::default()).unwrap();
+        assert!(p.succeeded(), "{}", p.reason);
+        recheck(&p, &clouds);
+        // The case this covers: no straight palm line, a searched transfer.
+        let transfer = p.trajectory.iter().find(|s| s.name == "transfer").unwrap();
+        assert!(!transfer.cartesian, "the transfer is a straight line now: the test no longer covers a searched one");
+        let ([moved, turned], [distance, turn]) = transfer_palm_travel(&p);
+        println!(
+            "{} trial {k}: the palm moves {moved:.3} m for {distance:.3} m and turns {turned:.2} rad for {turn:.2} rad",
+            suite.name()
+        );
+        assert!(moved <= 1.5 * distance, "the palm moves {moved:.3} m for {distance:.3} m");
+        assert!(turned <= turn + 1.0, "the palm turns {turned:.2} rad for {turn:.2} rad");
+        let out = execute_in_sim(&scene, &p, id);
+        assert!(out.grasp.success, "grasp: {}", out.grasp.reason);
+        let place = out.place.unwrap();
+        assert!(place.success, "place: {}", place.reason);
+    }
+}
+
 #[test]
 fn a_joint_plan_executes_in_physics() {
     let scene = bundled_scene();
     let clouds = observe(&scene, "target", "place", 1).unwrap();
     let p = plan(&clouds, &target(0.45, 0.3), PlannerKind::Joint);
-    let ex = exec_plan(&p, "target").unwrap();
-    let out = execute(
-        &scene,
-        &ex,
-        &HandModel::bundled().unwrap(),
-        &ArmModel::bundled().unwrap(),
-        &SimParams::default(),
-        &Thresholds::default(),
-    )
-    .unwrap();
+    let out = execute_in_sim(&scene, &p, "target");
     assert!(out.grasp.success, "grasp: {}", out.grasp.reason);
     let place = out.place.unwrap();
     assert!(place.success, "place: {} ({:.3} m off)", place.reason, place.position_error);

@@ -355,6 +355,9 @@ impl PlannerOptions {
     }
 }
 
+/// Metres of palm travel a radian of palm turn counts as, in choosing a
+/// transfer.
+const TURN_LENGTH: f64 = 0.1;
 /// How much higher each try of the transfer's crossing goes (metres).
 const CROSSING_STEP: f64 = 0.05;
 /// How far above its first height the transfer's crossing may go (metres).
@@ -1042,6 +1045,29 @@ impl Planner {
         })
     }
 
+    /// How far the palm travels along a joint path: its translation plus
+    /// [`TURN_LENGTH`] per radian it turns, summed over samples of each
+    /// edge at most 0.05 rad apart (∞-norm). Infinite where the forward
+    /// kinematics fails.
+    fn palm_travel(&self, path: &[Vec<f64>]) -> f64 {
+        let mut total = 0.0;
+        let mut last: Option<Isometry3<f64>> = None;
+        for w in path.windows(2) {
+            let n = (max_jump(&w[0], &w[1]) / 0.05).ceil().max(1.0) as usize;
+            for k in 0..=n {
+                let t = k as f64 / n as f64;
+                let q: Vec<f64> = w[0].iter().zip(&w[1]).map(|(a, b)| a + t * (b - a)).collect();
+                let Ok(x) = self.robot.palm(&q) else { return f64::INFINITY };
+                if let Some(l) = last {
+                    total += (x.translation.vector - l.translation.vector).norm()
+                        + TURN_LENGTH * l.rotation.angle_to(&x.rotation);
+                }
+                last = Some(x);
+            }
+        }
+        total
+    }
+
     /// A straight palm path from pose `from` to the configuration `end`:
     /// planned backwards from `end`, so it arrives exactly there.
     fn cartesian_to(
@@ -1114,17 +1140,19 @@ impl Planner {
             return Ok(Err("descend: no straight, reachable, collision-free descent to the place".into()));
         };
         let q_preplace = descend[0].clone();
-        // Transfer: up to `transfer_clearance` above the higher of lift and
-        // pre-place, across, and down to the pre-place, the object upright
-        // all the way; else one straight palm path; else that path onto the
-        // lift's IK branch, with the descent re-planned from it; else
-        // RRT-Connect. Each first with the carried object level (within
-        // `carry_tilt`) and `carry_clearance` off the scene (`crossing`), so
-        // that an object a little off in the hand does not clip the clutter
-        // it passes; then level only, then clear only, then neither. Within
+        // Transfer: first up to `transfer_clearance` above the higher of
+        // lift and pre-place, across, and down to the pre-place (once).
+        // Else, under each check in turn, most demanding first: one
+        // straight palm path; else that path onto the lift's IK branch,
+        // with the descent re-planned from it; else RRT-Connect. The checks
+        // are the carried object level (within `carry_tilt`, where that is
+        // set) and `carry_clearance` off the scene (`crossing`), so that an
+        // object a little off in the hand does not clip the clutter it
+        // passes; then level only, then clear only, then neither. Within
         // CARRY_RAMP (horizontally) of the lift or the pre-place the margin
         // falls to 0: the object rises from and comes down beside its
-        // neighbours there.
+        // neighbours there. A searched transfer is searched again to the
+        // pre-place on the lift's branch (below).
         let ends = [lifted.translation.vector, preplace.translation.vector];
         let crossing = |q: &[f64]| {
             let Ok(x) = self.robot.palm(q) else { return false };
@@ -1147,6 +1175,8 @@ impl Planner {
             .over_the_top(&q_lift, &lifted, &preplace, &q_preplace, opts.transfer_clearance, over, across)
             .map(|p| (false, p));
         let mut why = String::new();
+        // The check a searched (RRT-Connect) transfer met.
+        let mut searched: Option<&dyn Fn(&[f64]) -> bool> = None;
         // Most demanding first; a check the option turns off is not tried
         // twice.
         let mut checks: Vec<&dyn Fn(&[f64]) -> bool> = Vec::new();
@@ -1180,10 +1210,35 @@ impl Planner {
             }
             if transfer.is_none() {
                 match crate::motion::plan(&q_lift, &q_preplace, &lo, &hi, valid, &opts.motion)? {
-                    Ok(p) => transfer = Some((false, p)),
+                    Ok(p) => {
+                        transfer = Some((false, p));
+                        searched = Some(valid);
+                    }
                     Err(e) => why = e.to_string(),
                 }
             }
+        }
+        // A searched transfer between configurations on far branches of
+        // the arm's IK (the wrist flipped, say) swings the palm and the
+        // object it carries round: also search to the pre-place found on
+        // the lift's branch (IK followed along the straight palm line,
+        // unchecked; else IK seeded at the lift, which may restart onto
+        // another branch), under the check the first search met, the
+        // descent re-planned from there, and keep the path whose palm
+        // travels less.
+        if let (Some(valid), Some((false, path))) = (searched, &transfer)
+            && let Some(q_top) = self
+                .cartesian(&q_lift, &preplace, None, &|_: &[f64]| true)
+                .and_then(|line| self.robot.ik_exact(&preplace, line.last()?))
+                .or_else(|| self.robot.ik(&preplace, &q_lift, 8, 1).and_then(|q| self.robot.ik_exact(&preplace, &q)))
+            && max_jump(&q_top, &q_preplace) > 1e-6
+            && let Some(q_end) = self.robot.ik_exact(&xp, &q_top)
+            && let Some(down) = self.cartesian(&q_top, &xp, Some(&q_end), &carrying)
+            && let Ok(other) = crate::motion::plan(&q_lift, &q_top, &lo, &hi, valid, &opts.motion)?
+            && self.palm_travel(&other) < self.palm_travel(path)
+        {
+            descend = down;
+            transfer = Some((false, other));
         }
         match transfer {
             Some((cartesian, p)) => paths.push(("transfer", true, cartesian, p)),
