@@ -1174,6 +1174,11 @@ impl Planner {
         let mut transfer = self
             .over_the_top(&q_lift, &lifted, &preplace, &q_preplace, opts.transfer_clearance, over, across)
             .map(|p| (false, p));
+        // The descent to the place, planned again from another pre-place
+        // configuration `top` (the same palm pose on another IK branch).
+        let descent_from = |top: &[f64]| {
+            self.robot.ik_exact(&xp, top).and_then(|q_end| self.cartesian(top, &xp, Some(&q_end), &carrying))
+        };
         let mut why = String::new();
         // The check a searched (RRT-Connect) transfer met.
         let mut searched: Option<&dyn Fn(&[f64]) -> bool> = None;
@@ -1202,8 +1207,7 @@ impl Planner {
             if transfer.is_none()
                 && let Some(line) = self.cartesian(&q_lift, &preplace, None, valid)
                 && let Some(top) = line.last()
-                && let Some(q_end) = self.robot.ik_exact(&xp, top)
-                && let Some(down) = self.cartesian(top, &xp, Some(&q_end), &carrying)
+                && let Some(down) = descent_from(top)
             {
                 descend = down;
                 transfer = Some((true, line));
@@ -1232,8 +1236,7 @@ impl Planner {
                 .and_then(|line| self.robot.ik_exact(&preplace, line.last()?))
                 .or_else(|| self.robot.ik(&preplace, &q_lift, 8, 1).and_then(|q| self.robot.ik_exact(&preplace, &q)))
             && max_jump(&q_top, &q_preplace) > 1e-6
-            && let Some(q_end) = self.robot.ik_exact(&xp, &q_top)
-            && let Some(down) = self.cartesian(&q_top, &xp, Some(&q_end), &carrying)
+            && let Some(down) = descent_from(&q_top)
             && let Ok(other) = crate::motion::plan(&q_lift, &q_top, &lo, &hi, valid, &opts.motion)?
             && self.palm_travel(&other) < self.palm_travel(path)
         {
