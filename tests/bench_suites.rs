@@ -9,12 +9,16 @@ use jpp_sim::report::{likelihood_png, markdown, summarise};
 
 #[test]
 fn a_short_run_records_every_step_and_writes_a_report() {
-    let bench = Bench::bundled().unwrap();
+    let mut bench = Bench::bundled().unwrap();
     let mut records = Vec::new();
     for k in 0..2 {
         records.push(bench.run_trial(Suite::UnreachableTarget, k, 11, PlannerKind::Joint).unwrap());
     }
     records.push(bench.run_trial(Suite::Inline, 0, 11, PlannerKind::Joint).unwrap());
+    // The same scene again with another planner seed.
+    bench.options.seed = 5;
+    records.push(bench.run_trial(Suite::UnreachableTarget, 0, 11, PlannerKind::Joint).unwrap());
+    assert_eq!((records[0].planner_seed, records[3].planner_seed), (0, 5));
     for r in &records {
         assert!(!r.steps.is_empty(), "{r:?}");
         for (i, s) in r.steps.iter().enumerate() {
@@ -31,9 +35,18 @@ fn a_short_run_records_every_step_and_writes_a_report() {
     }
     let summaries = summarise(&records);
     assert_eq!(summaries.len(), 2);
-    assert_eq!(summaries[0].trials, 2);
+    assert_eq!(summaries[0].trials, 3);
+    // Place successes per planner seed add up to the suite's.
+    let by_seed = &summaries[0].places_by_seed;
+    assert_eq!(by_seed.keys().copied().collect::<Vec<_>>(), [0, 5]);
+    assert_eq!((by_seed[&0].1, by_seed[&5].1), (2, 1));
+    assert_eq!(by_seed.values().map(|v| v.0).sum::<usize>(), summaries[0].places);
+    assert_eq!(summaries[1].places_by_seed.len(), 1);
     let md = markdown(&summaries, "# test\n", &[("inline".into(), "x.png".into())]);
     assert!(md.contains("## unreachable-target") && md.contains("## inline") && md.contains("x.png"));
+    // Only the suite run with several planner seeds lists them.
+    assert_eq!(md.matches("Place successes per planner seed").count(), 1, "{md}");
+    assert!(md.contains(&format!("{}/1 (seed 5)", by_seed[&5].0)), "{md}");
     let png = likelihood_png(&records[..2]).unwrap();
     assert_eq!(&png[1..4], b"PNG");
 }

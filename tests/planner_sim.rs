@@ -9,6 +9,7 @@ use std::path::Path;
 use jpp_core::planner::{Plan, PlanStatus, Planner, PlannerKind, PlannerOptions, Scene as Clouds, Table, Task};
 use jpp_core::robot::{Chain, RobotModel};
 use jpp_sim::arm::ArmModel;
+use jpp_sim::bench::observe_seed;
 use jpp_sim::bridge::{exec_plan, observe};
 use jpp_sim::exec::{Thresholds, execute};
 use jpp_sim::hand::HandModel;
@@ -258,7 +259,7 @@ fn the_transfer_keeps_the_carried_object_upright_and_above_the_pick_table() {
     // level but blind to the pick table took it through that table.
     let (scene, steps) = jpp_sim::bench::trial_scene(jpp_sim::bench::Suite::UnreachableTarget, 5, 7).unwrap();
     let (id, task) = &steps[0];
-    let clouds = observe(&scene, id, "place", 7 ^ (5 * 16)).unwrap();
+    let clouds = observe(&scene, id, "place", observe_seed(7, 5, 0)).unwrap();
     // The pick surface: the object's lowest seen point.
     let floor = clouds.object.iter().map(|p| p.z).fold(f64::INFINITY, f64::min).min(clouds.table.z);
     // With the carried object kept within 30° of upright, and with the
@@ -308,7 +309,7 @@ fn a_transfer_between_far_ik_branches_goes_the_short_way_and_places_the_object()
     for (suite, k, seed) in [(Suite::ClutterPack, 8, 1u64), (Suite::UnreachableTarget, 12, 11)] {
         let (scene, steps) = jpp_sim::bench::trial_scene(suite, k, seed).unwrap();
         let (id, task) = &steps[0];
-        let clouds = observe(&scene, id, "place", seed ^ (k as u64 * 16)).unwrap();
+        let clouds = observe(&scene, id, "place", observe_seed(seed, k, 0)).unwrap();
         let p = planner.plan(&clouds, task, PlannerKind::Joint, &PlannerOptions::default()).unwrap();
         assert!(p.succeeded(), "{}", p.reason);
         recheck(&p, &clouds);
@@ -356,7 +357,7 @@ fn joint_planning_does_better_than_sequential_when_the_target_is_out_of_reach() 
     for k in 0..6 {
         let (scene, steps) = jpp_sim::bench::trial_scene(jpp_sim::bench::Suite::UnreachableTarget, k, 1).unwrap();
         let (id, task) = &steps[0];
-        let clouds = observe(&scene, id, "place", 1 ^ (k as u64 * 16)).unwrap();
+        let clouds = observe(&scene, id, "place", observe_seed(1, k, 0)).unwrap();
         for (i, kind) in [PlannerKind::Joint, PlannerKind::Sequential].into_iter().enumerate() {
             let p = planner.plan(&clouds, task, kind, &opts).unwrap();
             if p.succeeded() {

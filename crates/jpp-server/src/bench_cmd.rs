@@ -23,6 +23,12 @@ pub struct BenchArgs {
     /// Seed of the scenes and cameras.
     #[arg(long, default_value_t = 2026)]
     pub seed: u64,
+    /// Seeds of the planners' own random choices, comma-separated: every
+    /// trial is planned once per seed, and the report gives the place
+    /// successes per seed beside their sum (the spread is the noise a
+    /// change must beat).
+    #[arg(long, value_delimiter = ',', default_value = "0")]
+    pub planner_seeds: Vec<u64>,
     /// Directory for `trials.json` and the plots.
     #[arg(long, default_value = "out/bench")]
     pub out: PathBuf,
@@ -42,13 +48,19 @@ pub fn run(args: &BenchArgs) -> Result<String> {
         bail!("--trials must be at least 1");
     }
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
-    let bench = Bench::bundled()?;
+    if args.planner_seeds.is_empty() {
+        bail!("--planner-seeds needs at least one seed");
+    }
+    let mut bench = Bench::bundled()?;
     let start = Instant::now();
     let mut records: Vec<TrialRecord> = Vec::new();
-    for &suite in &suites {
-        for k in 0..args.trials.unwrap_or(suite.default_trials()) {
-            for &kind in suite.planners() {
-                records.push(bench.run_trial(suite, k, args.seed, kind)?);
+    for &planner_seed in &args.planner_seeds {
+        bench.options.seed = planner_seed;
+        for &suite in &suites {
+            for k in 0..args.trials.unwrap_or(suite.default_trials()) {
+                for &kind in suite.planners() {
+                    records.push(bench.run_trial(suite, k, args.seed, kind)?);
+                }
             }
         }
     }
@@ -66,7 +78,7 @@ pub fn run(args: &BenchArgs) -> Result<String> {
     let summaries = summarise(&records);
     let header = format!(
         "# Results: the paper's experiments in jpp-sim\n\n\
-         Written by `jpp bench --suite {} --seed {}{}` in {:.0} s on {} threads. Objects from the held-out \
+         Written by `jpp bench --suite {} --seed {}{}{}` in {:.0} s on {} threads. Objects from the held-out \
          split; every plan from the clouds jpp-sim's cameras see; every plan executed in rapier and judged by \
          jpp-sim's thresholds (crates/jpp-sim/README.md). A step succeeds when the grasp holds, the object \
          comes to rest within 5 cm of the planned pose, upright, with no clutter tipped or moved more than \
@@ -77,6 +89,11 @@ pub fn run(args: &BenchArgs) -> Result<String> {
         args.suite,
         args.seed,
         args.trials.map(|t| format!(" --trials {t}")).unwrap_or_default(),
+        if args.planner_seeds == [0] {
+            String::new()
+        } else {
+            format!(" --planner-seeds {}", args.planner_seeds.iter().map(u64::to_string).collect::<Vec<_>>().join(","))
+        },
         start.elapsed().as_secs_f64(),
         rayon::current_num_threads()
     );

@@ -137,6 +137,11 @@ fn usage_errors_come_from_clap_with_status_2() {
         jpp(&["sdf", "--cloud", "x.ply", "--voxel-size", "0.01", "--min", "0,0", "--max", "1,1,1", "--out", "o.npy"]);
     assert_eq!(run.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&run.stderr).contains("expected X,Y,Z"));
+    for seeds in ["x", "0,,1", ""] {
+        let run = jpp(&["bench", "--planner-seeds", seeds]);
+        assert_eq!(run.status.code(), Some(2), "{seeds:?}");
+        assert!(String::from_utf8_lossy(&run.stderr).contains("--planner-seeds"), "{seeds:?}");
+    }
 }
 
 fn json(out: &Output) -> serde_json::Value {

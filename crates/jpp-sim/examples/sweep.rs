@@ -23,6 +23,7 @@ fn set(bench: &mut Bench, key: &str, v: f64) -> anyhow::Result<()> {
         "prior_weight" => o.prior_weight = v,
         "place_weight" => o.place_weight = v,
         "min_grasp_probability" => o.min_grasp_probability = v,
+        "planner_seed" => o.seed = v as u64,
         "prior_mass" => o.prior_mass = v,
         "footprint_margin" => o.footprint_margin = v,
         "object_clearance" => o.object_clearance = v,

@@ -137,6 +137,10 @@ pub struct TrialRecord {
     pub seed: u64,
     /// Planner name.
     pub planner: String,
+    /// Seed of the planner's own random choices (`PlannerOptions::seed`):
+    /// the same scene planned with another seed can end otherwise.
+    #[serde(default)]
+    pub planner_seed: u64,
     /// Clutter objects on the place table at the start.
     pub place_clutter: usize,
     /// The steps, in order (a sequence stops at the first failed step).
@@ -302,6 +306,13 @@ fn likelihood(cost: &dyn PlaceCost, task: &Task, model: &SceneModel, t: &Isometr
     (-cost.alpha() * (h - base).max(0.0)).exp()
 }
 
+/// The camera-noise seed with which trial `trial`'s step `step` is
+/// observed under the suite seed `seed`: a test that replays a trial
+/// observes it with this, to see what the bench saw.
+pub fn observe_seed(seed: u64, trial: usize, step: usize) -> u64 {
+    seed ^ ((trial * 16 + step) as u64)
+}
+
 /// The robot and the judge, built once.
 pub struct Bench {
     planner: Planner,
@@ -337,13 +348,14 @@ impl Bench {
             trial: k,
             seed,
             planner: kind.name().into(),
+            planner_seed: self.options.seed,
             place_clutter,
             steps: vec![],
         };
         let mut model: Option<SceneModel> = None;
         for (step, (id, task)) in steps.iter().enumerate() {
             let start = Instant::now();
-            let clouds = observe(&scene, id, "place", seed ^ ((k * 16 + step) as u64))?;
+            let clouds = observe(&scene, id, "place", observe_seed(seed, k, step))?;
             let m = match model.take() {
                 None => SceneModel::build(&clouds, &self.options.scene)?,
                 Some(mut m) => {

@@ -33,6 +33,8 @@ pub struct Summary {
     pub plan_seconds: [f64; 3],
     /// Failure reasons, counted.
     pub failures: BTreeMap<String, usize>,
+    /// (place successes, steps) per planner seed.
+    pub places_by_seed: BTreeMap<u64, (usize, usize)>,
 }
 
 /// The failure's kind: its text with every number replaced by `x`.
@@ -78,6 +80,12 @@ pub fn summarise(records: &[TrialRecord]) -> Vec<Summary> {
             let mut shifts: Vec<f64> = steps.iter().filter_map(|s| s.in_hand_shift).collect();
             shifts.sort_by(f64::total_cmp);
             let median_in_hand_shift = shifts.get(shifts.len() / 2).copied().unwrap_or(f64::NAN);
+            let mut places_by_seed: BTreeMap<u64, (usize, usize)> = BTreeMap::new();
+            for r in &rs {
+                let e = places_by_seed.entry(r.planner_seed).or_default();
+                e.0 += r.steps.iter().filter(|s| s.place_success).count();
+                e.1 += r.steps.len();
+            }
             let mut failures = BTreeMap::new();
             for s in steps.iter().filter(|s| !s.failure.is_empty()) {
                 *failures.entry(kind_of(&s.failure)).or_insert(0) += 1;
@@ -91,6 +99,7 @@ pub fn summarise(records: &[TrialRecord]) -> Vec<Summary> {
                 median_in_hand_shift,
                 plan_seconds: [median, mean, std],
                 failures,
+                places_by_seed,
                 suite,
                 planner,
             }
@@ -139,6 +148,22 @@ pub fn markdown(summaries: &[Summary], header: &str, plots: &[(String, String)])
                 paper(suite, &s.planner)
             );
         }
+        if summaries.iter().any(|s| s.suite == suite && s.places_by_seed.len() > 1) {
+            out += "\nPlace successes per planner seed (the same scenes; the planner's own random choices differ):\n\n";
+            for s in summaries.iter().filter(|s| s.suite == suite) {
+                let counts: Vec<String> =
+                    s.places_by_seed.iter().map(|(seed, (p, n))| format!("{p}/{n} (seed {seed})")).collect();
+                let rates: Vec<f64> = s.places_by_seed.values().map(|(p, n)| *p as f64 / (*n).max(1) as f64).collect();
+                let (lo, hi) =
+                    rates.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), r| (a.min(*r), b.max(*r)));
+                let range = if (hi - lo) * 100.0 < 0.5 {
+                    format!("{:.0} %", 100.0 * lo)
+                } else {
+                    format!("{:.0}–{:.0} %", 100.0 * lo, 100.0 * hi)
+                };
+                out += &format!("- {}: {}; {range}\n", s.planner, counts.join(", "));
+            }
+        }
         for s in summaries.iter().filter(|s| s.suite == suite) {
             if let Some((what, n)) = s.failures.iter().max_by_key(|(_, n)| **n) {
                 out += &format!("\nMost common failure, {}: {what} ({n} of {} steps).", s.planner, s.steps);
@@ -156,7 +181,8 @@ pub fn markdown(summaries: &[Summary], header: &str, plots: &[(String, String)])
         if let Some((_, file)) = plots.iter().find(|(s, _)| s == suite) {
             out += &format!(
                 "\n![{suite}: likelihood per step]({file})\n\nLikelihood at the executed pose per step \
-                 (0 = failed), trials left to right; joint blue, sequential orange, sampling green.\n"
+                 (0 = failed), trials left to right, a dot per planner seed; joint blue, sequential orange, \
+                 sampling green.\n"
             );
         }
     }

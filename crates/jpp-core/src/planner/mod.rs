@@ -392,10 +392,6 @@ struct Solved {
     violation: f64,
 }
 
-fn sigmoid(x: f64) -> f64 {
-    1.0 / (1.0 + (-x).exp())
-}
-
 /// Margins per constraint at `z`, in the problem's order.
 fn margins(problem: &Problem, z: &[f64]) -> Result<Vec<Margin>> {
     let rows = problem.num_constraint_rows();
@@ -902,7 +898,6 @@ impl Planner {
         let mut g = vec![0.0; s.z.len()];
         plan.objective = full.eval_cost(&s.z, &mut g)?;
         plan.margins = margins(full, &s.z)?;
-        let _ = sigmoid;
         Ok(())
     }
 
