@@ -8,7 +8,10 @@
 //!     prior_weight=1.0 transfer_speed=0.2
 //! ```
 //!
-//! `only=K` runs trial K alone.
+//! `only=K` runs trial K alone. `planner_seeds=0,1,2` runs every trial
+//! once per planner seed and prints the place successes per seed: a
+//! difference smaller than their spread is noise
+//! (docs/results_analysis.md).
 
 use jpp_core::planner::PlannerKind;
 use jpp_sim::bench::{Bench, Suite, TrialRecord};
@@ -71,18 +74,26 @@ fn main() -> anyhow::Result<()> {
     let mut bench = Bench::bundled()?;
     // `only=K` runs trial K alone (of the same scenes and seeds).
     let mut only: Option<usize> = None;
+    let mut planner_seeds: Option<Vec<u64>> = None;
     for kv in rest {
         let (k, v) = kv.split_once('=').ok_or_else(|| anyhow::anyhow!("{kv}: not key=value"))?;
         match k {
             "only" => only = Some(v.parse()?),
+            "planner_seeds" => planner_seeds = Some(v.split(',').map(str::parse).collect::<Result<_, _>>()?),
             _ => set(&mut bench, k, v.parse()?)?,
         }
     }
-    let records: Vec<TrialRecord> = (0..trials)
-        .into_par_iter()
-        .filter(|k| only.is_none_or(|o| o == *k))
-        .map(|k| bench.run_trial(suite, k, seed, kind))
-        .collect::<Result<_, _>>()?;
+    let planner_seeds = planner_seeds.unwrap_or_else(|| vec![bench.options.seed]);
+    let mut records: Vec<TrialRecord> = Vec::new();
+    for &s in &planner_seeds {
+        bench.options.seed = s;
+        let run: Vec<TrialRecord> = (0..trials)
+            .into_par_iter()
+            .filter(|k| only.is_none_or(|o| o == *k))
+            .map(|k| bench.run_trial(suite, k, seed, kind))
+            .collect::<Result<_, _>>()?;
+        records.extend(run);
+    }
     // The report's own summary (steps attempted, failure kinds), plus the
     // likelihood the plans promised.
     let [sum] = summarise(&records).try_into().map_err(|_| anyhow::anyhow!("one suite and planner expected"))?;
@@ -106,6 +117,10 @@ fn main() -> anyhow::Result<()> {
         sum.plan_seconds[0],
         motion_median
     );
+    if sum.places_by_seed.len() > 1 {
+        let per: Vec<String> = sum.places_by_seed.iter().map(|(s, (p, n))| format!("{p}/{n} (seed {s})")).collect();
+        println!("  place per planner seed: {}", per.join(", "));
+    }
     println!("  {:3} success", sum.places);
     for (c, k) in &sum.failures {
         println!("  {k:3} {c}");
@@ -113,8 +128,9 @@ fn main() -> anyhow::Result<()> {
     for r in &records {
         let s = r.steps.last();
         println!(
-            "  trial {:2}: {}",
+            "  trial {:2}{}: {}",
             r.trial,
+            if planner_seeds.len() > 1 { format!(" (planner seed {})", r.planner_seed) } else { String::new() },
             s.map(|s| format!(
                 "{:>16} F={:.2} grasp offset {} release error {} | {}",
                 s.object,
