@@ -118,8 +118,7 @@ fn main() -> anyhow::Result<()> {
         motion_median
     );
     if sum.places_by_seed.len() > 1 {
-        let per: Vec<String> = sum.places_by_seed.iter().map(|(s, (p, n))| format!("{p}/{n} (seed {s})")).collect();
-        println!("  place per planner seed: {}", per.join(", "));
+        println!("  place per planner seed: {}", sum.places_per_seed());
     }
     println!("  {:3} success", sum.places);
     for (c, k) in &sum.failures {

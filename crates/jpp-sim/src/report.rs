@@ -37,6 +37,14 @@ pub struct Summary {
     pub places_by_seed: BTreeMap<u64, (usize, usize)>,
 }
 
+impl Summary {
+    /// Place successes per planner seed: "26/30 (seed 0), 24/30 (seed 1)".
+    pub fn places_per_seed(&self) -> String {
+        let per: Vec<String> = self.places_by_seed.iter().map(|(s, (p, n))| format!("{p}/{n} (seed {s})")).collect();
+        per.join(", ")
+    }
+}
+
 /// The failure's kind: its text with every number replaced by `x`.
 fn kind_of(failure: &str) -> String {
     // Numbers (with a sign or decimals) become `x`, so that like failures count together.
@@ -151,8 +159,6 @@ pub fn markdown(summaries: &[Summary], header: &str, plots: &[(String, String)])
         if summaries.iter().any(|s| s.suite == suite && s.places_by_seed.len() > 1) {
             out += "\nPlace successes per planner seed (the same scenes; the planner's own random choices differ):\n\n";
             for s in summaries.iter().filter(|s| s.suite == suite) {
-                let counts: Vec<String> =
-                    s.places_by_seed.iter().map(|(seed, (p, n))| format!("{p}/{n} (seed {seed})")).collect();
                 let rates: Vec<f64> = s.places_by_seed.values().map(|(p, n)| *p as f64 / (*n).max(1) as f64).collect();
                 let (lo, hi) =
                     rates.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), r| (a.min(*r), b.max(*r)));
@@ -161,7 +167,7 @@ pub fn markdown(summaries: &[Summary], header: &str, plots: &[(String, String)])
                 } else {
                     format!("{:.0}–{:.0} %", 100.0 * lo, 100.0 * hi)
                 };
-                out += &format!("- {}: {}; {range}\n", s.planner, counts.join(", "));
+                out += &format!("- {}: {}; {range}\n", s.planner, s.places_per_seed());
             }
         }
         for s in summaries.iter().filter(|s| s.suite == suite) {
