@@ -428,6 +428,10 @@ fn stacking_puts_the_object_on_top() {
     println!("stacked: bottom {bottom:.3} m, centre ({:.3}, {:.3})", c.x, c.y);
     assert!((bottom - 0.139).abs() < 0.025, "bottom at {bottom}");
     assert!((c.xy() - nalgebra::Vector2::new(0.5, 0.35)).norm() < 0.03);
+    // On a face, not on an edge: one of its frame axes is vertical.
+    let r = p.object_pose.rotation.to_rotation_matrix().into_inner();
+    let nearest = (0..3).map(|j| r[(2, j)].abs()).fold(0.0, f64::max).min(1.0).acos().to_degrees();
+    assert!(nearest < 1.5, "{nearest:.2}° from resting on a face");
 }
 
 #[test]

@@ -105,8 +105,9 @@ impl Pack {
     }
 }
 
-/// Task (Eq. 8): stack on whatever stands at `xy`, orientation free (SE(3)),
-/// as low as possible.
+/// Task (Eq. 8): stack on whatever stands at `xy`, centred on its top face,
+/// as low as possible; orientation free (SE(3)), resting on a face of the
+/// object's frame box.
 #[pyclass(module = "jpp._jpp", frozen)]
 pub struct Stack {
     #[pyo3(get)]

@@ -47,6 +47,7 @@ fn set(bench: &mut Bench, key: &str, v: f64) -> anyhow::Result<()> {
         "transfer_speed" => t.transfer_speed = v,
         "approach_overshoot" => t.approach_overshoot = v,
         "approach_stop_force" => t.approach_stop_force = v,
+        "approach_table_clearance" => t.approach_table_clearance = v,
         "descent_overshoot" => t.descent_overshoot = v,
         "lift_seconds" => t.lift_seconds = v,
         "hold_seconds" => t.hold_seconds = v,

@@ -56,6 +56,13 @@ pub struct Thresholds {
     /// centres), so aiming at it can leave the hand short of the real
     /// object. Labelling ([`label_grasp`]) aims at the grasp pose itself.
     pub approach_overshoot: f64,
+    /// The overshoot stops short where it would bring the open hand's
+    /// lowest point closer than this to the top of the object's table (m):
+    /// the arm knows where the table is. A top grasp of a low object that
+    /// the plan puts a centimetre above the table otherwise pressed the
+    /// fingertips into it, and they could not close (every grasp of the
+    /// `stack` suite's 6 cm block, `docs/results_analysis.md`, change 15).
+    pub approach_table_clearance: f64,
     /// The guarded descent to the place pose stops where the held object
     /// sets down, or the hand touches a table; not down by the place pose,
     /// it goes on at half speed, at most this far below it (m). The object
@@ -109,6 +116,7 @@ impl Default for Thresholds {
             pregrasp_distance: 0.10,
             approach_speed: 0.25,
             approach_overshoot: 0.03,
+            approach_table_clearance: 0.002,
             descent_overshoot: 0.05,
             approach_stop_force: 10.0,
             close_seconds: 0.8,
@@ -158,6 +166,7 @@ impl Thresholds {
         for (n, v) in [
             ("pregrasp_distance", self.pregrasp_distance),
             ("approach_overshoot", self.approach_overshoot),
+            ("approach_table_clearance", self.approach_table_clearance),
             ("descent_overshoot", self.descent_overshoot),
             ("lift_height", self.lift_height),
             ("max_slip", self.max_slip),
@@ -247,6 +256,23 @@ impl LabelOptions {
 /// The pose backed off `d` along the palm's −x (the approach axis).
 pub fn backed_off(palm: &Isometry3<f64>, d: f64) -> Isometry3<f64> {
     palm * Translation3::new(-d, 0.0, 0.0)
+}
+
+/// How far past `grasp` the approach may aim: `overshoot`, less where
+/// that would bring the open hand's lowest point within `clearance` of the
+/// table top at `table_z`; never less than 0 (the grasp pose itself is the
+/// plan's). The hand must be on the approach line (at the pre-grasp).
+fn overshoot_above_table(sim: &SimWorld, grasp: &Isometry3<f64>, table_z: f64, overshoot: f64, clearance: f64) -> f64 {
+    let (Some(low), Some(palm)) = (sim.hand_lowest_z(), sim.palm_pose()) else { return overshoot };
+    // The approach translates the hand along the palm's +x without turning
+    // it, so its lowest point keeps its height below the palm.
+    let below = palm.translation.z - low;
+    let down = -(grasp.rotation * Vector3::x()).z;
+    if down <= 1e-6 {
+        return overshoot;
+    }
+    let room = grasp.translation.z - below - (table_z + clearance);
+    overshoot.min(room / down).max(0.0)
 }
 
 fn raised(x: &Isometry3<f64>, dz: f64) -> Isometry3<f64> {
@@ -791,7 +817,11 @@ pub fn execute(
     sim.add_hand(hand, &pregrasp, plan.preshape)?;
     watch.see(&sim, &pregrasp);
     let stop_force = (th.approach_stop_force > 0.0).then_some(th.approach_stop_force);
-    let g = grasp_motion(&mut sim, obj, &grasp, th.approach_overshoot, stop_force, th, None, &mut watch);
+    let overshoot = match scene.table(&scene.objects[obj].table) {
+        Some(t) => overshoot_above_table(&sim, &grasp, t.height, th.approach_overshoot, th.approach_table_clearance),
+        None => th.approach_overshoot,
+    };
+    let g = grasp_motion(&mut sim, obj, &grasp, overshoot, stop_force, th, None, &mut watch);
     let mut phases = Vec::new();
     let record = |sim: &SimWorld, phase: &str, phases: &mut Vec<PhaseRecord>| {
         phases.push(PhaseRecord {

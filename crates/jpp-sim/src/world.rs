@@ -331,6 +331,17 @@ impl SimWorld {
         Some(from_rapier(self.world.bodies.get(h.palm)?.position()))
     }
 
+    /// Height of the hand's lowest point (world z, of its colliders'
+    /// bounding boxes: exact for boxes and cylinders); None without a hand.
+    pub fn hand_lowest_z(&self) -> Option<f64> {
+        let h = self.hand.as_ref()?;
+        h.colliders
+            .iter()
+            .filter_map(|&c| self.world.colliders.get(c))
+            .map(|c| f64::from(c.compute_aabb().mins.z))
+            .reduce(f64::min)
+    }
+
     /// Where the kinematic palm must be after the next step.
     pub fn set_palm_target(&mut self, pose: &Isometry3<f64>) {
         if let Some(h) = &self.hand

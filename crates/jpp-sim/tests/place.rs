@@ -6,7 +6,7 @@ use jpp_sim::arm::ArmModel;
 use jpp_sim::exec::{ExecPlan, Grasp, GraspOutcome, Thresholds, Waypoint, execute, judge_place};
 use jpp_sim::grasps::{HandReach, side_grasp, top_grasp};
 use jpp_sim::hand::HandModel;
-use jpp_sim::object::{ObjectSpec, Primitive, ycb_like};
+use jpp_sim::object::{ObjectSpec, Primitive, standard_library, ycb_like};
 use jpp_sim::pose::Pose;
 use jpp_sim::scene::{Scene, SceneObject, default_tables};
 use jpp_sim::world::{SimParams, SimWorld};
@@ -293,6 +293,34 @@ fn the_executed_approach_aims_past_the_grasp_pose_and_stops_where_the_hand_pushe
     let pregrasp = 0.175 - 0.08 + reach.fingertips + 0.10;
     assert!(pregrasp - touch < 0.03, "the first touch stopped it {:.3} m in", pregrasp - touch);
     assert!((touch - pushed).abs() < 0.005, "stopped at {pushed:.3} m, the first touch at {touch:.3} m");
+}
+
+#[test]
+fn the_approach_stops_its_overshoot_short_of_the_table_under_a_low_object() {
+    // The `stack` suite's second block: 6.7 × 13 cm and 6.1 cm tall. A top
+    // grasp across its 6.7 cm with the open fingertips 1 cm above the pick
+    // table. Aimed the full 3 cm past it, the approach pressed the
+    // fingertips into the table, and they could not close (the benchmark's
+    // every grasp of it did so). The overshoot stops short instead, with
+    // the fingertips `approach_table_clearance` above the table, and the
+    // fingers close on the box.
+    let low = standard_library().into_iter().find(|o| o.name == "proc_box_2026_126").unwrap();
+    let top = low.height();
+    let mut s = pick_and_place_scene();
+    s.objects[0].object = low;
+    let (hand, arm) = (HandModel::bundled().unwrap(), ArmModel::bundled().unwrap());
+    let reach = HandReach::of(&hand);
+    let g = top_grasp(&reach, [0.5, -0.4], top, 0.0, top - 0.01, 0.0);
+    let th = Thresholds::default();
+    let (palm, outcome) = grasp_at(&s, &hand, &arm, &g, &th);
+    assert!(outcome.success, "{outcome:?}");
+    // The grasp phase ends after the lift, straight up by `lift_height`.
+    let tips = palm.translation.z - th.lift_height - reach.fingertips;
+    assert!(
+        (tips - th.approach_table_clearance).abs() < 0.002,
+        "the fingertips stopped {tips:.4} m above the table, not {}",
+        th.approach_table_clearance
+    );
 }
 
 #[test]

@@ -69,7 +69,9 @@ pub enum Task {
     },
     /// Eq. 7: keep the bounding box of all objects on the table small.
     Pack,
-    /// Eq. 8: stack on whatever stands at (x, y), orientation free, as low as possible.
+    /// Eq. 8: stack on whatever stands at (x, y), centred on its top face,
+    /// as low as possible; the orientation is free, but the object rests on
+    /// a face of its frame's box (`PlannerOptions::upright_tolerance`).
     Stack {
         /// Centre of the stack (world).
         xy: [f64; 2],
@@ -225,9 +227,13 @@ impl PlaceCost for PackCost {
 }
 
 /// Eq. 8, with the stack's position: H = h(R) + ½ k |c_xy − s|² + ½ k (z_min − top)²
-/// where h(R) = Σ_j |R_zj| e_j is the height of the object's box.
+/// where h(R) = Σ_j |R_zj| e_j is the height of the object's box, c the
+/// mean of its collision points (its origin when given none) and s the
+/// centre of the stack's top face.
 #[derive(Clone, Debug)]
 pub struct StackCost {
+    /// Where the object's centre is pulled: the centre of the top face of
+    /// what stands there (the task's xy if nothing does).
     xy: [f64; 2],
     top: f64,
     extent: Vector3<f64>,
@@ -238,15 +244,40 @@ pub struct StackCost {
 }
 
 impl StackCost {
-    /// Stacking on whatever stands within 6 cm of `xy` in `scene` (the table if nothing).
+    /// Stacking on whatever stands within 6 cm of `xy` in `scene` (the
+    /// table if nothing), centred on its top face: the place-scene points
+    /// within 5 mm of its top height that join, 1.5 cm apart at most, onto
+    /// those within the 6 cm. A block set down off `xy` carries the stack
+    /// with it.
     pub fn new(scene: &SceneModel, xy: [f64; 2]) -> Self {
-        let top = scene
-            .clutter
-            .iter()
-            .filter(|p| (p.x - xy[0]).hypot(p.y - xy[1]) < 0.06)
-            .map(|p| p.z)
-            .fold(scene.table.z, f64::max);
-        Self { xy, top, extent: scene.object.frame.extent, stiffness: 100.0, alpha: 10.0 }
+        let near = |p: &Point3<f64>| (p.x - xy[0]).hypot(p.y - xy[1]) < 0.06;
+        let top = scene.clutter.iter().filter(|p| near(p)).map(|p| p.z).fold(scene.table.z, f64::max);
+        let band: Vec<&Point3<f64>> = scene.clutter.iter().filter(|p| p.z > top - 0.005).collect();
+        // Grow the top face from its points near `xy` (breadth first).
+        let mut joined: Vec<bool> = band.iter().map(|p| near(p)).collect();
+        let mut queue: Vec<usize> = (0..band.len()).filter(|&i| joined[i]).collect();
+        while let Some(i) = queue.pop() {
+            for j in 0..band.len() {
+                if !joined[j] && (band[i].xy() - band[j].xy()).norm() < 0.015 {
+                    joined[j] = true;
+                    queue.push(j);
+                }
+            }
+        }
+        let face: Vec<&Point3<f64>> = band.iter().zip(&joined).filter(|(_, j)| **j).map(|(p, _)| *p).collect();
+        let centre = match face.len() {
+            0 => xy,
+            n => {
+                let s = face.iter().fold([0.0, 0.0], |a, p| [a[0] + p.x, a[1] + p.y]);
+                [s[0] / n as f64, s[1] / n as f64]
+            }
+        };
+        Self { xy: centre, top, extent: scene.object.frame.extent, stiffness: 100.0, alpha: 10.0 }
+    }
+
+    /// Where the object's centre is pulled (world x, y).
+    pub fn centre(&self) -> [f64; 2] {
+        self.xy
     }
 
     /// Height of the top of the stack (world).
@@ -280,9 +311,25 @@ impl PlaceCost for StackCost {
             grad.torque.y -= s * self.extent[j] * r[(0, j)];
         }
         let c = Point3::from(pose.translation.vector);
-        let (dx, dy) = (c.x - self.xy[0], c.y - self.xy[1]);
-        grad.force.x += self.stiffness * dx;
-        grad.force.y += self.stiffness * dy;
+        // The centre pulled over the stack: the mean of the collision
+        // points (the frame's origin is the seen cloud's centroid, biased
+        // towards the camera), or the origin without points.
+        let (dx, dy) = match points.len() {
+            0 => (c.x - self.xy[0], c.y - self.xy[1]),
+            n => {
+                let m = points.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / n as f64;
+                (m.x - self.xy[0], m.y - self.xy[1])
+            }
+        };
+        if points.is_empty() {
+            grad.force.x += self.stiffness * dx;
+            grad.force.y += self.stiffness * dy;
+        } else {
+            let g = Vector3::new(dx, dy, 0.0) * (self.stiffness / points.len() as f64);
+            for p in points {
+                grad.add_point(&c, p, &g);
+            }
+        }
         let mut value = h + 0.5 * self.stiffness * (dx * dx + dy * dy);
         if let Some((i, low)) = points.iter().enumerate().min_by(|a, b| a.1.z.total_cmp(&b.1.z)) {
             let dz = low.z - self.top;

@@ -106,7 +106,11 @@ pub struct PlannerOptions {
     pub joint_margin: f64,
     /// The placed object stays this far inside the table's edges (metres).
     pub footprint_margin: f64,
-    /// Largest x, y component of the placed object's up axis (upright tasks; ≈ radians of tilt).
+    /// Largest x, y component of the placed object's up axis (upright tasks;
+    /// ≈ radians of tilt). Free-orientation tasks (stacking) keep the same
+    /// bound on the z components of the two frame axes other than the one
+    /// nearest vertical: the object rests on a face of its frame's box,
+    /// not on an edge.
     pub upright_tolerance: f64,
     /// The placed object's bottom is this far above the table, [min, max]
     /// (metres; the min applies to every task, the max to upright ones).

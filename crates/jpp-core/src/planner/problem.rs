@@ -401,29 +401,49 @@ impl Constraint for PlacedPoints {
     }
 }
 
-/// Roll and pitch of the placed object unchanged: the x and y components of `R_T e_z`.
-struct Upright(Arc<Shared>);
+/// The placed object's tilt, two rows. Upright tasks: roll and pitch
+/// unchanged, the x and y components of `R_T e_z`. Free-orientation tasks
+/// (`any_face`): on a face of its frame's box, the z components of its two
+/// frame axes other than the one nearest vertical; which axis that is is
+/// chosen at each evaluation (the rows jump only at 45° turns, far from a
+/// feasible point).
+struct Tilt {
+    shared: Arc<Shared>,
+    any_face: bool,
+}
 
-impl Constraint for Upright {
+impl Constraint for Tilt {
     fn num_vars(&self) -> usize {
-        self.0.layout().pair_span()
+        self.shared.layout().pair_span()
     }
     fn num_outputs(&self) -> usize {
         2
     }
     fn eval(&self, z: &[f64], values: &mut [f64], jac: &mut [f64]) {
         let nv = self.num_vars();
-        let Ok(k) = self.0.kin(z) else {
+        let Ok(k) = self.shared.kin(z) else {
             values.fill(f64::NAN);
             return;
         };
-        let u = k.t.rotation * Vector3::z();
-        values[0] = u.x;
-        values[1] = u.y;
-        for c in 0..nv {
-            // d u = ω × u
-            jac[c] = u.z * k.jw[(1, c)] - u.y * k.jw[(2, c)];
-            jac[nv + c] = u.x * k.jw[(2, c)] - u.z * k.jw[(0, c)];
+        if !self.any_face {
+            let u = k.t.rotation * Vector3::z();
+            values[0] = u.x;
+            values[1] = u.y;
+            for c in 0..nv {
+                // d u = ω × u
+                jac[c] = u.z * k.jw[(1, c)] - u.y * k.jw[(2, c)];
+                jac[nv + c] = u.x * k.jw[(2, c)] - u.z * k.jw[(0, c)];
+            }
+            return;
+        }
+        let r = k.pose.rotation.to_rotation_matrix().into_inner();
+        let up = (0..3).max_by(|&a, &b| r[(2, a)].abs().total_cmp(&r[(2, b)].abs())).unwrap_or(2);
+        for (o, j) in (0..3).filter(|&j| j != up).enumerate() {
+            values[o] = r[(2, j)];
+            for c in 0..nv {
+                // d R_zj = ω_x R_yj − ω_y R_xj
+                jac[o * nv + c] = k.jw[(0, c)] * r[(1, j)] - k.jw[(1, c)] * r[(0, j)];
+            }
         }
     }
 }
@@ -771,9 +791,11 @@ pub(crate) fn build(shared: &Arc<Shared>, parts: Parts, fixed: &[(usize, f64)]) 
         &rep(o.table_margin, sph),
         &rep(inf, sph),
     )?;
-    if !shared.cost.free_orientation() {
-        let u = o.upright_tolerance;
-        p.add_constraint("upright", Upright(shared.clone()), &pair_vars, &[-u, -u], &[u, u])?;
+    let u = o.upright_tolerance;
+    let any_face = shared.cost.free_orientation();
+    let tilt = Tilt { shared: shared.clone(), any_face };
+    p.add_constraint(if any_face { "on_a_face" } else { "upright" }, tilt, &pair_vars, &[-u, -u], &[u, u])?;
+    if !any_face {
         let obj = &shared.scene.object;
         let base = t.z + (obj.frame.pose.translation.z - obj.support_z);
         p.add_constraint(
@@ -968,6 +990,51 @@ pub(crate) mod tests {
         assert!(v.iter().all(|&b| b == o.object_clearance), "{v:?}");
         let (v, o) = lower_bounds(&Task::Stack { xy: [0.45, 0.4] });
         assert!(v.iter().all(|&b| b == o.stack_clearance), "{v:?}");
+    }
+
+    /// Stacking pulls the object over the top face of what stands near the
+    /// task's point, not over the point: a block set down off it carries
+    /// the stack with it.
+    #[test]
+    fn stacking_centres_on_the_top_face_of_what_stands_there() {
+        let sh = shared(&Task::Pack);
+        // The place scene's 8 × 8 × 12 cm box centred at (0.45, 0.40).
+        let s = crate::planner::StackCost::new(&sh.scene, [0.47, 0.42]);
+        assert!((s.top() - 0.12).abs() < 0.006, "top {}", s.top());
+        let [x, y] = s.centre();
+        assert!((x - 0.45).hypot(y - 0.40) < 0.006, "centred at ({x:.3}, {y:.3})");
+        // Nothing within 6 cm: the table, at the point itself.
+        let s = crate::planner::StackCost::new(&sh.scene, [0.3, 0.5]);
+        assert_eq!((s.top(), s.centre()), (0.0, [0.3, 0.5]));
+    }
+
+    /// The face constraint's two values are the sine of the tilt from the
+    /// nearest face (an independent measure: the angle between world z and
+    /// the frame axis nearest it), whichever face that is.
+    #[test]
+    fn the_face_rows_measure_the_tilt_from_the_nearest_face() {
+        let sh = shared(&Task::Stack { xy: [0.45, 0.4] });
+        let p = build(&sh, Parts::Joint, &[]).unwrap();
+        let n = p.num_vars();
+        let rows = p.num_constraint_rows();
+        let face: Vec<usize> = (0..rows).filter(|&r| p.row_name(r).unwrap().0 == "on_a_face").collect();
+        assert_eq!(face.len(), 2);
+        assert!((0..rows).all(|r| p.row_name(r).unwrap().0 != "upright"));
+        let mut rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(5);
+        let (lo, hi) = (p.lower().to_vec(), p.upper().to_vec());
+        let mut faces = std::collections::BTreeSet::new();
+        for _ in 0..40 {
+            let z: Vec<f64> = (0..n).map(|i| rng.random_range(lo[i]..hi[i])).collect();
+            let (mut v, mut jac) = (vec![0.0; rows], faer::Mat::zeros(rows, n));
+            p.eval_constraints(&z, &mut v, &mut jac).unwrap();
+            let k = sh.kin(&z).unwrap();
+            let axes = [Vector3::x(), Vector3::y(), Vector3::z()].map(|a| (k.pose.rotation * a).z.abs());
+            let (j, c) = axes.iter().enumerate().fold((0, 0.0), |b, (j, &c)| if c > b.1 { (j, c) } else { b });
+            faces.insert(j);
+            let sine = c.min(1.0).acos().sin();
+            assert!((v[face[0]].hypot(v[face[1]]) - sine).abs() < 1e-9, "{:?} vs {sine}", (v[face[0]], v[face[1]]));
+        }
+        assert!(faces.len() > 1, "random configurations all rested on the same face: {faces:?}");
     }
 
     #[test]
