@@ -431,7 +431,7 @@ fn stacking_puts_the_object_on_top() {
     // On a face, not on an edge: one of its frame axes is vertical.
     let r = p.object_pose.rotation.to_rotation_matrix().into_inner();
     let nearest = (0..3).map(|j| r[(2, j)].abs()).fold(0.0, f64::max).min(1.0).acos().to_degrees();
-    assert!(nearest < 1.5, "{nearest:.2}° from resting on a face");
+    assert!(nearest < 1.0, "{nearest:.2}° from resting on a face");
 }
 
 #[test]

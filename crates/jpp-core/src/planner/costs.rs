@@ -39,7 +39,10 @@ pub trait PlaceCost: Send + Sync {
     fn name(&self) -> &str;
     /// α of G = exp(−α H).
     fn alpha(&self) -> f64;
-    /// Whether the object may turn freely (SE(3)); otherwise it stays upright (SE(2)).
+    /// Whether the object may turn freely (SE(3)), onto any face of its
+    /// frame's box (the planner's `on_a_face` rows keep it resting on one,
+    /// within `PlannerOptions::upright_tolerance`); otherwise it stays
+    /// upright (SE(2)).
     fn free_orientation(&self) -> bool {
         false
     }
@@ -252,15 +255,25 @@ impl StackCost {
     pub fn new(scene: &SceneModel, xy: [f64; 2]) -> Self {
         let near = |p: &Point3<f64>| (p.x - xy[0]).hypot(p.y - xy[1]) < 0.06;
         let top = scene.clutter.iter().filter(|p| near(p)).map(|p| p.z).fold(scene.table.z, f64::max);
-        let band: Vec<&Point3<f64>> = scene.clutter.iter().filter(|p| p.z > top - 0.005).collect();
-        // Grow the top face from its points near `xy` (breadth first).
+        const LINK: f64 = 0.015;
+        let band: Vec<&Point3<f64>> = scene.clutter.iter().filter(|p| (p.z - top).abs() < 0.005).collect();
+        // Grow the top face from its points near `xy`, looking for
+        // neighbours in the 3 × 3 cells of a LINK-sized grid around each.
+        let cell = |p: &Point3<f64>| ((p.x / LINK).floor() as i64, (p.y / LINK).floor() as i64);
+        let mut grid: std::collections::HashMap<(i64, i64), Vec<usize>> = std::collections::HashMap::new();
+        for (i, p) in band.iter().enumerate() {
+            grid.entry(cell(p)).or_default().push(i);
+        }
         let mut joined: Vec<bool> = band.iter().map(|p| near(p)).collect();
-        let mut queue: Vec<usize> = (0..band.len()).filter(|&i| joined[i]).collect();
-        while let Some(i) = queue.pop() {
-            for j in 0..band.len() {
-                if !joined[j] && (band[i].xy() - band[j].xy()).norm() < 0.015 {
-                    joined[j] = true;
-                    queue.push(j);
+        let mut stack: Vec<usize> = (0..band.len()).filter(|&i| joined[i]).collect();
+        while let Some(i) = stack.pop() {
+            let (cx, cy) = cell(band[i]);
+            for key in (cx - 1..=cx + 1).flat_map(|x| (cy - 1..=cy + 1).map(move |y| (x, y))) {
+                for &j in grid.get(&key).map_or(&[][..], |v| v.as_slice()) {
+                    if !joined[j] && (band[i].xy() - band[j].xy()).norm() < LINK {
+                        joined[j] = true;
+                        stack.push(j);
+                    }
                 }
             }
         }

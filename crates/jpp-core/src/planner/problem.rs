@@ -1006,6 +1006,16 @@ pub(crate) mod tests {
         // Nothing within 6 cm: the table, at the point itself.
         let s = crate::planner::StackCost::new(&sh.scene, [0.3, 0.5]);
         assert_eq!((s.top(), s.centre()), (0.0, [0.3, 0.5]));
+        // A taller box 1 cm beside it, more than 6 cm from the point: its
+        // top does not join the face (that would move the centre 4 cm).
+        // The rows of its seen sides at the face's height, 1 cm from the
+        // face's edge, do, and move it a few millimetres.
+        let mut scene = sh.scene.clone();
+        scene.clutter.extend(box_cloud([0.54, 0.40, 0.0], [0.04, 0.04, 0.1]));
+        let s = crate::planner::StackCost::new(&scene, [0.43, 0.40]);
+        assert!((s.top() - 0.12).abs() < 0.006, "top {}", s.top());
+        let [x, y] = s.centre();
+        assert!((x - 0.45).hypot(y - 0.40) < 0.01, "centred at ({x:.3}, {y:.3}) with a taller neighbour");
     }
 
     /// The face constraint's two values are the sine of the tilt from the
