@@ -327,22 +327,20 @@ impl PlaceCost for StackCost {
         // The centre pulled over the stack: the mean of the collision
         // points (the frame's origin is the seen cloud's centroid, biased
         // towards the camera), or the origin without points.
-        let (dx, dy) = match points.len() {
-            0 => (c.x - self.xy[0], c.y - self.xy[1]),
-            n => {
-                let m = points.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / n as f64;
-                (m.x - self.xy[0], m.y - self.xy[1])
-            }
-        };
-        if points.is_empty() {
-            grad.force.x += self.stiffness * dx;
-            grad.force.y += self.stiffness * dy;
+        let (dx, dy) = if points.is_empty() {
+            let (dx, dy) = (c.x - self.xy[0], c.y - self.xy[1]);
+            grad.force += Vector3::new(dx, dy, 0.0) * self.stiffness;
+            (dx, dy)
         } else {
-            let g = Vector3::new(dx, dy, 0.0) * (self.stiffness / points.len() as f64);
+            let n = points.len() as f64;
+            let m = points.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / n;
+            let (dx, dy) = (m.x - self.xy[0], m.y - self.xy[1]);
+            let g = Vector3::new(dx, dy, 0.0) * (self.stiffness / n);
             for p in points {
                 grad.add_point(&c, p, &g);
             }
-        }
+            (dx, dy)
+        };
         let mut value = h + 0.5 * self.stiffness * (dx * dx + dy * dy);
         if let Some((i, low)) = points.iter().enumerate().min_by(|a, b| a.1.z.total_cmp(&b.1.z)) {
             let dz = low.z - self.top;
