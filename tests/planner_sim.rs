@@ -350,14 +350,20 @@ fn joint_planning_does_better_than_sequential_when_the_target_is_out_of_reach() 
     // planning both together trades some grasp score for reach. Per scene
     // either may place nearer; over the six, joint finds more plans and a
     // higher summed task likelihood (Eq. 6, 0 without a plan: the paper's
-    // Fig. 8 metric at the planned pose).
+    // Fig. 8 metric at the planned pose). And on every scene where both
+    // plan at the same object clearance, joint's objective is no worse
+    // than sequential's: the two-stage solution is one of its candidates
+    // (`PlannerOptions::staged_start`; without it joint ended worse on its
+    // own objective in most of jpp-sim's unreachable-target trials).
     let planner = Planner::bundled().unwrap();
     let opts = PlannerOptions::default();
     let (mut found, mut likelihood) = ([0usize; 2], [0.0f64; 2]);
+    let mut compared = 0;
     for k in 0..6 {
         let (scene, steps) = jpp_sim::bench::trial_scene(jpp_sim::bench::Suite::UnreachableTarget, k, 1).unwrap();
         let (id, task) = &steps[0];
         let clouds = observe(&scene, id, "place", observe_seed(1, k, 0)).unwrap();
+        let mut plans = Vec::new();
         for (i, kind) in [PlannerKind::Joint, PlannerKind::Sequential].into_iter().enumerate() {
             let p = planner.plan(&clouds, task, kind, &opts).unwrap();
             if p.succeeded() {
@@ -365,8 +371,20 @@ fn joint_planning_does_better_than_sequential_when_the_target_is_out_of_reach() 
                 found[i] += 1;
                 likelihood[i] += p.place_likelihood;
             }
+            plans.push(p);
+        }
+        let (j, s) = (&plans[0], &plans[1]);
+        if j.succeeded() && s.succeeded() && j.object_clearance == s.object_clearance {
+            compared += 1;
+            assert!(
+                j.objective <= s.objective + 1e-9,
+                "trial {k}: joint's objective {:.4} is worse than sequential's {:.4}",
+                j.objective,
+                s.objective
+            );
         }
     }
+    assert!(compared >= 3, "only {compared} scenes where both planned at the same clearance");
     println!(
         "plans joint {} sequential {}; likelihood joint {:.3} sequential {:.3}",
         found[0], found[1], likelihood[0], likelihood[1]

@@ -28,10 +28,13 @@ fn main() {
     // The three planners with the defaults, then the joint planner with
     // the carried object kept within 30° of upright, and with the placed
     // object's clearance at the 1 cm it was before change 10, and without
-    // change 11's retry at the fallback clearance, for what those cost.
+    // change 11's retry at the fallback clearance, and without change 17's
+    // staged start (the sequential solution among joint's), for what those
+    // cost.
     let level = PlannerOptions { carry_tilt: 30f64.to_radians(), ..PlannerOptions::default() };
     let close = PlannerOptions { object_clearance: 0.01, ..PlannerOptions::default() };
     let no_retry = PlannerOptions { fallback_clearance: 0.0, ..PlannerOptions::default() };
+    let unstaged = PlannerOptions { staged_start: false, ..PlannerOptions::default() };
     let mut rows: Vec<(String, PlannerKind, PlannerOptions, Vec<Timings>, usize)> = PlannerKind::ALL
         .iter()
         .map(|&k| (k.name().to_string(), k, PlannerOptions::default(), vec![], 0))
@@ -39,6 +42,7 @@ fn main() {
             ("joint, carry_tilt 30°".to_string(), PlannerKind::Joint, level, vec![], 0),
             ("joint, object_clearance 1 cm".to_string(), PlannerKind::Joint, close, vec![], 0),
             ("joint, no fallback".to_string(), PlannerKind::Joint, no_retry, vec![], 0),
+            ("joint, no staged start".to_string(), PlannerKind::Joint, unstaged, vec![], 0),
         ])
         .collect();
     let mut failures: std::collections::BTreeMap<String, usize> = Default::default();
@@ -94,11 +98,13 @@ fn main() {
     }
     println!(
         "\nmedian ratio joint / sequential = {:.2}, joint / sampling = {:.2}, joint with carry_tilt 30° / joint = {:.2}, \
-         joint / joint with object_clearance 1 cm = {:.2}, joint / joint without the fallback = {:.2}",
+         joint / joint with object_clearance 1 cm = {:.2}, joint / joint without the fallback = {:.2}, \
+         joint / joint without the staged start = {:.2}",
         medians[0] / medians[1],
         medians[0] / medians[2],
         medians[3] / medians[0],
         medians[0] / medians[4],
-        medians[0] / medians[5]
+        medians[0] / medians[5],
+        medians[0] / medians[6]
     );
 }

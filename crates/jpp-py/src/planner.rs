@@ -505,7 +505,7 @@ fn interruptible<T: Send + 'static>(py: Python<'_>, work: impl FnOnce() -> T + S
 }
 
 /// The objective's weights a request may set: −grasp_weight·ln F −
-/// place_weight·ln L (None keeps the planner's default, 1 each).
+/// place_weight·ln L (None keeps the planner's defaults, 1 and 0.5).
 #[derive(Clone, Copy)]
 struct Weights {
     grasp: Option<f64>,
@@ -635,9 +635,9 @@ impl Planner {
     /// clouds were seen from, if known; `grasp_camera`, where the grasp
     /// cloud was, if another camera saw it. The same `seed` gives the same plan.
     /// `grasp_weight` and `place_weight` weigh the objective's two terms,
-    /// −w_g ln P(grasp) − w_p ln L(placement) (default 1 and 1, the
-    /// paper's; a higher `place_weight` buys placements nearer the task's
-    /// optimum with grasps less likely to hold).
+    /// −w_g ln P(grasp) − w_p ln L(placement) (default 1 and 0.5; the
+    /// paper's are 1 and 1; a higher `place_weight` buys placements nearer
+    /// the task's optimum with grasps less likely to hold).
     /// A plan that is infeasible, unreachable or without a path is returned
     /// with that `status` and a `reason`; bad input raises.
     #[pyo3(signature = (object_cloud, place_cloud, grasp_cloud=None, *, table, task, planner="joint", camera=None, grasp_camera=None, seed=0, deadline=None, plan_motion=true, start=None, grasp_weight=None, place_weight=None))]

@@ -158,15 +158,18 @@ def test_custom_cost_with_torque_plans_as_the_builtin(planner: jpp.Planner, scen
     # binding hands the torque over as the built-in cost's.
     goal, yaw, w = np.array([0.45, 0.30, 0.1]), 0.6, 0.5
     builtin, custom = (
-        planner.plan(scene.object, scene.place, scene.grasp, table=scene.table, task=task, plan_motion=False)
+        planner.plan(
+            scene.object, scene.place, scene.grasp, table=scene.table, task=task, plan_motion=False, place_weight=1.0
+        )
         for task in (jpp.TargetPose(goal, yaw, w), eq6(goal, yaw, w))
     )
     assert builtin.status == custom.status == "success"
-    # Positions a few millimetres apart at most: with the placement weighted
-    # 1 : 1 against the grasp (the default) the target term is shallow near
-    # the optimum, and the floating-point differences between the two costs
-    # let the multi-start end on slightly different grasps. The yaw, which
-    # only the torque turns (w = 0.5 makes its term steep), is the sharp check.
+    # Positions a few millimetres apart at most: even with the placement
+    # weighted 1 : 1 against the grasp (the paper's; the default, 0.5, is
+    # shallower still) the target term is shallow near the optimum, and the
+    # floating-point differences between the two costs let the multi-start
+    # end on slightly different grasps. The yaw, which only the torque
+    # turns (w = 0.5 makes its term steep), is the sharp check.
     assert np.linalg.norm(builtin.object_pose[:3, 3] - custom.object_pose[:3, 3]) < 5e-3
 
     def yaw_of(p: jpp.Plan) -> float:

@@ -36,6 +36,7 @@ fn set(bench: &mut Bench, key: &str, v: f64) -> anyhow::Result<()> {
         "grasp_starts" => o.grasp_starts = v as usize,
         "places_per_grasp" => o.places_per_grasp = v as usize,
         "joint_grasp_pool" => o.joint_grasp_pool = v as usize,
+        "staged_start" => o.staged_start = v > 0.0,
         "grasp_samples" => o.grasp_samples = v as usize,
         "grasp_backoff" => o.grasp_backoff = v,
         "transfer_clearance" => o.transfer_clearance = v,

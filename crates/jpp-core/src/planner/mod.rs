@@ -9,7 +9,9 @@
 //!   ──motion (Cartesian segments + RRT-Connect)──▶ Plan
 //! ```
 //!
-//! - [`PlannerKind::Joint`] solves grasp and placement together.
+//! - [`PlannerKind::Joint`] solves grasp and placement together, from
+//!   paired grasp and placement starts and from the two-stage solution
+//!   (`PlannerOptions::staged_start`), which is also a candidate.
 //! - [`PlannerKind::Sequential`] solves the grasp alone (grasp cost and
 //!   grasp-side constraints), freezes it, then solves the placement.
 //! - [`PlannerKind::Sampling`] pairs MDN grasps with footprint placements,
@@ -60,13 +62,17 @@ pub struct PlannerOptions {
     pub min_grasp_probability: f64,
     /// Weight of −ln p(grasp) under the MDN prior (0: the classifier alone).
     pub prior_weight: f64,
-    /// Weight of α H (placement). At 1, the default, the objective is the
-    /// paper's −ln F − ln L (the log of the probability that both succeed).
-    /// The paper's code uses 15 : 1; with jpp's classifier that bought reach
-    /// with grasps that drop: in jpp-sim's `unreachable-target` over six
-    /// seeds (180 trials) 53 joint plans succeeded at 5 and 82 at 1
-    /// (sequential 49 and 54), on `clutter-pack` (80 trials) 29 and 28
-    /// (sequential 24 and 23; `docs/results_analysis.md`).
+    /// Weight of α H (placement). At 1 the objective is the paper's
+    /// −ln F − ln L (the log of the probability that both succeed, were L
+    /// one); the paper's code uses 15 : 1. With jpp's classifier 15 bought
+    /// reach with grasps that drop. The default, 0.5, was chosen in jpp-sim
+    /// once the joint solve found its optima (`staged_start`): over six
+    /// scene seeds × planner seeds 0–2, the joint planner placed 470 of 540
+    /// `unreachable-target` and 246 of 288 `clutter-pack` runs at 0.5,
+    /// against 453 and 244 at 1 (sequential 443 and 239 at 0.5, 435 and 239
+    /// at 1); the likelihood at the executed pose was 0.110 against 0.116
+    /// (`docs/results_analysis.md`, change 17). A task whose placement
+    /// matters more than a sure grasp wants a higher weight.
     pub place_weight: f64,
     /// SDF clearance of the placed object's points (metres). It covers the
     /// models' errors (the place SDF's unseen backs, the mirrored object
@@ -134,6 +140,11 @@ pub struct PlannerOptions {
     pub places_per_grasp: usize,
     /// Best grasps whose placements the joint planner pairs and ranks.
     pub joint_grasp_pool: usize,
+    /// The joint planner also solves the two-stage way (the best grasp
+    /// alone, then the placement for it, as the sequential planner does)
+    /// and starts the joint solve from that solution too, so that it never
+    /// ends worse on its own objective than picking first.
+    pub staged_start: bool,
     /// Footprint placements tried by IK for the sequential planner's grasp
     /// (half as many per grasp for the joint planner's pool).
     pub place_tries: usize,
@@ -211,7 +222,7 @@ impl Default for PlannerOptions {
             grasp_weight: 1.0,
             prior_weight: 0.25,
             min_grasp_probability: 0.0,
-            place_weight: 1.0,
+            place_weight: 0.5,
             object_clearance: 0.03,
             stack_clearance: 0.01,
             fallback_clearance: 0.01,
@@ -228,6 +239,7 @@ impl Default for PlannerOptions {
             grasp_starts: 3,
             places_per_grasp: 2,
             joint_grasp_pool: 12,
+            staged_start: true,
             place_tries: 32,
             sampling_grasps: 30,
             sampling_places: 15,
@@ -565,7 +577,7 @@ impl Planner {
         }
         let t_solve = Instant::now();
         let outcome = match kind {
-            PlannerKind::Joint => self.solve_joint(&sh, &full, &grasps, opts)?,
+            PlannerKind::Joint => self.solve_joint(&sh, &full, &grasps, &home, opts)?,
             PlannerKind::Sequential => self.solve_sequential(&sh, &grasps, &home, opts)?,
             PlannerKind::Sampling => self.solve_sampling(&sh, &full, &grasps, opts)?,
         };
@@ -779,13 +791,7 @@ impl Planner {
             .collect();
         let feasible = solved.iter().filter(|s| s.violation <= tol).count();
         let mut solved = solved;
-        solved.sort_by(|a, b| {
-            (a.violation > tol).cmp(&(b.violation > tol)).then(if a.violation > tol {
-                a.violation.total_cmp(&b.violation)
-            } else {
-                a.objective.total_cmp(&b.objective)
-            })
-        });
+        sort_solved(&mut solved, tol);
         Ok((solved, (starts.len(), feasible)))
     }
 
@@ -794,6 +800,7 @@ impl Planner {
         sh: &Arc<Shared>,
         full: &Problem,
         grasps: &[GraspStart],
+        home: &[f64],
         opts: &PlannerOptions,
     ) -> Result<Outcome> {
         // Starts paired by the joint objective: for each of the best grasps,
@@ -808,12 +815,31 @@ impl Planner {
                 self.place_starts(sh, g, opts.places_per_grasp, opts.place_tries / 2, opts.seed ^ i as u64)
             })
             .collect();
-        if pairs.is_empty() {
-            return Ok(Err((PlanStatus::Unreachable, no_place_reason(pool), 0)));
+        // The two-stage solution (the best grasp alone, then the placement
+        // for it: the sequential planner's) is a point of the same problem.
+        // It joins the candidates and is one more start, so the joint solve
+        // never ends worse on its own objective than picking first would
+        // have. (Only the best: the stage's other solutions, near copies of
+        // it, would take the motion attempts from the joint solve's own.)
+        let mut staged: Vec<Solved> = Vec::new();
+        let (mut staged_starts, mut staged_feasible) = (0, 0);
+        if opts.staged_start
+            && let Ok((solved, (n, f))) = self.solve_sequential(sh, grasps, home, opts)?
+        {
+            (staged_starts, staged_feasible) = (n, f);
+            staged = solved.into_iter().take(1).filter(|s| s.violation <= tol).map(|s| rescore(full, s.z)).collect();
         }
-        let starts: Vec<Vec<f64>> =
+        if pairs.is_empty() && staged.is_empty() {
+            return Ok(Err((PlanStatus::Unreachable, no_place_reason(pool), staged_starts)));
+        }
+        let mut starts: Vec<Vec<f64>> =
             rank(full, pairs, tol).into_iter().take(opts.grasp_starts * opts.places_per_grasp).collect();
-        Ok(Ok(self.best_of(full, &starts, &opts.solver, tol)?))
+        starts.extend(staged.iter().map(|s| s.z.clone()));
+        let (mut solved, (n, feasible)) = self.best_of(full, &starts, &opts.solver, tol)?;
+        let counts = (n + staged_starts, feasible + staged_feasible);
+        solved.extend(staged);
+        sort_solved(&mut solved, tol);
+        Ok(Ok((solved, counts)))
     }
 
     fn solve_sequential(
@@ -1292,6 +1318,25 @@ fn rank(problem: &Problem, zs: Vec<Vec<f64>>, tol: f64) -> Vec<Vec<f64>> {
         .collect();
     scored.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
     scored.into_iter().map(|s| s.2).collect()
+}
+
+/// Feasible first, by objective; then the rest, least violating first.
+fn sort_solved(solved: &mut [Solved], tol: f64) {
+    solved.sort_by(|a, b| {
+        (a.violation > tol).cmp(&(b.violation > tol)).then(if a.violation > tol {
+            a.violation.total_cmp(&b.violation)
+        } else {
+            a.objective.total_cmp(&b.objective)
+        })
+    });
+}
+
+/// `z` scored on `problem` (objective, worst violation).
+fn rescore(problem: &Problem, z: Vec<f64>) -> Solved {
+    let mut grad = vec![0.0; z.len()];
+    let objective = problem.eval_cost(&z, &mut grad).ok().filter(|f| f.is_finite()).unwrap_or(f64::INFINITY);
+    let violation = margins(problem, &z).map(|m| worst(&m)).unwrap_or(f64::INFINITY);
+    Solved { z, objective, violation }
 }
 
 /// Largest joint difference.

@@ -155,13 +155,15 @@ pub struct Plan {
     pub trajectory: Vec<Segment>,
     /// Seconds per stage.
     pub timings: Timings,
-    /// Candidates tried: solver starts (joint; sequential: both stages
+    /// Candidates tried: solver starts (joint: its own and its staged
+    /// solve's, `PlannerOptions::staged_start`; sequential: both stages
     /// together), or sampled grasp × placement pairs (sampling); both
     /// attempts' where the planner retried at the fallback clearance (as
     /// are the timings).
     pub starts: usize,
-    /// Solves that ended feasible (sequential: of the placement stage;
-    /// sampling: of the refined pairs).
+    /// Solves that ended feasible (joint: its own and the staged solve's
+    /// placement stage; sequential: of the placement stage; sampling: of
+    /// the refined pairs).
     pub feasible_starts: usize,
 }
 
