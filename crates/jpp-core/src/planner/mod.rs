@@ -1307,17 +1307,9 @@ impl Planner {
 /// Candidate points, best first: those meeting every constraint (within
 /// `tol`) before the rest, each group by objective; ties keep their order.
 fn rank(problem: &Problem, zs: Vec<Vec<f64>>, tol: f64) -> Vec<Vec<f64>> {
-    let mut scored: Vec<(bool, f64, Vec<f64>)> = zs
-        .into_par_iter()
-        .map(|z| {
-            let mut grad = vec![0.0; z.len()];
-            let f = problem.eval_cost(&z, &mut grad).unwrap_or(f64::INFINITY);
-            let v = margins(problem, &z).map(|m| worst(&m)).unwrap_or(f64::INFINITY);
-            (v > tol, if f.is_finite() { f } else { f64::INFINITY }, z)
-        })
-        .collect();
-    scored.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
-    scored.into_iter().map(|s| s.2).collect()
+    let mut scored: Vec<Solved> = zs.into_par_iter().map(|z| rescore(problem, z)).collect();
+    scored.sort_by(|a, b| (a.violation > tol).cmp(&(b.violation > tol)).then(a.objective.total_cmp(&b.objective)));
+    scored.into_iter().map(|s| s.z).collect()
 }
 
 /// Feasible first, by objective; then the rest, least violating first.
