@@ -823,11 +823,16 @@ impl Planner {
         // it, would take the motion attempts from the joint solve's own.)
         let mut staged: Vec<Solved> = Vec::new();
         let (mut staged_starts, mut staged_feasible) = (0, 0);
-        if opts.staged_start
-            && let Ok((solved, (n, f))) = self.solve_sequential(sh, grasps, home, opts)?
-        {
-            (staged_starts, staged_feasible) = (n, f);
-            staged = solved.into_iter().take(1).filter(|s| s.violation <= tol).map(|s| rescore(full, s.z)).collect();
+        if opts.staged_start {
+            match self.solve_sequential(sh, grasps, home, opts)? {
+                Ok((solved, (n, f))) => {
+                    (staged_starts, staged_feasible) = (n, f);
+                    staged =
+                        solved.into_iter().take(1).filter(|s| s.violation <= tol).map(|s| rescore(full, s.z)).collect();
+                }
+                // No placement for its grasp: its grasp solves still count.
+                Err((_, _, n)) => staged_starts = n,
+            }
         }
         if pairs.is_empty() && staged.is_empty() {
             return Ok(Err((PlanStatus::Unreachable, no_place_reason(pool), staged_starts)));
