@@ -69,12 +69,17 @@ fn every_cloud_format_gives_the_in_memory_field_and_the_brute_force_distances() 
         files.push((path, 1));
     }
 
-    for fill_arg in [FillArg::None, FillArg::Occlusion, FillArg::Support] {
+    for fill_arg in [FillArg::None, FillArg::Occlusion, FillArg::Support, FillArg::Tabletop] {
         let a = args(PathBuf::new(), PathBuf::new(), fill_arg);
         let fill = match fill_arg {
             FillArg::None => Fill::Surface,
             FillArg::Occlusion => Fill::Occlusion { camera: Point3::from(a.camera.unwrap()), thickness: a.thickness },
             FillArg::Support => Fill::Support { table_z: a.table_z.unwrap() },
+            FillArg::Tabletop => Fill::Tabletop {
+                camera: Point3::from(a.camera.unwrap()),
+                thickness: a.thickness,
+                table_z: a.table_z.unwrap(),
+            },
         };
         let grid = Grid::from_bounds(Point3::from(a.min), Point3::from(a.max), a.voxel_size).unwrap();
         let points: Vec<Point3<f64>> = pts.iter().map(|&p| Point3::from(p)).collect();
@@ -112,5 +117,22 @@ fn every_cloud_format_gives_the_in_memory_field_and_the_brute_force_distances() 
             assert_eq!(meta.occupied_voxels, want.occupied_voxels());
             assert_eq!(meta.dims, [8, 8, 8]);
         }
+    }
+}
+
+#[test]
+fn a_fill_without_its_camera_or_table_is_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out.npy");
+    for (fill, camera, table_z, says) in [
+        (FillArg::Occlusion, None, Some(0.1), "--fill occlusion needs --camera"),
+        (FillArg::Support, Some([1.0, 0.0, 1.0]), None, "--fill support needs --table-z"),
+        (FillArg::Tabletop, None, Some(0.1), "--fill tabletop needs --camera X,Y,Z and --table-z"),
+        (FillArg::Tabletop, Some([1.0, 0.0, 1.0]), None, "--fill tabletop needs --camera X,Y,Z and --table-z"),
+    ] {
+        let a = SdfArgs { camera, table_z, ..args(dir.path().join("missing.ply"), out.clone(), fill) };
+        let e = run(&a).unwrap_err().to_string();
+        assert!(e.contains(says), "{fill:?}: {e}");
+        assert!(!out.exists(), "nothing is written");
     }
 }

@@ -29,20 +29,23 @@ fn main() {
     // the carried object kept within 30° of upright, and with the placed
     // object's clearance at the 1 cm it was before change 10, and without
     // change 11's retry at the fallback clearance, and without change 17's
-    // staged start (the sequential solution among joint's), for what those
-    // cost.
+    // staged start (the sequential solution among joint's), and without the
+    // place camera (change 18: the place SDF filled only down to the table,
+    // not behind what the camera saw), for what those cost.
     let level = PlannerOptions { carry_tilt: 30f64.to_radians(), ..PlannerOptions::default() };
     let close = PlannerOptions { object_clearance: 0.01, ..PlannerOptions::default() };
     let no_retry = PlannerOptions { fallback_clearance: 0.0, ..PlannerOptions::default() };
     let unstaged = PlannerOptions { staged_start: false, ..PlannerOptions::default() };
-    let mut rows: Vec<(String, PlannerKind, PlannerOptions, Vec<Timings>, usize)> = PlannerKind::ALL
+    // (label, planner, options, whether the clouds keep the place camera, times, plans found)
+    let mut rows: Vec<(String, PlannerKind, PlannerOptions, bool, Vec<Timings>, usize)> = PlannerKind::ALL
         .iter()
-        .map(|&k| (k.name().to_string(), k, PlannerOptions::default(), vec![], 0))
+        .map(|&k| (k.name().to_string(), k, PlannerOptions::default(), true, vec![], 0))
         .chain([
-            ("joint, carry_tilt 30°".to_string(), PlannerKind::Joint, level, vec![], 0),
-            ("joint, object_clearance 1 cm".to_string(), PlannerKind::Joint, close, vec![], 0),
-            ("joint, no fallback".to_string(), PlannerKind::Joint, no_retry, vec![], 0),
-            ("joint, no staged start".to_string(), PlannerKind::Joint, unstaged, vec![], 0),
+            ("joint, carry_tilt 30°".to_string(), PlannerKind::Joint, level, true, vec![], 0),
+            ("joint, object_clearance 1 cm".to_string(), PlannerKind::Joint, close, true, vec![], 0),
+            ("joint, no fallback".to_string(), PlannerKind::Joint, no_retry, true, vec![], 0),
+            ("joint, no staged start".to_string(), PlannerKind::Joint, unstaged, true, vec![], 0),
+            ("joint, no place camera".to_string(), PlannerKind::Joint, PlannerOptions::default(), false, vec![], 0),
         ])
         .collect();
     let mut failures: std::collections::BTreeMap<String, usize> = Default::default();
@@ -56,9 +59,10 @@ fn main() {
         };
         let scene = generate(&cfg).unwrap();
         let clouds = observe(&scene, "target", "place", s).unwrap();
+        let blind = jpp_core::planner::Scene { camera: None, ..clouds.clone() };
         clutter.push(cfg.place_clutter);
-        for (label, kind, opts, times, ok) in &mut rows {
-            let plan = planner.plan(&clouds, &task, *kind, opts).unwrap();
+        for (label, kind, opts, camera, times, ok) in &mut rows {
+            let plan = planner.plan(if *camera { &clouds } else { &blind }, &task, *kind, opts).unwrap();
             times.push(plan.timings);
             *ok += plan.succeeded() as usize;
             if !plan.succeeded() {
@@ -76,7 +80,7 @@ fn main() {
     println!("| planner | plans found | total median | mean ± std | p95 | SDF | priors | solve | motion |");
     println!("|---|---|---|---|---|---|---|---|---|");
     let mut medians = Vec::new();
-    for (label, _, _, times, ok) in &rows {
+    for (label, _, _, _, times, ok) in &rows {
         let total = stats(times.iter().map(|t| t.total).collect());
         let med = |f: fn(&Timings) -> f64| stats(times.iter().map(f).collect()).0;
         medians.push(total.0);
@@ -99,12 +103,13 @@ fn main() {
     println!(
         "\nmedian ratio joint / sequential = {:.2}, joint / sampling = {:.2}, joint with carry_tilt 30° / joint = {:.2}, \
          joint / joint with object_clearance 1 cm = {:.2}, joint / joint without the fallback = {:.2}, \
-         joint / joint without the staged start = {:.2}",
+         joint / joint without the staged start = {:.2}, joint / joint without the place camera = {:.2}",
         medians[0] / medians[1],
         medians[0] / medians[2],
         medians[3] / medians[0],
         medians[0] / medians[4],
         medians[0] / medians[5],
-        medians[0] / medians[6]
+        medians[0] / medians[6],
+        medians[0] / medians[7]
     );
 }

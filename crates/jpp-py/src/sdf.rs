@@ -39,7 +39,14 @@ fn fill_of(name: &str, camera: Option<[f64; 3]>, thickness: f64, table_z: Option
             thickness,
         },
         "support" => Fill::Support { table_z: table_z.ok_or_else(|| invalid("fill='support' needs table_z"))? },
-        other => return Err(invalid(format!("unknown fill '{other}': expected none, occlusion or support"))),
+        "tabletop" => Fill::Tabletop {
+            camera: camera.ok_or_else(|| invalid("fill='tabletop' needs camera=(x, y, z)"))?.into(),
+            thickness,
+            table_z: table_z.ok_or_else(|| invalid("fill='tabletop' needs table_z"))?,
+        },
+        other => {
+            return Err(invalid(format!("unknown fill '{other}': expected none, occlusion, support or tabletop")));
+        }
     };
     fill.validate().map_err(|e| invalid(e.to_string()))?;
     Ok(fill)
@@ -90,8 +97,9 @@ impl Sdf {
     ///
     /// `fill` marks voxels beyond the seen surface as occupied: `"none"`
     /// (the surface only), `"occlusion"` (up to `thickness` behind the
-    /// surface as seen from `camera`) or `"support"` (down to the plane
-    /// `z = table_z`). A NaN or infinite point is an error unless
+    /// surface as seen from `camera`), `"support"` (down to the plane
+    /// `z = table_z`) or `"tabletop"` (both: behind the surface, and down
+    /// to the table under that). A NaN or infinite point is an error unless
     /// `drop_non_finite=True`, which drops (and counts) them, as a depth
     /// camera's missing returns; points outside the grid are dropped and
     /// counted in `last_update`.

@@ -101,6 +101,23 @@ def test_add_and_remove_are_exact_inverses() -> None:
     assert np.array_equal(sdf.distances(), only_a)
 
 
+def test_tabletop_is_the_occlusion_fill_with_the_columns_under_it() -> None:
+    # A wall of points seen from -x and above: behind it and down to the table.
+    wall = np.array([[0.03, 0.005 + 0.01 * j, 0.05 + 0.005 * k] for j in range(8) for k in range(6)])
+    camera, table_z = (-0.5, 0.04, 0.6), 0.0
+    occlusion = jpp.Sdf.from_cloud(wall, H, BOUNDS, fill="occlusion", camera=camera, thickness=0.03)
+    tabletop = jpp.Sdf.from_cloud(wall, H, BOUNDS, fill="tabletop", camera=camera, thickness=0.03, table_z=table_z)
+    support = jpp.Sdf.from_cloud(wall, H, BOUNDS, fill="support", table_z=table_z)
+    assert tabletop.fill == "tabletop"
+    nx, ny, nz = tabletop.distances().shape
+    occ = {name: {(i, j, k) for i in range(nx) for j in range(ny) for k in range(nz) if s.is_occupied(i, j, k)}
+           for name, s in (("occlusion", occlusion), ("tabletop", tabletop), ("support", support))}
+    # Every occlusion voxel, and every voxel under one down to the table's, and nothing else.
+    want = {(i, j, kk) for (i, j, k) in occ["occlusion"] for kk in range(0, k + 1)}
+    assert occ["tabletop"] == want
+    assert occ["support"] < occ["tabletop"], "the wall's own columns are in it, and more behind"
+
+
 def test_bad_input_is_named() -> None:
     with pytest.raises(jpp.InvalidInputError, match=r"shape \(N, 3\), got \(4,\)"):
         jpp.Sdf.from_cloud([1.0, 2.0, 3.0, 4.0], H, BOUNDS)
@@ -110,6 +127,8 @@ def test_bad_input_is_named() -> None:
         jpp.Sdf.from_cloud([[0.01, 0.01, 0.01]], -1.0, BOUNDS)
     with pytest.raises(jpp.InvalidInputError, match="needs camera"):
         jpp.Sdf.from_cloud([[0.01, 0.01, 0.01]], H, BOUNDS, fill="occlusion")
+    with pytest.raises(jpp.InvalidInputError, match="fill='tabletop' needs table_z"):
+        jpp.Sdf.from_cloud([[0.01, 0.01, 0.01]], H, BOUNDS, fill="tabletop", camera=(0.0, 0.0, 1.0))
     with pytest.raises(jpp.InvalidInputError, match="unknown fill"):
         jpp.Sdf.from_cloud([[0.01, 0.01, 0.01]], H, BOUNDS, fill="solid")
     # A depth camera's missing returns can be dropped instead, and are counted.

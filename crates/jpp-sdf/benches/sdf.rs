@@ -114,6 +114,10 @@ fn build(c: &mut Criterion) {
     g.bench_function("jpp_occlusion", |b| {
         b.iter(|| Sdf::from_points(grid.clone(), TRUNCATION, black_box(&scene.points), &occlusion).unwrap())
     });
+    let tabletop = Fill::Tabletop { camera: scene.camera, thickness: 0.03, table_z: scene.table_z };
+    g.bench_function("jpp_tabletop", |b| {
+        b.iter(|| Sdf::from_points(grid.clone(), TRUNCATION, black_box(&scene.points), &tabletop).unwrap())
+    });
     let (sdf, _) = Sdf::from_points(grid.clone(), TRUNCATION, &scene.points, &Fill::Surface).unwrap();
     let occ: Vec<bool> = (0..grid.len()).map(|i| sdf.is_occupied(grid.coords(i))).collect();
     g.sample_size(10);

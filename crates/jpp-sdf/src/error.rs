@@ -45,7 +45,7 @@ pub enum Error {
     /// A fill mode parameter is not finite or out of range.
     #[error("invalid {fill} fill: {parameter} = {value}")]
     InvalidFill {
-        /// The fill mode (`occlusion`, `support`).
+        /// The fill mode (`occlusion`, `support`, `tabletop`).
         fill: &'static str,
         /// The offending parameter.
         parameter: &'static str,

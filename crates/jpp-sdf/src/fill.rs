@@ -18,6 +18,13 @@
 //!   the table plane, as if everything stood on the table. Right for a
 //!   tabletop object whose underside the camera cannot see (the object being
 //!   placed); wrong for overhangs (a mug handle, a lid), which it fills in.
+//! - [`Fill::Tabletop`]: both: the voxels behind each surface voxel along
+//!   the camera ray up to `thickness`, and under every one of them its
+//!   column down to the table. Right for a single depth view of objects
+//!   standing on a table (the planner's place scene): their unseen backs
+//!   are solid, and, unlike the occlusion fill alone, whose ray shadows
+//!   slant down and away from the camera, the solid has no overhang that a
+//!   vertical descent onto the table would cut through.
 //!
 //! A fill is a function of the surface *voxel*, not of the exact point, so
 //! that adding and removing clouds is exactly additive (see [`crate::Sdf`]).
@@ -45,16 +52,27 @@ pub enum Fill {
         /// Height of the supporting plane (metres).
         table_z: f64,
     },
+    /// [`Fill::Occlusion`]'s voxels, each with its column down to the plane
+    /// `z = table_z`, as [`Fill::Support`] fills it.
+    Tabletop {
+        /// Camera origin in world coordinates (metres).
+        camera: Point3<f64>,
+        /// How far behind the surface the solid extends (metres, ≥ 0).
+        thickness: f64,
+        /// Height of the supporting plane (metres).
+        table_z: f64,
+    },
 }
 
 impl Fill {
     /// The name used on the command line and in files: `none`, `occlusion`,
-    /// `support`.
+    /// `support`, `tabletop`.
     pub fn name(&self) -> &'static str {
         match self {
             Fill::Surface => "none",
             Fill::Occlusion { .. } => "occlusion",
             Fill::Support { .. } => "support",
+            Fill::Tabletop { .. } => "tabletop",
         }
     }
 
@@ -62,20 +80,11 @@ impl Fill {
     pub fn validate(&self) -> Result<()> {
         match *self {
             Fill::Surface => Ok(()),
-            Fill::Occlusion { camera, thickness } => {
-                if let Some(value) = camera.iter().copied().find(|v| !v.is_finite()) {
-                    return Err(Error::InvalidFill { fill: "occlusion", parameter: "camera", value });
-                }
-                if !(thickness.is_finite() && thickness >= 0.0) {
-                    return Err(Error::InvalidFill { fill: "occlusion", parameter: "thickness", value: thickness });
-                }
-                Ok(())
-            }
-            Fill::Support { table_z } => {
-                if !table_z.is_finite() {
-                    return Err(Error::InvalidFill { fill: "support", parameter: "table_z", value: table_z });
-                }
-                Ok(())
+            Fill::Occlusion { camera, thickness } => check_ray(self.name(), camera, thickness),
+            Fill::Support { table_z } => check_table(self.name(), table_z),
+            Fill::Tabletop { camera, thickness, table_z } => {
+                check_ray(self.name(), camera, thickness)?;
+                check_table(self.name(), table_z)
             }
         }
     }
@@ -87,15 +96,52 @@ impl Fill {
         match *self {
             Fill::Surface => {}
             Fill::Occlusion { camera, thickness } => occlusion_ray(grid, v, camera, thickness, out),
-            Fill::Support { table_z } => {
-                let k_table = ((table_z - grid.min().z) / grid.voxel_size()).floor();
-                // Clamp below the grid to 0; a table above `v` fills nothing.
-                let k_table = if k_table < 0.0 { 0 } else { k_table.min(usize::MAX as f64) as usize };
-                for k in (k_table..v[2]).rev() {
-                    out.push(grid.index([v[0], v[1], k]) as u32);
+            Fill::Support { table_z } => column_below(grid, v, table_z, out),
+            Fill::Tabletop { camera, thickness, table_z } => {
+                let start = out.len();
+                occlusion_ray(grid, v, camera, thickness, out);
+                // Under each column the ray crosses, from below its lowest
+                // voxel on the ray (once per column: every voxel comes once).
+                let ray: Vec<[usize; 3]> = out[start - 1..].iter().map(|&i| grid.coords(i as usize)).collect();
+                let mut columns: Vec<[usize; 2]> = Vec::new();
+                for c in &ray {
+                    if columns.contains(&[c[0], c[1]]) {
+                        continue;
+                    }
+                    columns.push([c[0], c[1]]);
+                    let lowest = ray.iter().filter(|d| d[..2] == c[..2]).map(|d| d[2]).min().unwrap_or(c[2]);
+                    column_below(grid, [c[0], c[1], lowest], table_z, out);
                 }
             }
         }
+    }
+}
+
+fn check_ray(fill: &'static str, camera: Point3<f64>, thickness: f64) -> Result<()> {
+    if let Some(value) = camera.iter().copied().find(|v| !v.is_finite()) {
+        return Err(Error::InvalidFill { fill, parameter: "camera", value });
+    }
+    if !(thickness.is_finite() && thickness >= 0.0) {
+        return Err(Error::InvalidFill { fill, parameter: "thickness", value: thickness });
+    }
+    Ok(())
+}
+
+fn check_table(fill: &'static str, table_z: f64) -> Result<()> {
+    if !table_z.is_finite() {
+        return Err(Error::InvalidFill { fill, parameter: "table_z", value: table_z });
+    }
+    Ok(())
+}
+
+/// The voxels of `v`'s column below it, down to the one holding the plane
+/// `z = table_z` (none where the table is above `v`), top first.
+fn column_below(grid: &Grid, v: [usize; 3], table_z: f64, out: &mut Vec<u32>) {
+    let k_table = ((table_z - grid.min().z) / grid.voxel_size()).floor();
+    // Clamp below the grid to 0; a table above `v` fills nothing.
+    let k_table = if k_table < 0.0 { 0 } else { k_table.min(usize::MAX as f64) as usize };
+    for k in (k_table..v[2]).rev() {
+        out.push(grid.index([v[0], v[1], k]) as u32);
     }
 }
 
@@ -177,11 +223,42 @@ mod tests {
     }
 
     #[test]
+    fn tabletop_fills_under_the_occlusion_ray_once_per_voxel() {
+        let g = grid();
+        let camera = Point3::new(-1.0, 0.055, 1.0);
+        let (thickness, table_z) = (0.04, 0.021);
+        let mut out = vec![];
+        Fill::Tabletop { camera, thickness, table_z }.voxels_of(&g, [5, 5, 8], &mut out);
+        let mut ray = vec![];
+        Fill::Occlusion { camera, thickness }.voxels_of(&g, [5, 5, 8], &mut ray);
+        assert_eq!(out[0], ray[0], "the surface voxel comes first");
+        let mut unique = out.clone();
+        unique.sort_unstable();
+        unique.dedup();
+        assert_eq!(unique.len(), out.len(), "every voxel once");
+        // Independently: a voxel is filled iff it is on the ray, or below a
+        // ray voxel of its column and not below the table's voxel (k = 2).
+        let rays: Vec<[usize; 3]> = ray.iter().map(|&i| g.coords(i as usize)).collect();
+        for i in 0..g.len() {
+            let c = g.coords(i);
+            let expected = rays.contains(&c) || (c[2] >= 2 && rays.iter().any(|r| r[..2] == c[..2] && r[2] > c[2]));
+            assert_eq!(unique.binary_search(&(i as u32)).is_ok(), expected, "voxel {c:?}");
+        }
+        assert!(out.len() > 2 * ray.len(), "the ray slants down, so its columns add voxels");
+    }
+
+    #[test]
     fn invalid_parameters_are_rejected() {
         let bad = Fill::Occlusion { camera: Point3::new(f64::NAN, 0.0, 0.0), thickness: 0.1 };
         assert!(matches!(bad.validate(), Err(Error::InvalidFill { parameter: "camera", .. })));
         let bad = Fill::Occlusion { camera: Point3::origin(), thickness: -1.0 };
         assert!(matches!(bad.validate(), Err(Error::InvalidFill { parameter: "thickness", .. })));
         assert!(Fill::Support { table_z: f64::INFINITY }.validate().is_err());
+        let tabletop = |thickness, table_z| Fill::Tabletop { camera: Point3::origin(), thickness, table_z };
+        assert!(tabletop(0.03, 0.0).validate().is_ok());
+        let bad = tabletop(0.03, f64::NAN);
+        assert!(matches!(bad.validate(), Err(Error::InvalidFill { fill: "tabletop", parameter: "table_z", .. })));
+        let bad = tabletop(-0.1, 0.0);
+        assert!(matches!(bad.validate(), Err(Error::InvalidFill { fill: "tabletop", parameter: "thickness", .. })));
     }
 }

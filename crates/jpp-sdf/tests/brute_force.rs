@@ -58,4 +58,14 @@ proptest! {
         let camera = Point3::new(cam[0], cam[1], cam[2]);
         check(grid, &fr, t, Fill::Occlusion { camera, thickness: thick })?;
     }
+
+    #[test]
+    fn tabletop_fill_matches_reference(
+        grid in grid(), fr in fractions(12), t in 0.5f64..8.0,
+        cam in [-2.0f64..3.0, -2.0f64..3.0, -2.0f64..3.0], thick in 0.0f64..0.5, tz in -0.2f64..1.2,
+    ) {
+        let camera = Point3::new(cam[0], cam[1], cam[2]);
+        let table_z = grid.min().z + tz * (grid.max().z - grid.min().z);
+        check(grid, &fr, t, Fill::Tabletop { camera, thickness: thick, table_z })?;
+    }
 }

@@ -9,14 +9,19 @@ use nalgebra::Point3;
 use proptest::prelude::*;
 
 fn fill_strategy() -> impl Strategy<Value = u8> {
-    0u8..3
+    0u8..4
 }
 
 fn make_fill(kind: u8, grid: &Grid) -> Fill {
     match kind {
         0 => Fill::Surface,
         1 => Fill::Support { table_z: grid.min().z + 0.3 * (grid.max().z - grid.min().z) },
-        _ => Fill::Occlusion { camera: grid.min() - (grid.max() - grid.min()), thickness: 3.0 * grid.voxel_size() },
+        2 => Fill::Occlusion { camera: grid.min() - (grid.max() - grid.min()), thickness: 3.0 * grid.voxel_size() },
+        _ => Fill::Tabletop {
+            camera: grid.min() - (grid.max() - grid.min()),
+            thickness: 3.0 * grid.voxel_size(),
+            table_z: grid.min().z + 0.3 * (grid.max().z - grid.min().z),
+        },
     }
 }
 
@@ -53,7 +58,7 @@ proptest! {
         assert_same_field(&sdf, &rebuilt);
         // And one batch of all present points per fill is the same again.
         let mut batched = Sdf::new(grid, truncation).unwrap();
-        for kind in 0..3u8 {
+        for kind in 0..4u8 {
             let pts: Vec<Point3<f64>> = present.iter().filter(|&&c| clouds[c].1 == make_fill(kind, batched.grid()))
                 .flat_map(|&c| clouds[c].0.clone()).collect();
             let fill = make_fill(kind, batched.grid());

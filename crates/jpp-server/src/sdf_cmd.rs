@@ -21,6 +21,9 @@ pub enum FillArg {
     Occlusion,
     /// Each surface voxel's column down to --table-z.
     Support,
+    /// Both: behind each surface as for occlusion, and down to --table-z
+    /// under that (objects standing on a table, seen from --camera).
+    Tabletop,
 }
 
 /// Arguments of `jpp sdf`.
@@ -41,13 +44,13 @@ pub struct SdfArgs {
     /// How observed points become occupied voxels.
     #[arg(long, value_enum, default_value_t = FillArg::None)]
     pub fill: FillArg,
-    /// Camera origin X,Y,Z (metres); required by --fill occlusion.
+    /// Camera origin X,Y,Z (metres); required by --fill occlusion and tabletop.
     #[arg(long, value_parser = parse_xyz, allow_hyphen_values = true)]
     pub camera: Option<[f64; 3]>,
-    /// Depth of solid behind each seen surface for --fill occlusion (metres).
+    /// Depth of solid behind each seen surface for --fill occlusion and tabletop (metres).
     #[arg(long, default_value_t = 0.03)]
     pub thickness: f64,
-    /// Table plane height (metres); required by --fill support.
+    /// Table plane height (metres); required by --fill support and tabletop.
     #[arg(long, allow_hyphen_values = true)]
     pub table_z: Option<f64>,
     /// Distances are clamped to ± this (metres).
@@ -136,6 +139,12 @@ pub fn run(args: &SdfArgs) -> Result<SdfReport> {
             let Some(table_z) = args.table_z else { bail!("--fill support needs --table-z Z") };
             Fill::Support { table_z }
         }
+        FillArg::Tabletop => {
+            let (Some(c), Some(table_z)) = (args.camera, args.table_z) else {
+                bail!("--fill tabletop needs --camera X,Y,Z and --table-z Z")
+            };
+            Fill::Tabletop { camera: Point3::from(c), thickness: args.thickness, table_z }
+        }
     };
     fill.validate()?;
     let grid = Grid::from_bounds(Point3::from(args.min), Point3::from(args.max), args.voxel_size)?;
@@ -166,6 +175,7 @@ pub fn run(args: &SdfArgs) -> Result<SdfReport> {
     let (camera, thickness, table_z) = match fill {
         Fill::Occlusion { camera, thickness } => (Some(camera.into()), Some(thickness), None),
         Fill::Support { table_z } => (None, None, Some(table_z)),
+        Fill::Tabletop { camera, thickness, table_z } => (Some(camera.into()), Some(thickness), Some(table_z)),
         _ => (None, None, None),
     };
     let meta = SdfMeta {

@@ -4,7 +4,8 @@
 //! One depth camera looks at each table from the robot's side, above it
 //! (like a head camera); the pick view gives the segmented object cloud and
 //! the grasp-scene cloud (everything else it sees), the place view the
-//! place-scene cloud. The planner never sees the simulator's geometry.
+//! place-scene cloud and the place camera's origin. The planner never sees
+//! the simulator's geometry.
 
 use jpp_core::planner::{self, Plan};
 use nalgebra::Point3;
@@ -38,7 +39,8 @@ pub fn observe(scene: &Scene, object: &str, place_table: &str, seed: u64) -> Res
         .ok_or_else(|| Error::Invalid(format!("object {object:?} stands on no table")))?;
     let place = scene.table(place_table).ok_or_else(|| Error::Invalid(format!("no table named {place_table:?}")))?;
     let pick_view = render(scene, &table_camera(pick), seed)?;
-    let place_view = render(scene, &table_camera(place), seed ^ 0x9e37_79b9)?;
+    let place_cam = table_camera(place);
+    let place_view = render(scene, &place_cam, seed ^ 0x9e37_79b9)?;
     let object_cloud = pick_view.object_cloud(i);
     let grasp_cloud: Vec<Point3<f64>> = pick_view.environment_cloud(Some(i));
     let place_cloud = place_view.environment_cloud(Some(i));
@@ -52,7 +54,12 @@ pub fn observe(scene: &Scene, object: &str, place_table: &str, seed: u64) -> Res
             max: [place.centre[0] + hx, place.centre[1] + hy],
             z: place.height,
         },
-        camera: None,
+        // The place camera's origin, so that the place SDF fills the
+        // clutter's unseen backs (`tabletop`): the target corner lies
+        // behind the clutter as this camera sees it. The grasp SDF keeps the
+        // support fill: filling behind what the pick camera saw doubled the
+        // grasps that did not rise (docs/results_analysis.md).
+        camera: Some(Point3::from(place_cam.pose.iso().translation.vector)),
         grasp_camera: None,
     })
 }

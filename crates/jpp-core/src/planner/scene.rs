@@ -77,8 +77,10 @@ pub struct Scene {
     /// The placement table.
     pub table: Table,
     /// Camera origin of the place cloud, if known: the place SDF's voxels
-    /// are then filled behind what the camera saw (`occlusion`); else down
-    /// to the table (`support`).
+    /// are then filled `occlusion_thickness` behind what the camera saw and
+    /// down to the table under that (`tabletop`: the clutter's unseen backs
+    /// are solid); else only down to the table (`support`: what the camera
+    /// did not see of the clutter is free).
     pub camera: Option<Point3<f64>>,
     /// Camera origin of the grasp cloud, if known (the same fill for the
     /// grasp SDF). The pick and place views often come from different
@@ -95,7 +97,12 @@ pub struct SceneOptions {
     pub truncation: f64,
     /// Points at most this far above a supporting plane belong to the plane (metres).
     pub plane_band: f64,
-    /// Occlusion fill depth behind seen surfaces, with a camera (metres).
+    /// Depth of the solid behind seen surfaces, with a camera (metres; the
+    /// `tabletop` fill, [`Scene::camera`]). In jpp-sim's unreachable-target
+    /// trials (six scene seeds × planner seeds 0–2) 2, 3 and 5 cm placed
+    /// 472, 481 and 467 of 540 against 470 without the fill; 3 cm halved
+    /// the releases that failed (34 → 17) and left more trials without a
+    /// plan (6 → 16) (`docs/results_analysis.md`, change 18).
     pub occlusion_thickness: f64,
     /// Voxel size of the object's collision points (metres).
     pub object_voxel: f64,
@@ -114,7 +121,7 @@ impl Default for SceneOptions {
             voxel_size: 0.005,
             truncation: 0.1,
             plane_band: 0.01,
-            occlusion_thickness: 0.06,
+            occlusion_thickness: 0.03,
             object_voxel: 0.01,
             max_object_points: 160,
             mirror_object: true,
@@ -147,8 +154,16 @@ pub struct SceneModel {
     pub table: Table,
     /// The object.
     pub object: ObjectModel,
-    /// Place-scene points above the table plane (the clutter).
+    /// Place-scene points above the table plane (the clutter): the place
+    /// cloud's first, then those of the objects placed since
+    /// ([`add_placed`](Self::add_placed)).
     pub clutter: Vec<Point3<f64>>,
+    /// How many of `clutter` came from the place cloud.
+    pub seen_clutter: usize,
+    /// How the place cloud's points fill the place SDF (`tabletop` with its
+    /// camera, else `support`; placed objects' points, complete models,
+    /// always `support`).
+    pub place_fill: Fill,
     /// SDF of the clutter (None when there is none: everything is free).
     pub place_sdf: Option<Sdf>,
     /// Grasp-scene points above the object's support plane.
@@ -180,26 +195,39 @@ fn check_cloud(name: &str, points: &[Point3<f64>], allow_empty: bool) -> Result<
 
 /// The SDF of `points`, on a grid around them (None for no points).
 fn scene_sdf(points: &[Point3<f64>], fill: Fill, opts: &SceneOptions) -> Result<Option<Sdf>> {
-    if points.is_empty() {
-        return Ok(None);
-    }
+    scene_sdf_of(&[(points, fill)], opts)
+}
+
+/// The SDF of several point sets, each with its fill, on a grid around all
+/// of them (None for no points).
+fn scene_sdf_of(parts: &[(&[Point3<f64>], Fill)], opts: &SceneOptions) -> Result<Option<Sdf>> {
     let mut lo = Vector3::repeat(f64::INFINITY);
     let mut hi = Vector3::repeat(f64::NEG_INFINITY);
-    for p in points {
-        lo = lo.inf(&p.coords);
-        hi = hi.sup(&p.coords);
+    for (points, fill) in parts {
+        for p in *points {
+            lo = lo.inf(&p.coords);
+            hi = hi.sup(&p.coords);
+        }
+        if let (false, Fill::Support { table_z } | Fill::Tabletop { table_z, .. }) = (points.is_empty(), fill) {
+            lo.z = lo.z.min(*table_z);
+        }
     }
-    if let Fill::Support { table_z } = fill {
-        lo.z = lo.z.min(table_z);
+    if lo.x > hi.x {
+        return Ok(None);
     }
     let pad = Vector3::repeat(opts.truncation * 0.5 + 2.0 * opts.voxel_size);
     let grid = Grid::from_bounds(Point3::from(lo - pad), Point3::from(hi + pad), opts.voxel_size)?;
-    Ok(Some(Sdf::from_points(grid, opts.truncation, points, &fill)?.0))
+    let Some(((first, fill), rest)) = parts.split_first() else { return Ok(None) };
+    let mut sdf = Sdf::from_points(grid, opts.truncation, first, fill)?.0;
+    for (points, fill) in rest {
+        sdf.add_points(points, fill)?;
+    }
+    Ok(Some(sdf))
 }
 
 fn fill_for(camera: Option<Point3<f64>>, support_z: f64, opts: &SceneOptions) -> Fill {
     match camera {
-        Some(camera) => Fill::Occlusion { camera, thickness: opts.occlusion_thickness },
+        Some(camera) => Fill::Tabletop { camera, thickness: opts.occlusion_thickness, table_z: support_z },
         None => Fill::Support { table_z: support_z },
     }
 }
@@ -304,14 +332,17 @@ impl SceneModel {
         let table = scene.table;
         let clutter: Vec<Point3<f64>> =
             scene.place.iter().filter(|p| p.z > table.z + opts.plane_band).copied().collect();
-        let place_sdf = scene_sdf(&clutter, fill_for(scene.camera, table.z, opts), opts)?;
+        let place_fill = fill_for(scene.camera, table.z, opts);
+        let place_sdf = scene_sdf(&clutter, place_fill, opts)?;
         let grasp_clutter: Vec<Point3<f64>> =
             scene.grasp.iter().flatten().filter(|p| p.z > support_z + opts.plane_band).copied().collect();
         let grasp_sdf = scene_sdf(&grasp_clutter, fill_for(scene.grasp_camera, support_z, opts), opts)?;
         Ok(Self {
             table,
             object,
+            seen_clutter: clutter.len(),
             clutter,
+            place_fill,
             place_sdf,
             grasp_clutter,
             grasp_sdf,
@@ -349,7 +380,12 @@ impl SceneModel {
             Some(sdf) if above.iter().all(|p| sdf.grid().voxel_of(p).is_some()) => {
                 sdf.add_points(&above, &Fill::Support { table_z: table.z })?;
             }
-            _ => self.place_sdf = scene_sdf(&self.clutter, Fill::Support { table_z: table.z }, &self.options)?,
+            // Outside the grid: a grid around everything, each part with its fill.
+            _ => {
+                let (seen, placed) = self.clutter.split_at(self.seen_clutter);
+                let support = Fill::Support { table_z: table.z };
+                self.place_sdf = scene_sdf_of(&[(seen, self.place_fill), (placed, support)], &self.options)?;
+            }
         }
         Ok(())
     }
@@ -463,6 +499,41 @@ mod tests {
         assert!(at(None, 0.58) > 0.015 && at(None, 0.62) > 0.015, "{} {}", at(None, 0.58), at(None, 0.62));
         let e = SceneModel::build(&scene(Some(Point3::new(f64::NAN, 0.0, 1.0))), &SceneOptions::default()).unwrap_err();
         assert!(e.to_string().contains("grasp camera origin is not finite"), "{e}");
+    }
+
+    /// With the place camera, the clutter's unseen back is solid (the
+    /// `tabletop` fill), and stays so when a placed object outside the grid
+    /// makes `add_placed` rebuild the SDF.
+    #[test]
+    fn the_place_camera_fills_the_clutters_unseen_back() {
+        // The half of a can's side that faces −x, seen from −x and above.
+        let shell: Vec<Point3<f64>> = can(0.5, 0.35, 0.04, 0.12).into_iter().filter(|p| p.z < 0.119).collect();
+        let scene = |camera| Scene {
+            object: can(0.5, -0.4, 0.03, 0.1),
+            place: shell.clone(),
+            grasp: None,
+            table: Table { min: [0.1, 0.1], max: [0.75, 0.6], z: 0.0 },
+            camera,
+            grasp_camera: None,
+        };
+        // Under 2 cm behind the seen side (x = 0.46 here), inside the real
+        // can; the 3 cm fill along the camera's rays reaches it.
+        let behind = Point3::new(0.478, 0.35, 0.03);
+        let at = |m: &SceneModel, p: &Point3<f64>| m.place_sdf.as_ref().unwrap().field().sample(p).distance;
+        let unseen = SceneModel::build(&scene(None), &SceneOptions::default()).unwrap();
+        assert_eq!(unseen.place_fill.name(), "support");
+        assert!(at(&unseen, &behind) > 0.01, "without a camera the back is free: {}", at(&unseen, &behind));
+        let mut seen = SceneModel::build(&scene(Some(Point3::new(0.0, 0.35, 0.6))), &SceneOptions::default()).unwrap();
+        assert_eq!(seen.place_fill.name(), "tabletop");
+        assert!(at(&seen, &behind) <= 0.0, "{}", at(&seen, &behind));
+        // A can placed far off the grid: rebuilt, the back still solid and
+        // the placed can (a complete model, support fill) solid too.
+        let placed = can(0.2, 0.2, 0.03, 0.1);
+        assert!(placed.iter().any(|p| seen.place_sdf.as_ref().unwrap().grid().voxel_of(p).is_none()));
+        seen.add_placed(&placed).unwrap();
+        assert_eq!(seen.seen_clutter, unseen.clutter.len());
+        assert!(at(&seen, &behind) <= 0.0, "after the rebuild: {}", at(&seen, &behind));
+        assert!(at(&seen, &Point3::new(0.2, 0.2, 0.05)) <= 0.0);
     }
 
     #[test]

@@ -25,7 +25,7 @@ pub fn place(grid: &Grid, fr: &[[f64; 3]]) -> Vec<Point3<f64>> {
 
 /// Occupancy by definition: the voxels holding points, then their fill,
 /// checked voxel by voxel with independent geometry (segment–box slab test
-/// for occlusion, the column rule for support).
+/// for occlusion, the column rule for support, both for tabletop).
 pub fn reference_occupancy(grid: &Grid, points: &[Point3<f64>], fill: &Fill) -> Vec<bool> {
     let mut occ = vec![false; grid.len()];
     let surface: Vec<[usize; 3]> = points.iter().filter_map(|p| grid.voxel_of(p)).collect();
@@ -43,20 +43,42 @@ pub fn reference_occupancy(grid: &Grid, points: &[Point3<f64>], fill: &Fill) -> 
                 }
             }
             Fill::Occlusion { camera, thickness } => {
-                let c = grid.voxel_center(s);
-                let d = (c - camera).normalize();
-                let end = c + d * thickness;
-                for (i, o) in occ.iter_mut().enumerate() {
-                    let v = grid.coords(i);
-                    let lo = grid.min() + Vector3::from(v.map(|x| x as f64)) * h;
-                    if segment_hits_box(&c, &end, &lo, &(lo + Vector3::repeat(h))) {
-                        *o = true;
+                for v in shadow(grid, s, camera, thickness) {
+                    occ[grid.index(v)] = true;
+                }
+            }
+            Fill::Tabletop { camera, thickness, table_z } => {
+                // The shadow, and every voxel under a shadow voxel down to
+                // the table's.
+                let k_table = ((table_z - grid.min().z) / h).floor();
+                for v in shadow(grid, s, camera, thickness) {
+                    occ[grid.index(v)] = true;
+                    for k in 0..v[2] {
+                        if (k as f64) >= k_table {
+                            occ[grid.index([v[0], v[1], k])] = true;
+                        }
                     }
                 }
             }
         }
     }
     occ
+}
+
+/// The voxels whose boxes the segment from the centre of `s` to
+/// `thickness` further along the camera's ray meets (slab test).
+fn shadow(grid: &Grid, s: [usize; 3], camera: Point3<f64>, thickness: f64) -> Vec<[usize; 3]> {
+    let h = grid.voxel_size();
+    let c = grid.voxel_center(s);
+    let d = (c - camera).normalize();
+    let end = c + d * thickness;
+    (0..grid.len())
+        .map(|i| grid.coords(i))
+        .filter(|v| {
+            let lo = grid.min() + Vector3::from(v.map(|x| x as f64)) * h;
+            segment_hits_box(&c, &end, &lo, &(lo + Vector3::repeat(h)))
+        })
+        .collect()
 }
 
 fn segment_hits_box(a: &Point3<f64>, b: &Point3<f64>, lo: &Point3<f64>, hi: &Point3<f64>) -> bool {
