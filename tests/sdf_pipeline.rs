@@ -127,8 +127,8 @@ fn a_fill_without_its_camera_or_table_is_a_clear_error() {
     for (fill, camera, table_z, says) in [
         (FillArg::Occlusion, None, Some(0.1), "--fill occlusion needs --camera"),
         (FillArg::Support, Some([1.0, 0.0, 1.0]), None, "--fill support needs --table-z"),
-        (FillArg::Tabletop, None, Some(0.1), "--fill tabletop needs --camera X,Y,Z and --table-z"),
-        (FillArg::Tabletop, Some([1.0, 0.0, 1.0]), None, "--fill tabletop needs --camera X,Y,Z and --table-z"),
+        (FillArg::Tabletop, None, Some(0.1), "--fill tabletop needs --camera"),
+        (FillArg::Tabletop, Some([1.0, 0.0, 1.0]), None, "--fill tabletop needs --table-z"),
     ] {
         let a = SdfArgs { camera, table_z, ..args(dir.path().join("missing.ply"), out.clone(), fill) };
         let e = run(&a).unwrap_err().to_string();

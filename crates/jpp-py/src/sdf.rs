@@ -104,7 +104,7 @@ impl Sdf {
     /// camera's missing returns; points outside the grid are dropped and
     /// counted in `last_update`.
     #[staticmethod]
-    #[pyo3(signature = (points, voxel_size, bounds, truncation=0.1, fill="none", camera=None, thickness=0.06, table_z=None, drop_non_finite=false))]
+    #[pyo3(signature = (points, voxel_size, bounds, truncation=0.1, fill="none", camera=None, thickness=0.03, table_z=None, drop_non_finite=false))]
     #[allow(clippy::too_many_arguments)]
     fn from_cloud(
         py: Python<'_>,
@@ -220,7 +220,7 @@ impl Sdf {
         self.read().sdf.truncation()
     }
 
-    /// The fill mode: `none`, `occlusion` or `support`.
+    /// The fill mode: `none`, `occlusion`, `support` or `tabletop`.
     #[getter]
     fn fill(&self) -> &'static str {
         self.fill.name()

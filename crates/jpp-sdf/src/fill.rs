@@ -1,4 +1,4 @@
-//! How a partial-view cloud becomes occupancy: the three fill modes.
+//! How a partial-view cloud becomes occupancy: the four fill modes.
 //!
 //! A depth camera sees only the surfaces that face it, so the voxels holding
 //! observed points are a thin shell with nothing behind it. Treating the
@@ -11,9 +11,9 @@
 //! - [`Fill::Occlusion`]: each surface voxel also occupies the voxels behind
 //!   it along the camera ray through its centre, up to `thickness` metres:
 //!   the unknown space right behind a seen surface counts as solid. Right for
-//!   a single depth view of a cluttered scene, and the mode the planner uses
-//!   for its place and grasp scenes: it needs only the camera origin, and it
-//!   hides no free space farther than `thickness` behind a surface.
+//!   a single depth view of a cluttered scene: it needs only the camera
+//!   origin, and it hides no free space farther than `thickness` behind a
+//!   surface.
 //! - [`Fill::Support`]: each surface voxel also occupies its column down to
 //!   the table plane, as if everything stood on the table. Right for a
 //!   tabletop object whose underside the camera cannot see (the object being
@@ -21,7 +21,8 @@
 //! - [`Fill::Tabletop`]: both: the voxels behind each surface voxel along
 //!   the camera ray up to `thickness`, and under every one of them its
 //!   column down to the table. Right for a single depth view of objects
-//!   standing on a table (the planner's place scene): their unseen backs
+//!   standing on a table (the planner's place and grasp scenes, when it is
+//!   given their cameras; else it uses the support fill): their unseen backs
 //!   are solid, and, unlike the occlusion fill alone, whose ray shadows
 //!   slant down and away from the camera, the solid has no overhang that a
 //!   vertical descent onto the table would cut through.

@@ -96,13 +96,13 @@ pub struct SdfMeta {
     pub dims: [usize; 3],
     /// Distances are clamped to ± truncation (metres).
     pub truncation: f64,
-    /// Fill mode: none, occlusion or support.
+    /// Fill mode: none, occlusion, support or tabletop.
     pub fill: String,
-    /// Camera origin of an occlusion fill.
+    /// Camera origin of an occlusion or tabletop fill.
     pub camera: Option<[f64; 3]>,
-    /// Thickness of an occlusion fill (metres).
+    /// Thickness of an occlusion or tabletop fill (metres).
     pub thickness: Option<f64>,
-    /// Table height of a support fill (metres).
+    /// Table height of a support or tabletop fill (metres).
     pub table_z: Option<f64>,
     /// Points in the file.
     pub points: usize,
@@ -140,9 +140,8 @@ pub fn run(args: &SdfArgs) -> Result<SdfReport> {
             Fill::Support { table_z }
         }
         FillArg::Tabletop => {
-            let (Some(c), Some(table_z)) = (args.camera, args.table_z) else {
-                bail!("--fill tabletop needs --camera X,Y,Z and --table-z Z")
-            };
+            let Some(c) = args.camera else { bail!("--fill tabletop needs --camera X,Y,Z") };
+            let Some(table_z) = args.table_z else { bail!("--fill tabletop needs --table-z Z") };
             Fill::Tabletop { camera: Point3::from(c), thickness: args.thickness, table_z }
         }
     };

@@ -215,7 +215,17 @@ fn scene_sdf_of(parts: &[(&[Point3<f64>], Fill)], opts: &SceneOptions) -> Result
     if lo.x > hi.x {
         return Ok(None);
     }
-    let pad = Vector3::repeat(opts.truncation * 0.5 + 2.0 * opts.voxel_size);
+    // Room for the fill behind the points too, so that no ray is cut at
+    // the grid's edge (a rebuild on a larger grid would not cut it); the
+    // truncation's half covers the default 3 cm.
+    let behind = parts
+        .iter()
+        .map(|(_, f)| match f {
+            Fill::Occlusion { thickness, .. } | Fill::Tabletop { thickness, .. } => *thickness,
+            _ => 0.0,
+        })
+        .fold(0.0, f64::max);
+    let pad = Vector3::repeat((opts.truncation * 0.5).max(behind) + 2.0 * opts.voxel_size);
     let grid = Grid::from_bounds(Point3::from(lo - pad), Point3::from(hi + pad), opts.voxel_size)?;
     let Some(((first, fill), rest)) = parts.split_first() else { return Ok(None) };
     let mut sdf = Sdf::from_points(grid, opts.truncation, first, fill)?.0;
@@ -382,7 +392,7 @@ impl SceneModel {
             }
             // Outside the grid: a grid around everything, each part with its fill.
             _ => {
-                let (seen, placed) = self.clutter.split_at(self.seen_clutter);
+                let (seen, placed) = self.clutter.split_at(self.seen_clutter.min(self.clutter.len()));
                 let support = Fill::Support { table_z: table.z };
                 self.place_sdf = scene_sdf_of(&[(seen, self.place_fill), (placed, support)], &self.options)?;
             }

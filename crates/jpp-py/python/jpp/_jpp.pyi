@@ -56,7 +56,7 @@ class Sdf:
         truncation: float = 0.1,
         fill: str = "none",
         camera: npt.ArrayLike | None = None,
-        thickness: float = 0.06,
+        thickness: float = 0.03,
         table_z: float | None = None,
         drop_non_finite: bool = False,
     ) -> Sdf: ...
