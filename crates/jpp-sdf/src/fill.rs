@@ -102,16 +102,20 @@ impl Fill {
                 let start = out.len();
                 occlusion_ray(grid, v, camera, thickness, out);
                 // Under each column the ray crosses, from below its lowest
-                // voxel on the ray (once per column: every voxel comes once).
-                let ray: Vec<[usize; 3]> = out[start - 1..].iter().map(|&i| grid.coords(i as usize)).collect();
-                let mut columns: Vec<[usize; 2]> = Vec::new();
-                for c in &ray {
-                    if columns.contains(&[c[0], c[1]]) {
-                        continue;
+                // voxel on the ray. The ray steps one way only along each
+                // axis, so a column's ray voxels come one after another and
+                // the lowest is the first or the last of them; filling once
+                // per such run, every voxel comes once.
+                let end = out.len();
+                let mut first = start - 1;
+                for n in start - 1..end {
+                    let c = grid.coords(out[n] as usize);
+                    let run_ends = n + 1 == end || grid.coords(out[n + 1] as usize)[..2] != c[..2];
+                    if run_ends {
+                        let lowest = grid.coords(out[first] as usize)[2].min(c[2]);
+                        column_below(grid, [c[0], c[1], lowest], table_z, out);
+                        first = n + 1;
                     }
-                    columns.push([c[0], c[1]]);
-                    let lowest = ray.iter().filter(|d| d[..2] == c[..2]).map(|d| d[2]).min().unwrap_or(c[2]);
-                    column_below(grid, [c[0], c[1], lowest], table_z, out);
                 }
             }
         }
@@ -226,26 +230,29 @@ mod tests {
     #[test]
     fn tabletop_fills_under_the_occlusion_ray_once_per_voxel() {
         let g = grid();
-        let camera = Point3::new(-1.0, 0.055, 1.0);
         let (thickness, table_z) = (0.04, 0.021);
-        let mut out = vec![];
-        Fill::Tabletop { camera, thickness, table_z }.voxels_of(&g, [5, 5, 8], &mut out);
-        let mut ray = vec![];
-        Fill::Occlusion { camera, thickness }.voxels_of(&g, [5, 5, 8], &mut ray);
-        assert_eq!(out[0], ray[0], "the surface voxel comes first");
-        let mut unique = out.clone();
-        unique.sort_unstable();
-        unique.dedup();
-        assert_eq!(unique.len(), out.len(), "every voxel once");
-        // Independently: a voxel is filled iff it is on the ray, or below a
-        // ray voxel of its column and not below the table's voxel (k = 2).
-        let rays: Vec<[usize; 3]> = ray.iter().map(|&i| g.coords(i as usize)).collect();
-        for i in 0..g.len() {
-            let c = g.coords(i);
-            let expected = rays.contains(&c) || (c[2] >= 2 && rays.iter().any(|r| r[..2] == c[..2] && r[2] > c[2]));
-            assert_eq!(unique.binary_search(&(i as u32)).is_ok(), expected, "voxel {c:?}");
+        // Seen from above the ray slants down, from below it climbs: a
+        // column's lowest ray voxel is then the last of its run, or the first.
+        for (camera, v) in [(Point3::new(-1.0, 0.055, 1.0), [5, 5, 8]), (Point3::new(-1.0, 0.055, -1.0), [5, 5, 8])] {
+            let mut out = vec![];
+            Fill::Tabletop { camera, thickness, table_z }.voxels_of(&g, v, &mut out);
+            let mut ray = vec![];
+            Fill::Occlusion { camera, thickness }.voxels_of(&g, v, &mut ray);
+            assert_eq!(out[0], ray[0], "the surface voxel comes first");
+            let mut unique = out.clone();
+            unique.sort_unstable();
+            unique.dedup();
+            assert_eq!(unique.len(), out.len(), "every voxel once (camera {camera:?})");
+            // Independently: a voxel is filled iff it is on the ray, or below
+            // a ray voxel of its column and not below the table's voxel (k = 2).
+            let rays: Vec<[usize; 3]> = ray.iter().map(|&i| g.coords(i as usize)).collect();
+            for i in 0..g.len() {
+                let c = g.coords(i);
+                let expected = rays.contains(&c) || (c[2] >= 2 && rays.iter().any(|r| r[..2] == c[..2] && r[2] > c[2]));
+                assert_eq!(unique.binary_search(&(i as u32)).is_ok(), expected, "voxel {c:?} (camera {camera:?})");
+            }
+            assert!(out.len() > 2 * ray.len(), "the ray slants, so its columns add voxels");
         }
-        assert!(out.len() > 2 * ray.len(), "the ray slants down, so its columns add voxels");
     }
 
     #[test]
