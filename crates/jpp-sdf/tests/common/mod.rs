@@ -29,19 +29,11 @@ pub fn place(grid: &Grid, fr: &[[f64; 3]]) -> Vec<Point3<f64>> {
 pub fn reference_occupancy(grid: &Grid, points: &[Point3<f64>], fill: &Fill) -> Vec<bool> {
     let mut occ = vec![false; grid.len()];
     let surface: Vec<[usize; 3]> = points.iter().filter_map(|p| grid.voxel_of(p)).collect();
-    let h = grid.voxel_size();
     for &s in &surface {
         occ[grid.index(s)] = true;
         match *fill {
             Fill::Surface => {}
-            Fill::Support { table_z } => {
-                let k_table = ((table_z - grid.min().z) / h).floor();
-                for k in 0..s[2] {
-                    if (k as f64) >= k_table {
-                        occ[grid.index([s[0], s[1], k])] = true;
-                    }
-                }
-            }
+            Fill::Support { table_z } => mark_column_below(grid, s, table_z, &mut occ),
             Fill::Occlusion { camera, thickness } => {
                 for v in shadow(grid, s, camera, thickness) {
                     occ[grid.index(v)] = true;
@@ -50,19 +42,25 @@ pub fn reference_occupancy(grid: &Grid, points: &[Point3<f64>], fill: &Fill) -> 
             Fill::Tabletop { camera, thickness, table_z } => {
                 // The shadow, and every voxel under a shadow voxel down to
                 // the table's.
-                let k_table = ((table_z - grid.min().z) / h).floor();
                 for v in shadow(grid, s, camera, thickness) {
                     occ[grid.index(v)] = true;
-                    for k in 0..v[2] {
-                        if (k as f64) >= k_table {
-                            occ[grid.index([v[0], v[1], k])] = true;
-                        }
-                    }
+                    mark_column_below(grid, v, table_z, &mut occ);
                 }
             }
         }
     }
     occ
+}
+
+/// Marks the voxels under `v` in its column that are not below the voxel
+/// holding the plane `z = table_z`.
+fn mark_column_below(grid: &Grid, v: [usize; 3], table_z: f64, occ: &mut [bool]) {
+    let k_table = ((table_z - grid.min().z) / grid.voxel_size()).floor();
+    for k in 0..v[2] {
+        if (k as f64) >= k_table {
+            occ[grid.index([v[0], v[1], k])] = true;
+        }
+    }
 }
 
 /// The voxels whose boxes the segment from the centre of `s` to
