@@ -115,6 +115,96 @@ pub fn summarise(records: &[TrialRecord]) -> Vec<Summary> {
         .collect()
 }
 
+/// One planner against a baseline, trial by trial: every scene and
+/// planner seed that both planned. A pair is a win where the planner
+/// placed more steps than the baseline, a loss where fewer. Rates of a
+/// few hundred runs move by several points with the planner's seed alone
+/// (docs/results_analysis.md); the pairs say whether a difference is more
+/// than that.
+#[derive(Clone, Debug, Serialize)]
+pub struct Paired {
+    /// Suite name.
+    pub suite: String,
+    /// The planner compared.
+    pub planner: String,
+    /// The baseline it is compared with.
+    pub baseline: String,
+    /// Trials planned by both.
+    pub pairs: usize,
+    /// Trials where the planner placed more steps.
+    pub wins: usize,
+    /// Trials where the baseline placed more.
+    pub losses: usize,
+    /// The exact two-sided sign test on wins against losses (McNemar's
+    /// exact test where a trial is one step): the probability of a split
+    /// at least this uneven were the two planners equally good.
+    pub p_value: f64,
+}
+
+/// `planner` against every other planner of each suite, trial by trial.
+pub fn paired(records: &[TrialRecord], planner: &str) -> Vec<Paired> {
+    let placed = |r: &TrialRecord| r.steps.iter().filter(|s| s.place_success).count();
+    let mut out: Vec<Paired> = Vec::new();
+    for r in records.iter().filter(|r| r.planner != planner) {
+        let Some(mine) = records.iter().find(|m| {
+            m.planner == planner
+                && (m.suite.as_str(), m.seed, m.trial, m.planner_seed)
+                    == (r.suite.as_str(), r.seed, r.trial, r.planner_seed)
+        }) else {
+            continue;
+        };
+        let at = match out.iter().position(|p| p.suite == r.suite && p.baseline == r.planner) {
+            Some(i) => i,
+            None => {
+                out.push(Paired {
+                    suite: r.suite.clone(),
+                    planner: planner.to_string(),
+                    baseline: r.planner.clone(),
+                    pairs: 0,
+                    wins: 0,
+                    losses: 0,
+                    p_value: 1.0,
+                });
+                out.len() - 1
+            }
+        };
+        let p = &mut out[at];
+        p.pairs += 1;
+        match placed(mine).cmp(&placed(r)) {
+            std::cmp::Ordering::Greater => p.wins += 1,
+            std::cmp::Ordering::Less => p.losses += 1,
+            std::cmp::Ordering::Equal => {}
+        }
+    }
+    for p in &mut out {
+        p.p_value = sign_test(p.wins, p.losses);
+    }
+    out
+}
+
+/// Exact two-sided sign test: P(a split of `a + b` fair coin tosses at
+/// least as uneven as `a` : `b`) = min(1, 2 Σ_{i ≤ min(a, b)} C(n, i) / 2ⁿ),
+/// summed in logarithms so that no term underflows before it counts.
+pub fn sign_test(a: usize, b: usize) -> f64 {
+    let (n, k) = (a + b, a.min(b));
+    if n == 0 || 2 * k == n {
+        return 1.0;
+    }
+    let ln_half_n = n as f64 * 0.5f64.ln();
+    // ln C(n, i), i = 0..=k, by C(n, i) = C(n, i − 1) (n − i + 1) / i.
+    let mut ln_c = 0.0;
+    let mut terms = Vec::with_capacity(k + 1);
+    for i in 0..=k {
+        if i > 0 {
+            ln_c += ((n - i + 1) as f64 / i as f64).ln();
+        }
+        terms.push(ln_c + ln_half_n);
+    }
+    let top = terms.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let tail = top + terms.iter().map(|t| (t - top).exp()).sum::<f64>().ln();
+    (2.0 * tail.exp()).min(1.0)
+}
+
 fn pct(a: usize, b: usize) -> String {
     if b == 0 { "–".into() } else { format!("{:.0} % ({a}/{b})", 100.0 * a as f64 / b as f64) }
 }
@@ -131,8 +221,9 @@ fn paper(suite: &str, planner: &str) -> &'static str {
     }
 }
 
-/// The Markdown report: a table per suite, then the failure reasons.
-pub fn markdown(summaries: &[Summary], header: &str, plots: &[(String, String)]) -> String {
+/// The Markdown report: a table per suite, the planners compared trial by
+/// trial (`pairs`, from [`paired`]), then the failure reasons.
+pub fn markdown(summaries: &[Summary], pairs: &[Paired], header: &str, plots: &[(String, String)]) -> String {
     let mut out = String::from(header);
     let mut suites: Vec<&str> = summaries.iter().map(|s| s.suite.as_str()).collect();
     suites.dedup();
@@ -168,6 +259,23 @@ pub fn markdown(summaries: &[Summary], header: &str, plots: &[(String, String)])
                     format!("{:.0}–{:.0} %", 100.0 * lo, 100.0 * hi)
                 };
                 out += &format!("- {}: {}; {range}\n", s.planner, s.places_per_seed());
+            }
+        }
+        let compared: Vec<&Paired> = pairs.iter().filter(|p| p.suite == suite).collect();
+        if !compared.is_empty() {
+            out += "\nTrial by trial (the same scene and planner seed planned by both; a win places more steps):\n\n";
+            for p in compared {
+                out += &format!(
+                    "- {} against {}: more in {}, fewer in {}, as many in {} of {} trials; exact sign test, \
+                     two-sided, p = {:.2e}\n",
+                    p.planner,
+                    p.baseline,
+                    p.wins,
+                    p.losses,
+                    p.pairs - p.wins - p.losses,
+                    p.pairs,
+                    p.p_value
+                );
             }
         }
         for s in summaries.iter().filter(|s| s.suite == suite) {
@@ -304,4 +412,95 @@ pub fn likelihood_png(records: &[TrialRecord]) -> Result<Vec<u8>> {
         wr.write_image_data(&img.rgb).map_err(|e| Error::Io(e.to_string()))?;
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The reference: the same tail in exact integers (C(n, i) and 2ⁿ fit
+    /// in u128 up to n = 100).
+    fn exact(a: usize, b: usize) -> f64 {
+        let (n, k) = (a + b, a.min(b));
+        let mut c: u128 = 1;
+        let mut tail: u128 = 0;
+        for i in 0..=k {
+            if i > 0 {
+                c = c * (n - i + 1) as u128 / i as u128;
+            }
+            tail += c;
+        }
+        (2.0 * tail as f64 / (1u128 << n) as f64).min(1.0)
+    }
+
+    #[test]
+    fn the_sign_test_matches_exact_integer_arithmetic() {
+        // By hand: 1 of 10 is 2 (1 + 10) / 1024.
+        assert!((sign_test(1, 9) - 22.0 / 1024.0).abs() < 1e-15);
+        assert_eq!(sign_test(0, 0), 1.0);
+        assert_eq!(sign_test(5, 5), 1.0);
+        for n in 1..=100 {
+            for a in 0..=n {
+                let (got, want) = (sign_test(a, n - a), exact(a, n - a));
+                assert!((got - want).abs() <= 1e-10 * want, "{a} of {n}: {got} vs {want}");
+                assert_eq!(got, sign_test(n - a, a));
+            }
+        }
+        // Far past where 2⁻ⁿ underflows, the tail is still a number.
+        let p = sign_test(600, 1400);
+        assert!(p > 0.0 && p < 1e-60, "{p}");
+    }
+
+    fn record(suite: &str, planner: &str, trial: usize, planner_seed: u64, placed: &[bool]) -> TrialRecord {
+        let step = |ok: &bool| crate::bench::StepRecord {
+            object: "box".into(),
+            plan_status: "success".into(),
+            grasp_success: true,
+            place_success: *ok,
+            likelihood: 0.0,
+            planned_likelihood: 0.0,
+            grasp_probability: 0.5,
+            failure: if *ok { String::new() } else { "place: x".into() },
+            in_hand_shift: None,
+            grasp_offset: None,
+            release_error: None,
+            plan_seconds: [0.0; 5],
+        };
+        TrialRecord {
+            suite: suite.into(),
+            trial,
+            seed: 7,
+            planner: planner.into(),
+            planner_seed,
+            place_clutter: 4,
+            steps: placed.iter().map(step).collect(),
+        }
+    }
+
+    #[test]
+    fn pairs_are_the_same_trial_and_planner_seed_and_count_placed_steps() {
+        let (t, f) = (true, false);
+        let records = vec![
+            record("u", "joint", 0, 0, &[t]),
+            record("u", "sequential", 0, 0, &[f]),
+            record("u", "joint", 0, 1, &[f]),
+            record("u", "sequential", 0, 1, &[t]),
+            record("u", "joint", 1, 0, &[t]),
+            record("u", "sequential", 1, 0, &[t]),
+            record("u", "sampling", 1, 0, &[f]),
+            // No joint run of this one: not a pair.
+            record("u", "sequential", 2, 0, &[t]),
+            // Sequences: two placed against one.
+            record("s", "joint", 0, 0, &[t, t, f]),
+            record("s", "sequential", 0, 0, &[t, f]),
+        ];
+        let p = paired(&records, "joint");
+        let view: Vec<(&str, &str, usize, usize, usize)> =
+            p.iter().map(|p| (p.suite.as_str(), p.baseline.as_str(), p.pairs, p.wins, p.losses)).collect();
+        assert_eq!(view, [("u", "sequential", 3, 1, 1), ("u", "sampling", 1, 1, 0), ("s", "sequential", 1, 1, 0)]);
+        assert_eq!(p[0].p_value, 1.0);
+        assert_eq!(p[1].p_value, sign_test(1, 0));
+        let md = markdown(&summarise(&records), &p, "# t\n", &[]);
+        assert!(md.contains("joint against sequential: more in 1, fewer in 1, as many in 1 of 3 trials"), "{md}");
+    }
 }
