@@ -8,6 +8,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
+use jpp_core::planner::PlannerKind;
 use jpp_sim::bench::{Bench, Suite, TrialRecord};
 use jpp_sim::report::{likelihood_png, markdown, paired, summarise};
 
@@ -97,7 +98,10 @@ pub fn run(args: &BenchArgs) -> Result<String> {
         start.elapsed().as_secs_f64(),
         rayon::current_num_threads()
     );
-    write(&report_path, markdown(&summaries, &paired(&records, "joint"), &header, &plots).as_bytes())?;
+    write(
+        &report_path,
+        markdown(&summaries, &paired(&records, PlannerKind::Joint.name()), &header, &plots).as_bytes(),
+    )?;
     Ok(summaries
         .iter()
         .map(|s| {

@@ -7,6 +7,7 @@ use std::collections::BTreeMap;
 use serde::Serialize;
 
 use crate::bench::TrialRecord;
+use crate::eval::sign_test_p;
 use crate::{Error, Result};
 
 /// One suite × planner.
@@ -135,10 +136,15 @@ pub struct Paired {
     pub wins: usize,
     /// Trials where the baseline placed more.
     pub losses: usize,
+}
+
+impl Paired {
     /// The exact two-sided sign test on wins against losses (McNemar's
     /// exact test where a trial is one step): the probability of a split
     /// at least this uneven were the two planners equally good.
-    pub p_value: f64,
+    pub fn p_value(&self) -> f64 {
+        sign_test(self.wins, self.losses)
+    }
 }
 
 /// `planner` against every other planner of each suite, trial by trial.
@@ -163,7 +169,6 @@ pub fn paired(records: &[TrialRecord], planner: &str) -> Vec<Paired> {
                     pairs: 0,
                     wins: 0,
                     losses: 0,
-                    p_value: 1.0,
                 });
                 out.len() - 1
             }
@@ -176,33 +181,14 @@ pub fn paired(records: &[TrialRecord], planner: &str) -> Vec<Paired> {
             std::cmp::Ordering::Equal => {}
         }
     }
-    for p in &mut out {
-        p.p_value = sign_test(p.wins, p.losses);
-    }
     out
 }
 
-/// Exact two-sided sign test: P(a split of `a + b` fair coin tosses at
-/// least as uneven as `a` : `b`) = min(1, 2 Σ_{i ≤ min(a, b)} C(n, i) / 2ⁿ),
-/// summed in logarithms so that no term underflows before it counts.
+/// Exact two-sided sign test: the probability of a split of `a + b` fair
+/// coin tosses at least as uneven as `a` : `b`, twice the one-sided tail
+/// of [`sign_test_p`] for the larger side (at most 1).
 pub fn sign_test(a: usize, b: usize) -> f64 {
-    let (n, k) = (a + b, a.min(b));
-    if n == 0 || 2 * k == n {
-        return 1.0;
-    }
-    let ln_half_n = n as f64 * 0.5f64.ln();
-    // ln C(n, i), i = 0..=k, by C(n, i) = C(n, i − 1) (n − i + 1) / i.
-    let mut ln_c = 0.0;
-    let mut terms = Vec::with_capacity(k + 1);
-    for i in 0..=k {
-        if i > 0 {
-            ln_c += ((n - i + 1) as f64 / i as f64).ln();
-        }
-        terms.push(ln_c + ln_half_n);
-    }
-    let top = terms.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    let tail = top + terms.iter().map(|t| (t - top).exp()).sum::<f64>().ln();
-    (2.0 * tail.exp()).min(1.0)
+    (2.0 * sign_test_p(a.max(b), a.min(b))).min(1.0)
 }
 
 fn pct(a: usize, b: usize) -> String {
@@ -274,7 +260,7 @@ pub fn markdown(summaries: &[Summary], pairs: &[Paired], header: &str, plots: &[
                     p.losses,
                     p.pairs - p.wins - p.losses,
                     p.pairs,
-                    p.p_value
+                    p.p_value()
                 );
             }
         }
@@ -498,8 +484,8 @@ mod tests {
         let view: Vec<(&str, &str, usize, usize, usize)> =
             p.iter().map(|p| (p.suite.as_str(), p.baseline.as_str(), p.pairs, p.wins, p.losses)).collect();
         assert_eq!(view, [("u", "sequential", 3, 1, 1), ("u", "sampling", 1, 1, 0), ("s", "sequential", 1, 1, 0)]);
-        assert_eq!(p[0].p_value, 1.0);
-        assert_eq!(p[1].p_value, sign_test(1, 0));
+        assert_eq!(p[0].p_value(), 1.0);
+        assert_eq!(p[1].p_value(), sign_test(1, 0));
         let md = markdown(&summarise(&records), &p, "# t\n", &[]);
         assert!(md.contains("joint against sequential: more in 1, fewer in 1, as many in 1 of 3 trials"), "{md}");
     }
