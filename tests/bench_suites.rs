@@ -5,7 +5,7 @@
 
 use jpp_core::planner::PlannerKind;
 use jpp_sim::bench::{Bench, Suite, trial_scene};
-use jpp_sim::report::{likelihood_png, markdown, paired, summarise};
+use jpp_sim::report::{calibration, calibration_markdown, likelihood_png, markdown, paired, summarise};
 
 #[test]
 fn a_short_run_records_every_step_and_writes_a_report() {
@@ -52,6 +52,12 @@ fn a_short_run_records_every_step_and_writes_a_report() {
     // Only the suite run with several planner seeds lists them.
     assert_eq!(md.matches("Place successes per planner seed").count(), 1, "{md}");
     assert!(md.contains(&format!("{}/1 (seed 5)", by_seed[&5].0)), "{md}");
+    // Every executed grasp lands in one calibration bin, and every held one is counted.
+    let executed: Vec<_> = records.iter().flat_map(|r| &r.steps).filter(|s| s.plan_status == "success").collect();
+    let bins = calibration(&records);
+    assert_eq!(bins.iter().map(|b| b.grasps).sum::<usize>(), executed.len());
+    assert_eq!(bins.iter().map(|b| b.held).sum::<usize>(), executed.iter().filter(|s| s.grasp_success).count());
+    assert!(bins.is_empty() || calibration_markdown(&bins).contains("## The grasp term against execution"));
     let png = likelihood_png(&records[..2]).unwrap();
     assert_eq!(&png[1..4], b"PNG");
 }

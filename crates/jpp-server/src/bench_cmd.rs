@@ -10,7 +10,7 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use jpp_core::planner::PlannerKind;
 use jpp_sim::bench::{Bench, Suite, TrialRecord};
-use jpp_sim::report::{likelihood_png, markdown, paired, summarise};
+use jpp_sim::report::{calibration, calibration_markdown, likelihood_png, markdown, paired, summarise};
 
 /// Arguments of `jpp bench`.
 #[derive(Debug, Clone, Args)]
@@ -98,10 +98,9 @@ pub fn run(args: &BenchArgs) -> Result<String> {
         start.elapsed().as_secs_f64(),
         rayon::current_num_threads()
     );
-    write(
-        &report_path,
-        markdown(&summaries, &paired(&records, PlannerKind::Joint.name()), &header, &plots).as_bytes(),
-    )?;
+    let mut report = markdown(&summaries, &paired(&records, PlannerKind::Joint.name()), &header, &plots);
+    report += &calibration_markdown(&calibration(&records));
+    write(&report_path, report.as_bytes())?;
     Ok(summaries
         .iter()
         .map(|s| {

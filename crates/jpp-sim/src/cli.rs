@@ -20,7 +20,7 @@ use crate::arm::ArmModel;
 use crate::camera::{Camera, Hit, render};
 use crate::cloud::write_ply;
 use crate::dataset::{self, DatasetConfig};
-use crate::exec::{ExecPlan, Grasp, LabelOptions, Thresholds, execute, label_grasp};
+use crate::exec::{ExecPlan, Grasp, LabelApproach, LabelOptions, Thresholds, execute, label_grasp};
 use crate::hand::HandModel;
 use crate::object::{ObjectSpec, Split, standard_library};
 use crate::pose::Pose;
@@ -54,6 +54,24 @@ impl From<SplitArg> for Split {
         match s {
             SplitArg::Train => Split::Train,
             SplitArg::Test => Split::Test,
+        }
+    }
+}
+
+/// How labelled approaches end (`--approach`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum ApproachArg {
+    /// At the grasp, stopped at the first touch (the shipped networks' labels).
+    FirstTouch,
+    /// As the executor runs a plan: past the grasp, stopped by force.
+    Executed,
+}
+
+impl From<ApproachArg> for LabelApproach {
+    fn from(a: ApproachArg) -> Self {
+        match a {
+            ApproachArg::FirstTouch => LabelApproach::FirstTouch,
+            ApproachArg::Executed => LabelApproach::Executed,
         }
     }
 }
@@ -122,6 +140,9 @@ pub enum Command {
         /// Seed.
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// How each labelled approach ends.
+        #[arg(long, value_enum, default_value_t = ApproachArg::FirstTouch)]
+        approach: ApproachArg,
         /// Output directory.
         #[arg(long)]
         out: PathBuf,
@@ -277,7 +298,7 @@ pub fn run(cli: &Cli) -> anyhow::Result<String> {
                 .collect::<crate::Result<Vec<_>>>()?;
             Ok(serde_json::to_string(&outcomes)?)
         }
-        Command::Dataset { split, objects, views, grasps, seed, out } => {
+        Command::Dataset { split, objects, views, grasps, seed, approach, out } => {
             let split: Split = (*split).into();
             let mut lib = crate::object::in_split(&standard_library(), split);
             if let Some(n) = objects {
@@ -293,6 +314,7 @@ pub fn run(cli: &Cli) -> anyhow::Result<String> {
                 seed: *seed,
                 views_per_object: *views,
                 grasps_per_view: *grasps,
+                approach: (*approach).into(),
                 ..DatasetConfig::default()
             };
             let t = std::time::Instant::now();

@@ -32,7 +32,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::camera::{Camera, render};
-use crate::exec::{Grasp, LabelOptions, grasp_scene, label_grasp};
+use crate::exec::{Grasp, LabelApproach, LabelOptions, grasp_scene, label_grasp};
 use crate::grasps::{HandReach, side_grasp, top_grasp};
 use crate::hand::HandModel;
 use crate::object::{ObjectSpec, Split};
@@ -50,11 +50,20 @@ pub struct DatasetConfig {
     pub grasps_per_view: usize,
     /// Camera image size (the field of view is 45° vertical).
     pub image: [usize; 2],
+    /// How each labelled grasp's approach ends.
+    #[serde(default)]
+    pub approach: LabelApproach,
 }
 
 impl Default for DatasetConfig {
     fn default() -> Self {
-        Self { seed: 0, views_per_object: 4, grasps_per_view: 32, image: [200, 150] }
+        Self {
+            seed: 0,
+            views_per_object: 4,
+            grasps_per_view: 32,
+            image: [200, 150],
+            approach: LabelApproach::default(),
+        }
     }
 }
 
@@ -170,7 +179,7 @@ pub fn make_view(hand: &HandModel, object: &ObjectSpec, cfg: &DatasetConfig, see
     let grasps = sample_grasps(&reach, &cloud, &frame, &mut rng, cfg.grasps_per_view);
     let mut out = Vec::with_capacity(grasps.len());
     for (g, family) in grasps {
-        let opts = LabelOptions { seed: rng.random(), ..LabelOptions::default() };
+        let opts = LabelOptions { seed: rng.random(), approach: cfg.approach, ..LabelOptions::default() };
         let label = label_grasp(hand, object, &pose, &g, &opts)?;
         let v = GraspConfig::from_world(&frame, &g.palm.iso(), g.preshape).to_vector();
         out.push((v.map(|x| x as f32), label.success, family));

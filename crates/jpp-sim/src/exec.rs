@@ -2,8 +2,10 @@
 //!
 //! Grasp (as the paper counts it): from a pre-grasp pose backed off along
 //! the palm's −x, approach (a guarded move: labelling stops it at the
-//! hand's first contact with anything, an executed plan where the contact
-//! force on the hand passes `approach_stop_force`), close the fingers,
+//! hand's first contact with anything unless told to approach as the
+//! executor does, [`LabelApproach`]; an executed plan aims
+//! `approach_overshoot` past the grasp and stops where the contact force
+//! on the hand passes `approach_stop_force`), close the fingers,
 //! lift `lift_height` and hold for `hold_seconds` (labelling adds a short
 //! shake). Success: the object rose at least `min_lift_fraction` of the
 //! lift, touches the hand and not the table, and slid at most `max_slip`
@@ -54,7 +56,8 @@ pub struct Thresholds {
     /// (`approach_stop_force`) (m). A plan's grasp is where the open hand clears the planner's
     /// object model, which errs outward (the mirrored partial cloud, voxel
     /// centres), so aiming at it can leave the hand short of the real
-    /// object. Labelling ([`label_grasp`]) aims at the grasp pose itself.
+    /// object. Labelling ([`label_grasp`]) aims at the grasp pose itself
+    /// unless told otherwise ([`LabelApproach`]).
     pub approach_overshoot: f64,
     /// The overshoot stops short where it would bring the open hand's
     /// lowest point closer than this to the top of the object's table (m):
@@ -73,7 +76,7 @@ pub struct Thresholds {
     pub descent_overshoot: f64,
     /// The guarded approach of an executed plan stops where the contact
     /// force on the hand (low-passed over [`FORCE_FILTER_SECONDS`]) passes
-    /// this (N; 0: at the first touch, as labelling does). A fingertip
+    /// this (N; 0: at the first touch, as labelling does by default). A fingertip
     /// that grazes the object's top edge on the way down bends and slides
     /// off it, and a force-guarded arm goes on; stopped at that touch, the
     /// palm was left 2–9 cm short of its grasp and the fingers closed over
@@ -208,12 +211,32 @@ pub struct GraspOutcome {
     pub in_hand: bool,
 }
 
+/// How a labelled grasp's approach ends.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LabelApproach {
+    /// Aimed at the grasp pose itself and stopped at the hand's first
+    /// touch: the labels of the shipped networks.
+    #[default]
+    FirstTouch,
+    /// As [`execute`] runs a plan's grasp: aimed `approach_overshoot` past
+    /// the grasp pose (less near the table), stopped where the contact
+    /// force passes `approach_stop_force`. Of the held-out grasps, 23 %
+    /// hold this way against 15 % at the first touch. Networks trained on
+    /// these labels rate the planner's executed grasps closer to what
+    /// they do, but the joint planner placed fewer with them
+    /// (`docs/results_analysis.md`, "Measured and not kept").
+    Executed,
+}
+
 /// Options of [`label_grasp`].
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(default)]
 pub struct LabelOptions {
     /// Seed of the execution noise.
     pub seed: u64,
+    /// How the approach ends.
+    pub approach: LabelApproach,
     /// Standard deviation of the palm's position error (m), per axis.
     pub position_noise: f64,
     /// Standard deviation of the palm's rotation error (rad), per axis.
@@ -232,6 +255,7 @@ impl Default for LabelOptions {
     fn default() -> Self {
         Self {
             seed: 0,
+            approach: LabelApproach::default(),
             position_noise: 0.002,
             rotation_noise: 0.02,
             shake_amplitude: 0.015,
@@ -273,6 +297,25 @@ fn overshoot_above_table(sim: &SimWorld, grasp: &Isometry3<f64>, table_z: f64, o
     }
     let room = grasp.translation.z - below - (table_z + clearance);
     overshoot.min(room / down).max(0.0)
+}
+
+/// The executor's guarded approach to `grasp` of object `obj`: how far
+/// past the grasp it aims ([`overshoot_above_table`] over the object's
+/// table) and the force that stops it (`None`: the first touch). The hand
+/// must be at the pre-grasp.
+fn executed_approach(
+    sim: &SimWorld,
+    scene: &Scene,
+    obj: usize,
+    grasp: &Isometry3<f64>,
+    th: &Thresholds,
+) -> (f64, Option<f64>) {
+    let stop_force = (th.approach_stop_force > 0.0).then_some(th.approach_stop_force);
+    let overshoot = match scene.table(&scene.objects[obj].table) {
+        Some(t) => overshoot_above_table(sim, grasp, t.height, th.approach_overshoot, th.approach_table_clearance),
+        None => th.approach_overshoot,
+    };
+    (overshoot, stop_force)
 }
 
 fn raised(x: &Isometry3<f64>, dz: f64) -> Isometry3<f64> {
@@ -524,8 +567,11 @@ pub fn label_grasp(
     let th = &opts.thresholds;
     sim.add_hand(hand, &backed_off(&palm, th.pregrasp_distance), grasp.preshape)?;
     let shake = (opts.shake_seconds > 0.0).then_some((opts.shake_amplitude, opts.shake_seconds));
-    // The data set's grasps are commanded poses: aimed at, not past.
-    Ok(grasp_motion(&mut sim, 0, &palm, 0.0, None, th, shake, &mut NoWatch))
+    let (overshoot, stop_force) = match opts.approach {
+        LabelApproach::Executed => executed_approach(&sim, &scene, 0, &palm, th),
+        LabelApproach::FirstTouch => (0.0, None),
+    };
+    Ok(grasp_motion(&mut sim, 0, &palm, overshoot, stop_force, th, shake, &mut NoWatch))
 }
 
 /// A place target or via point: a palm pose (world) or an arm
@@ -816,11 +862,7 @@ pub fn execute(
     let pregrasp = backed_off(&grasp, th.pregrasp_distance);
     sim.add_hand(hand, &pregrasp, plan.preshape)?;
     watch.see(&sim, &pregrasp);
-    let stop_force = (th.approach_stop_force > 0.0).then_some(th.approach_stop_force);
-    let overshoot = match scene.table(&scene.objects[obj].table) {
-        Some(t) => overshoot_above_table(&sim, &grasp, t.height, th.approach_overshoot, th.approach_table_clearance),
-        None => th.approach_overshoot,
-    };
+    let (overshoot, stop_force) = executed_approach(&sim, scene, obj, &grasp, th);
     let g = grasp_motion(&mut sim, obj, &grasp, overshoot, stop_force, th, None, &mut watch);
     let mut phases = Vec::new();
     let record = |sim: &SimWorld, phase: &str, phases: &mut Vec<PhaseRecord>| {

@@ -191,6 +191,92 @@ pub fn sign_test(a: usize, b: usize) -> f64 {
     (2.0 * sign_test_p(a.max(b), a.min(b))).min(1.0)
 }
 
+/// Edges of the grasp-probability bins of [`calibration`]: the low end is
+/// where the planner's trade of grasp against placement lives.
+pub const CALIBRATION_EDGES: [f64; 7] = [0.0, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0];
+
+/// The grasp term against execution: a planner's executed grasps whose
+/// predicted probability F fell in `range`, and how many held in physics.
+/// The planner maximises ln F as the log-probability that the grasp holds;
+/// where the observed rate is far from the mean F, the term misleads it.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct CalibrationBin {
+    /// Planner name.
+    pub planner: String,
+    /// F from `range[0]` (inclusive) to `range[1]` (exclusive; the last
+    /// bin includes 1).
+    pub range: [f64; 2],
+    /// Executed grasps (steps with a plan) in the bin.
+    pub grasps: usize,
+    /// Those that held.
+    pub held: usize,
+    /// Their mean F.
+    pub mean_predicted: f64,
+}
+
+/// Every planner's executed grasps, all suites pooled, binned by F
+/// ([`CALIBRATION_EDGES`]); planners in the order they first appear,
+/// empty bins left out.
+pub fn calibration(records: &[TrialRecord]) -> Vec<CalibrationBin> {
+    let mut planners: Vec<&str> = Vec::new();
+    for r in records {
+        if !planners.contains(&r.planner.as_str()) {
+            planners.push(&r.planner);
+        }
+    }
+    let last = CALIBRATION_EDGES.len() - 2;
+    let mut out = Vec::new();
+    for planner in planners {
+        let mut bins = vec![(0usize, 0usize, 0.0f64); last + 1];
+        let executed = records
+            .iter()
+            .filter(|r| r.planner == planner)
+            .flat_map(|r| r.steps.iter())
+            .filter(|s| s.plan_status == "success" && s.grasp_probability.is_finite());
+        for s in executed {
+            let f = s.grasp_probability.clamp(0.0, 1.0);
+            let k = CALIBRATION_EDGES[1..=last].iter().take_while(|&&e| f >= e).count();
+            bins[k].0 += 1;
+            bins[k].1 += s.grasp_success as usize;
+            bins[k].2 += f;
+        }
+        for (k, (n, held, sum)) in bins.into_iter().enumerate().filter(|(_, b)| b.0 > 0) {
+            out.push(CalibrationBin {
+                planner: planner.to_string(),
+                range: [CALIBRATION_EDGES[k], CALIBRATION_EDGES[k + 1]],
+                grasps: n,
+                held,
+                mean_predicted: sum / n as f64,
+            });
+        }
+    }
+    out
+}
+
+/// The calibration table as a Markdown section (empty without bins).
+pub fn calibration_markdown(bins: &[CalibrationBin]) -> String {
+    if bins.is_empty() {
+        return String::new();
+    }
+    let mut out = String::from(
+        "\n## The grasp term against execution\n\nExecuted grasps, all suites, by the planner's predicted \
+         grasp probability F (the classifier's, whose logarithm the planners maximise), and how many held \
+         in physics:\n\n| planner | F | grasps | mean F | held |\n|---|---|---|---|---|\n",
+    );
+    for b in bins {
+        out += &format!(
+            "| {} | {:.2}–{:.2} | {} | {:.3} | {} |\n",
+            b.planner,
+            b.range[0],
+            b.range[1],
+            b.grasps,
+            b.mean_predicted,
+            pct(b.held, b.grasps)
+        );
+    }
+    out
+}
+
 fn pct(a: usize, b: usize) -> String {
     if b == 0 { "–".into() } else { format!("{:.0} % ({a}/{b})", 100.0 * a as f64 / b as f64) }
 }
@@ -461,6 +547,37 @@ mod tests {
             place_clutter: 4,
             steps: placed.iter().map(step).collect(),
         }
+    }
+
+    #[test]
+    fn calibration_bins_count_executed_grasps_by_their_predicted_probability() {
+        let mut records = vec![record("u", "joint", 0, 0, &[true, true, true, true, true, true])];
+        // (F, held, planned): the bins' edges belong to the bin above; F = 1 to the last.
+        let steps = [
+            (0.01, false, true),
+            (0.02, true, true),
+            (0.03, false, true),
+            (0.6, true, true),
+            (1.0, true, true),
+            (0.3, false, false),
+        ];
+        for (s, (f, held, planned)) in records[0].steps.iter_mut().zip(steps) {
+            s.grasp_probability = f;
+            s.grasp_success = held;
+            if !planned {
+                s.plan_status = "infeasible".into();
+            }
+        }
+        records.push(record("u", "sequential", 0, 0, &[true]));
+        records[1].steps[0].grasp_probability = f64::NAN;
+        let bins = calibration(&records);
+        let view: Vec<(&str, [f64; 2], usize, usize)> =
+            bins.iter().map(|b| (b.planner.as_str(), b.range, b.grasps, b.held)).collect();
+        assert_eq!(view, [("joint", [0.0, 0.02], 1, 0), ("joint", [0.02, 0.05], 2, 1), ("joint", [0.5, 1.0], 2, 2)]);
+        assert!((bins[1].mean_predicted - 0.025).abs() < 1e-12 && (bins[2].mean_predicted - 0.8).abs() < 1e-12);
+        let md = calibration_markdown(&bins);
+        assert!(md.contains("| joint | 0.02–0.05 | 2 | 0.025 | 50 % (1/2) |"), "{md}");
+        assert_eq!(calibration_markdown(&[]), "");
     }
 
     #[test]

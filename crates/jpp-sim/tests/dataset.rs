@@ -9,7 +9,13 @@ use jpp_sim::object::{Split, in_split, standard_library};
 
 fn small() -> (HandModel, Vec<jpp_sim::object::ObjectSpec>, DatasetConfig) {
     let objects: Vec<_> = in_split(&standard_library(), Split::Train).into_iter().take(2).collect();
-    let cfg = DatasetConfig { seed: 5, views_per_object: 2, grasps_per_view: 6, image: [120, 90] };
+    let cfg = DatasetConfig {
+        seed: 5,
+        views_per_object: 2,
+        grasps_per_view: 6,
+        image: [120, 90],
+        ..DatasetConfig::default()
+    };
     (HandModel::bundled().unwrap(), objects, cfg)
 }
 

@@ -1,7 +1,7 @@
 //! Grasp outcomes in jpp-sim: the cases of the issue, physically judged.
 #![allow(clippy::unwrap_used)]
 
-use jpp_sim::exec::{LabelOptions, label_grasp};
+use jpp_sim::exec::{LabelApproach, LabelOptions, label_grasp};
 use jpp_sim::grasps::{HandReach, side_grasp, top_grasp};
 use jpp_sim::hand::HandModel;
 use jpp_sim::object::{ObjectSpec, ycb_like};
@@ -76,6 +76,24 @@ fn side_grasp_of_a_can_succeeds_and_a_far_one_fails() {
     let far = side_grasp(&reach, [0.0, 0.0], 0.05, 0.0, 0.15, 0.0);
     let out = label_grasp(&hand, &can, &Pose::default(), &far, &opts).unwrap();
     assert!(!out.success, "{out:?}");
+}
+
+/// A top grasp planned with the fingertips level with the box's top:
+/// aimed at the pose itself (the default, first-touch labelling) the
+/// fingers close above the box; the executor aims `approach_overshoot`
+/// (3 cm) past it and stops on force, so the fingers close 3 cm down the
+/// sides and hold. The shipped classifier learnt the first.
+#[test]
+fn the_executed_approach_goes_past_a_shallow_grasp_and_first_touch_does_not() {
+    let (hand, reach, opts) = setup();
+    assert_eq!(opts.approach, LabelApproach::FirstTouch, "the shipped networks' labels by default");
+    let o = cracker();
+    let g = top_grasp(&reach, [0.0, 0.0], o.height(), 0.0, 0.0, 0.0);
+    let out = label_grasp(&hand, &o, &Pose::default(), &g, &opts).unwrap();
+    assert!(!out.success && !out.in_hand, "{out:?}");
+    let executed = LabelOptions { approach: LabelApproach::Executed, ..opts };
+    let out = label_grasp(&hand, &o, &Pose::default(), &g, &executed).unwrap();
+    assert!(out.success, "{out:?}");
 }
 
 #[test]
