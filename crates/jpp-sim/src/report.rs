@@ -67,16 +67,22 @@ fn kind_of(failure: &str) -> String {
     out
 }
 
-/// Per suite and planner, in the order they first appear.
-pub fn summarise(records: &[TrialRecord]) -> Vec<Summary> {
-    let mut keys: Vec<(String, String)> = Vec::new();
-    for r in records {
-        let k = (r.suite.clone(), r.planner.clone());
-        if !keys.contains(&k) {
-            keys.push(k);
+/// The distinct items, each where it first appears (the records are few:
+/// a linear search each).
+fn in_order_of_appearance<T: PartialEq>(items: impl Iterator<Item = T>) -> Vec<T> {
+    let mut out: Vec<T> = Vec::new();
+    for x in items {
+        if !out.contains(&x) {
+            out.push(x);
         }
     }
-    keys.into_iter()
+    out
+}
+
+/// Per suite and planner, in the order they first appear.
+pub fn summarise(records: &[TrialRecord]) -> Vec<Summary> {
+    in_order_of_appearance(records.iter().map(|r| (r.suite.clone(), r.planner.clone())))
+        .into_iter()
         .map(|(suite, planner)| {
             let rs: Vec<&TrialRecord> = records.iter().filter(|r| r.suite == suite && r.planner == planner).collect();
             let steps: Vec<_> = rs.iter().flat_map(|r| r.steps.iter()).collect();
@@ -218,12 +224,7 @@ pub struct CalibrationBin {
 /// ([`CALIBRATION_EDGES`]); planners in the order they first appear,
 /// empty bins left out.
 pub fn calibration(records: &[TrialRecord]) -> Vec<CalibrationBin> {
-    let mut planners: Vec<&str> = Vec::new();
-    for r in records {
-        if !planners.contains(&r.planner.as_str()) {
-            planners.push(&r.planner);
-        }
-    }
+    let planners = in_order_of_appearance(records.iter().map(|r| r.planner.as_str()));
     let last = CALIBRATION_EDGES.len() - 2;
     let mut out = Vec::new();
     for planner in planners {
