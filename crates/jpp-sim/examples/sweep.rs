@@ -47,6 +47,8 @@ fn set(bench: &mut Bench, key: &str, v: f64) -> anyhow::Result<()> {
         "motion_iterations" => o.motion.max_iterations = v as usize,
         "max_inner" => o.solver.max_inner = v as usize,
         "transfer_speed" => t.transfer_speed = v,
+        "in_hand_correction" => t.in_hand_correction = v,
+        "in_hand_noise" => t.in_hand_noise = [v, v * 20.0 / 3.0],
         "approach_overshoot" => t.approach_overshoot = v,
         "approach_stop_force" => t.approach_stop_force = v,
         "approach_table_clearance" => t.approach_table_clearance = v,

@@ -111,6 +111,20 @@ pub struct Thresholds {
     pub max_clutter_shift: f64,
     /// Check the arm every this many physics steps.
     pub arm_check_every: usize,
+    /// After the lift the executor may look at the object in the hand and
+    /// move the place palm so that the object, as it is held, goes where
+    /// the plan put it: the closing fingers push and tip it (by 3 cm and
+    /// 11° in two benchmark failures). It corrects at most this far (m),
+    /// and only where the arm reaches the corrected place and pre-place
+    /// and the retreat from it. 0, the default, never looks: the place
+    /// palm is the plan's, as the paper's robot ran it. At 5 cm the
+    /// benchmark placed as many (joint 475 against 477 of 540 on
+    /// unreachable-target, sequential 442 against 440;
+    /// `docs/results_analysis.md`, "Measured and not kept").
+    pub in_hand_correction: f64,
+    /// Standard deviations of that look's position (m) and orientation
+    /// (rad) errors: what a camera's pose estimate of the held object errs by.
+    pub in_hand_noise: [f64; 2],
 }
 
 impl Default for Thresholds {
@@ -136,6 +150,8 @@ impl Default for Thresholds {
             max_tilt_deg: 15.0,
             max_clutter_shift: 0.03,
             arm_check_every: 12,
+            in_hand_correction: 0.0,
+            in_hand_noise: [0.003, 0.02],
         }
     }
 }
@@ -176,6 +192,9 @@ impl Thresholds {
             ("retreat_distance", self.retreat_distance),
             ("place_tolerance", self.place_tolerance),
             ("max_clutter_shift", self.max_clutter_shift),
+            ("in_hand_correction", self.in_hand_correction),
+            ("in_hand_noise[0]", self.in_hand_noise[0]),
+            ("in_hand_noise[1]", self.in_hand_noise[1]),
         ] {
             check_range(n, v, 0.0, 1.0)?;
         }
@@ -539,13 +558,53 @@ pub fn grasp_scene(object: &ObjectSpec, pose: &Pose) -> Scene {
     }
 }
 
-fn perturb(x: &Isometry3<f64>, opts: &LabelOptions) -> Result<Isometry3<f64>> {
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(opts.seed);
-    let np = Normal::new(0.0, opts.position_noise).map_err(|e| Error::Invalid(format!("position_noise: {e}")))?;
-    let nr = Normal::new(0.0, opts.rotation_noise).map_err(|e| Error::Invalid(format!("rotation_noise: {e}")))?;
+/// `x` moved by a normal error: standard deviation `position` (m) on each
+/// axis of its translation, `rotation` (rad) on each axis of a turn in the
+/// world frame; deterministic for `seed`.
+fn jitter(x: &Isometry3<f64>, position: f64, rotation: f64, seed: u64) -> Result<Isometry3<f64>> {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+    let np = Normal::new(0.0, position).map_err(|e| Error::Invalid(format!("position noise: {e}")))?;
+    let nr = Normal::new(0.0, rotation).map_err(|e| Error::Invalid(format!("rotation noise: {e}")))?;
     let dp = Vector3::new(np.sample(&mut rng), np.sample(&mut rng), np.sample(&mut rng));
     let dr = Vector3::new(nr.sample(&mut rng), nr.sample(&mut rng), nr.sample(&mut rng));
     Ok(Isometry3::from_parts(Translation3::from(x.translation.vector + dp), UnitQuaternion::new(dr) * x.rotation))
+}
+
+fn perturb(x: &Isometry3<f64>, opts: &LabelOptions) -> Result<Isometry3<f64>> {
+    jitter(x, opts.position_noise, opts.rotation_noise, opts.seed)
+}
+
+/// The place palm that puts object `obj`, as the hand holds it now (seen
+/// with [`Thresholds::in_hand_noise`]), at `planned`, and the arm's
+/// configuration there (IK from `seed_q`); `None` where that palm is more
+/// than [`Thresholds::in_hand_correction`] from `place` or out of reach.
+#[allow(clippy::too_many_arguments)]
+fn corrected_place(
+    sim: &SimWorld,
+    obj: usize,
+    planned: &Isometry3<f64>,
+    place: &Isometry3<f64>,
+    arm: &ArmModel,
+    base: &Isometry3<f64>,
+    seed_q: &[f64],
+    th: &Thresholds,
+) -> Result<Option<(Isometry3<f64>, Vec<f64>)>> {
+    let Some(palm) = sim.palm_pose() else { return Ok(None) };
+    // The look's error, deterministic for the plan (seeded by where the
+    // hand holds the object).
+    let t = sim.object_pose(obj).translation.vector;
+    let seed = t.x.to_bits() ^ t.y.to_bits().rotate_left(21) ^ t.z.to_bits().rotate_left(42);
+    let seen = jitter(&sim.object_pose(obj), th.in_hand_noise[0], th.in_hand_noise[1], seed)?;
+    let corrected = planned * (palm.inverse() * seen).inverse();
+    if (corrected.translation.vector - place.translation.vector).norm() > th.in_hand_correction {
+        return Ok(None);
+    }
+    // The arm must reach it, the pre-place above it and the retreat from it.
+    let reach = |x: &Isometry3<f64>, seed: &[f64]| arm.ik(&(base.inverse() * x), seed);
+    let Some(q) = reach(&corrected, seed_q) else { return Ok(None) };
+    let ok = reach(&raised(&corrected, th.lift_height), &q).is_some()
+        && reach(&backed_off(&corrected, th.retreat_distance), &q).is_some();
+    Ok(ok.then_some((corrected, q)))
 }
 
 /// Labels a grasp: simulates approach, close, lift, hold and shake of
@@ -876,6 +935,22 @@ pub fn execute(
     record(&sim, "grasp", &mut phases);
     let every = th.arm_check_every;
     let place_outcome = if g.success {
+        let planned_q = match &plan.place {
+            Waypoint::Joints { q } => Some(q.clone()),
+            Waypoint::Palm { .. } => None,
+        };
+        // With the in-hand look, the place palm that puts the object as it
+        // is held where the plan has it (the plan's where that is not allowed).
+        let looked = if th.in_hand_correction > 0.0 {
+            let seed_q = planned_q.clone().unwrap_or_else(|| watch.q.clone());
+            corrected_place(&sim, obj, &planned, &place, arm, &base, &seed_q, th)?
+        } else {
+            None
+        };
+        let (place, place_q) = match looked {
+            Some((x, q)) => (x, Some(q)),
+            None => (place, planned_q),
+        };
         let preplace = raised(&place, th.lift_height);
         let path: Vec<Isometry3<f64>> = via.iter().copied().chain([preplace]).collect();
         watch.phase = "transfer";
@@ -893,7 +968,7 @@ pub fn execute(
         let dropped = !sim.hand_touches(obj);
         watch.phase = "descend";
         // The descent and the retreat are near the planned place configuration.
-        if let Waypoint::Joints { q } = &plan.place {
+        if let Some(q) = &place_q {
             watch.reseed(q);
         }
         // A guarded descent: stop when the held object sets down on

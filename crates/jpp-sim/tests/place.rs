@@ -194,7 +194,7 @@ fn an_object_stripped_from_the_hand_on_the_transfer_is_reported_as_fallen() {
 }
 
 #[test]
-fn unknown_objects_and_bad_joint_vectors_are_errors() {
+fn unknown_objects_bad_joint_vectors_and_bad_thresholds_are_errors() {
     let s = pick_and_place_scene();
     let hand = HandModel::bundled().unwrap();
     let arm = ArmModel::bundled().unwrap();
@@ -209,6 +209,10 @@ fn unknown_objects_and_bad_joint_vectors_are_errors() {
     p.grasp = Waypoint::Joints { q: vec![0.0, 0.0, 0.0, 5.0, 0.0, 0.0, 0.0] };
     let e = execute(&s, &p, &hand, &arm, &SimParams::default(), &Thresholds::default()).unwrap_err();
     assert!(e.to_string().contains("outside"), "{e}");
+    // A negative noise of the in-hand look is refused before anything moves.
+    let th = Thresholds { in_hand_correction: 0.05, in_hand_noise: [-0.001, 0.02], ..Thresholds::default() };
+    let e = execute(&s, &plan(vec![]), &hand, &arm, &SimParams::default(), &th).unwrap_err();
+    assert!(e.to_string().contains("in_hand_noise[0]"), "{e}");
 }
 
 #[test]
@@ -473,4 +477,45 @@ fn a_simulated_cylinder_lies_within_the_true_one_and_stands_on_its_base() {
     // The mass goes by the true parts' volumes.
     let v: f64 = shapes.iter().map(|s| s.volume).sum();
     assert!((v - o.volume()).abs() < 1e-12);
+}
+
+/// The default plan, executed with the in-hand correction set to
+/// `correction`, where the plan has the object set down 3 cm along +y
+/// from where its place palm puts the box as the hand holds it (as a plan
+/// would that believed the box sat 3 cm to one side in the hand): the
+/// place outcome and the box's horizontal distance from that planned pose
+/// just before the fingers opened.
+fn believed_aside(correction: f64) -> (jpp_sim::exec::PlaceOutcome, f64) {
+    let s = pick_and_place_scene();
+    let mut p = plan(vec![]);
+    let (g, x) = match (&p.grasp, &p.place) {
+        (Waypoint::Palm { palm: g }, Waypoint::Palm { palm: x }) => (g.iso(), x.iso()),
+        _ => unreachable!(),
+    };
+    let planned = Translation3::new(0.0, 0.03, 0.0) * x * g.inverse() * s.objects[0].pose.iso();
+    p.object_pose = Some(Pose::from_iso(&planned));
+    let th = Thresholds { in_hand_correction: correction, ..Thresholds::default() };
+    let hand = HandModel::bundled().unwrap();
+    let out = execute(&s, &p, &hand, &ArmModel::bundled().unwrap(), &SimParams::default(), &th).unwrap();
+    assert!(out.grasp.success, "{:?}", out.grasp);
+    let before_open = out.phases.iter().find(|ph| ph.phase == "descend").unwrap().object.iso();
+    // Horizontal: the guarded descent, not the correction, sets the height.
+    let d = before_open.translation.vector - planned.translation.vector;
+    (out.place.unwrap(), d.xy().norm())
+}
+
+#[test]
+fn looking_at_the_object_in_the_hand_puts_it_where_the_plan_has_it() {
+    let (plain, plain_error) = believed_aside(0.0);
+    // (Closing the fingers moves the box in the hand too, so it is set down
+    // nearer 4 cm than 3 from that pose without the look.)
+    assert!(plain_error > 0.025, "{plain_error} m {plain:?}");
+    // The look errs by 3 mm per axis (σ); the correction takes out the rest.
+    let (looked, looked_error) = believed_aside(0.05);
+    assert!(looked.success, "{looked:?}");
+    assert!(looked_error < 0.01, "{looked_error} m against {plain_error} m without the look");
+    assert!(looked.position_error < 0.015, "{looked:?}");
+    // A correction larger than allowed is not made: as without the look.
+    let (capped, capped_error) = believed_aside(0.01);
+    assert_eq!(capped_error, plain_error, "{capped:?}");
 }
