@@ -11,7 +11,9 @@
 //! `only=K` runs trial K alone. `planner_seeds=0,1,2` runs every trial
 //! once per planner seed and prints the place successes per seed: a
 //! difference smaller than their spread is noise
-//! (docs/results_analysis.md).
+//! (docs/results_analysis.md). `out=FILE` also writes every trial's record
+//! as JSON (as `jpp bench` writes `trials.json`), to pair two runs trial
+//! by trial afterwards.
 
 use jpp_core::planner::PlannerKind;
 use jpp_sim::bench::{Bench, Suite, TrialRecord};
@@ -80,10 +82,12 @@ fn main() -> anyhow::Result<()> {
     // `only=K` runs trial K alone (of the same scenes and seeds).
     let mut only: Option<usize> = None;
     let mut planner_seeds: Option<Vec<u64>> = None;
+    let mut out: Option<std::path::PathBuf> = None;
     for kv in rest {
         let (k, v) = kv.split_once('=').ok_or_else(|| anyhow::anyhow!("{kv}: not key=value"))?;
         match k {
             "only" => only = Some(v.parse()?),
+            "out" => out = Some(v.into()),
             "planner_seeds" => planner_seeds = Some(v.split(',').map(str::parse).collect::<Result<_, _>>()?),
             _ => set(&mut bench, k, v.parse()?)?,
         }
@@ -98,6 +102,9 @@ fn main() -> anyhow::Result<()> {
             .map(|k| bench.run_trial(suite, k, seed, kind))
             .collect::<Result<_, _>>()?;
         records.extend(run);
+    }
+    if let Some(path) = &out {
+        std::fs::write(path, serde_json::to_string_pretty(&records)?)?;
     }
     // The report's own summary (steps attempted, failure kinds), plus the
     // likelihood the plans promised.
