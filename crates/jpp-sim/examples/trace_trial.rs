@@ -52,6 +52,10 @@ fn main() -> anyhow::Result<()> {
     let (id, task) = steps.first().ok_or_else(|| anyhow::anyhow!("trial has no steps"))?;
     let clouds = observe(&scene, id, "place", observe_seed(seed, k, 0))?;
     let model = SceneModel::build(&clouds, &options.scene)?;
+    println!("clutter on the place table:");
+    for c in scene.objects.iter().filter(|c| c.table == "place") {
+        println!("  {:>20} {}", c.object.name, show("", &c.pose.iso()));
+    }
     let plan = Planner::bundled()?.plan_in(model, task, kind, &options, Instant::now())?;
     println!(
         "plan: {} ({}), F = {:.3}, preshape {:.2}",
@@ -73,10 +77,6 @@ fn main() -> anyhow::Result<()> {
     println!("{}", show("object start", &start));
     println!("{}", show("object planned", &(plan.place_palm * planned_in_palm)));
     println!("{}", show("planned object in palm", &planned_in_palm));
-    println!("clutter on the place table:");
-    for c in scene.objects.iter().filter(|c| c.table == "place") {
-        println!("  {:>20} {}", c.object.name, show("", &c.pose.iso()));
-    }
     let out = execute(
         &scene,
         &exec_plan(&plan, id)?,
