@@ -592,9 +592,10 @@ fn corrected_place(
     let Some(palm) = sim.palm_pose() else { return Ok(None) };
     // The look's error, deterministic for the plan (seeded by where the
     // hand holds the object).
-    let t = sim.object_pose(obj).translation.vector;
+    let held = sim.object_pose(obj);
+    let t = held.translation.vector;
     let seed = t.x.to_bits() ^ t.y.to_bits().rotate_left(21) ^ t.z.to_bits().rotate_left(42);
-    let seen = jitter(&sim.object_pose(obj), th.in_hand_noise[0], th.in_hand_noise[1], seed)?;
+    let seen = jitter(&held, th.in_hand_noise[0], th.in_hand_noise[1], seed)?;
     let corrected = planned * (palm.inverse() * seen).inverse();
     if (corrected.translation.vector - place.translation.vector).norm() > th.in_hand_correction {
         return Ok(None);
