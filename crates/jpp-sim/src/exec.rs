@@ -118,8 +118,9 @@ pub struct Thresholds {
     /// and only where the arm reaches the corrected place and pre-place
     /// and the retreat from it. 0, the default, never looks: the place
     /// palm is the plan's, as the paper's robot ran it. At 5 cm the
-    /// benchmark placed as many (joint 475 against 477 of 540 on
-    /// unreachable-target, sequential 442 against 440;
+    /// benchmark placed about as many (joint 475 against 477 of 540 on
+    /// unreachable-target and 259 against 255 of 288 on clutter-pack,
+    /// sequential 442 against 440 and 251 against 247;
     /// `docs/results_analysis.md`, "Measured and not kept").
     pub in_hand_correction: f64,
     /// Standard deviations of that look's position (m) and orientation
