@@ -27,6 +27,12 @@ fn a_short_run_records_every_step_and_writes_a_report() {
             assert!((0.0..=1.0).contains(&s.likelihood));
             assert!(s.place_success || s.likelihood == 0.0);
             assert!(s.plan_seconds[4] > 0.0 && s.plan_seconds[4] >= s.plan_seconds[2]);
+            // An executed plan says where it held the object: ahead of the
+            // palm frame along the approach (15–28 cm in the benchmark's runs).
+            match s.com_in_palm {
+                Some(c) => assert!(s.plan_status == "success" && c[0] > 0.0 && c[0] < 0.4, "{s:?}"),
+                None => assert_ne!(s.plan_status, "success", "{s:?}"),
+            }
             // A sequence goes on only after a success.
             if i + 1 < r.steps.len() {
                 assert!(s.place_success);

@@ -122,6 +122,12 @@ pub struct StepRecord {
     /// fingers opened (metres; the carry, before the release).
     #[serde(default)]
     pub release_error: Option<f64>,
+    /// Where the object's true centre of mass sat in the frame of the
+    /// planned grasp palm (metres; x along the approach), at the object's
+    /// pose before the grasp: how far off centre the plan grasped it.
+    /// None without a plan.
+    #[serde(default)]
+    pub com_in_palm: Option<[f64; 3]>,
     /// Plan time per stage (seconds): sdf, priors, solve, motion, total.
     pub plan_seconds: [f64; 5],
 }
@@ -382,6 +388,7 @@ impl Bench {
                 in_hand_shift: None,
                 grasp_offset: None,
                 release_error: None,
+                com_in_palm: None,
                 plan_seconds: seconds(&plan),
             };
             if plan.status != PlanStatus::Success {
@@ -404,6 +411,7 @@ impl Bench {
             }
             // Where the plan has the object in the palm, and at the release.
             let planned_in_palm = plan.grasp_palm.inverse() * before;
+            rec.com_in_palm = Some((planned_in_palm * scene.objects[i].object.centre_of_mass()).coords.into());
             if let Some(a) = in_palm("grasp") {
                 rec.grasp_offset = Some((a.translation.vector - planned_in_palm.translation.vector).norm());
             }

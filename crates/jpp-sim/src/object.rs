@@ -283,6 +283,20 @@ impl ObjectSpec {
         self.parts.iter().map(|p| p.shape.volume()).sum()
     }
 
+    /// Centre of mass in the object frame: the parts' centres weighted by
+    /// their volumes, as the simulator spreads the mass (overlaps ignored,
+    /// as in [`volume`](Self::volume)).
+    pub fn centre_of_mass(&self) -> Point3<f64> {
+        let mut sum = Vector3::zeros();
+        let mut total = 0.0;
+        for p in &self.parts {
+            let v = p.shape.volume();
+            sum += v * p.pose.iso().translation.vector;
+            total += v;
+        }
+        if total > 0.0 { Point3::from(sum / total) } else { Point3::origin() }
+    }
+
     /// Axis-aligned bounds `(min, max)` of the object in its own frame.
     pub fn local_aabb(&self) -> (Point3<f64>, Point3<f64>) {
         let mut lo = Point3::from([f64::INFINITY; 3]);

@@ -537,6 +537,7 @@ mod tests {
             in_hand_shift: None,
             grasp_offset: None,
             release_error: None,
+            com_in_palm: None,
             plan_seconds: [0.0; 5],
         };
         TrialRecord {

@@ -230,3 +230,41 @@ fn bad_cameras_are_rejected() {
     cam.pose = Pose { orientation: [0.0; 4], ..cam.pose };
     assert!(render(&s, &cam, 0).is_err());
 }
+
+/// `ObjectSpec::centre_of_mass` against the centroid of the solid itself:
+/// a Monte Carlo estimate over the object's bounding box, a point counted
+/// where parry puts it inside a part. Objects whose parts overlap (where
+/// the volume-weighted mean counts the overlap twice) are measured by how
+/// much the sampled volume falls short of the parts' sum, and skipped.
+#[test]
+fn the_centre_of_mass_is_the_centroid_of_the_solid() {
+    use jpp_sim::pose::{to_rapier, to_rvec};
+    use rand::rngs::Xoshiro256PlusPlus;
+    use rand::{RngExt, SeedableRng};
+
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(5);
+    let mut checked = 0;
+    for o in standard_library().iter().filter(|o| o.parts.len() > 1).take(12) {
+        let (lo, hi) = o.local_aabb();
+        let shapes: Vec<_> = o.shapes().into_iter().map(|(s, x)| (s, to_rapier(&x))).collect();
+        let (mut sum, mut inside, n) = (Vector3::zeros(), 0usize, 200_000);
+        for _ in 0..n {
+            let p =
+                Vector3::new(rng.random_range(lo.x..hi.x), rng.random_range(lo.y..hi.y), rng.random_range(lo.z..hi.z));
+            if shapes.iter().any(|(s, x)| s.distance_to_point(x, to_rvec(&p), true) <= 0.0) {
+                sum += p;
+                inside += 1;
+            }
+        }
+        let box_volume = (hi - lo).product();
+        let volume = box_volume * inside as f64 / n as f64;
+        if (volume - o.volume()).abs() > 0.03 * o.volume() {
+            continue;
+        }
+        let centroid = sum / inside as f64;
+        let com = o.centre_of_mass();
+        assert!((centroid - com.coords).norm() < 2e-3, "{}: {centroid:?} against {com:?}", o.name);
+        checked += 1;
+    }
+    assert!(checked >= 3, "only {checked} multi-part objects without overlapping parts");
+}
