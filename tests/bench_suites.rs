@@ -39,6 +39,20 @@ fn a_short_run_records_every_step_and_writes_a_report() {
             }
         }
     }
+    // Traced, the first trial ends as it did, with a plan per step and an
+    // execution for every plan that succeeded.
+    bench.options.seed = 0;
+    let (again, traces) = bench.trace_trial(Suite::UnreachableTarget, 0, 11, PlannerKind::Joint).unwrap();
+    let gist = |r: &jpp_sim::bench::TrialRecord| -> Vec<_> {
+        r.steps.iter().map(|s| (s.plan_status.clone(), s.place_success, s.failure.clone(), s.com_in_palm)).collect()
+    };
+    assert_eq!(gist(&again), gist(&records[0]));
+    assert_eq!(traces.len(), again.steps.len());
+    for (t, s) in traces.iter().zip(&again.steps) {
+        assert_eq!(t.outcome.is_some(), s.plan_status == "success");
+        assert_eq!(t.outcome.as_ref().map(|o| o.success), t.outcome.as_ref().map(|_| s.place_success));
+        assert!(t.start.object_index(&t.object_id).is_some());
+    }
     let summaries = summarise(&records);
     assert_eq!(summaries.len(), 2);
     assert_eq!(summaries[0].trials, 3);

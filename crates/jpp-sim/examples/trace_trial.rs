@@ -1,7 +1,8 @@
-//! Plans and executes the first step of one benchmark trial and prints
-//! the plan and the motion phase by phase: where the palm and the moved
-//! object were, and the object's pose in the palm, against the plan's.
-//! The loop for finding out why one failure of `sweep` happened.
+//! Runs one benchmark trial as `jpp bench` and the `sweep` example run it
+//! (`Bench::trace_trial`) and prints, step by step, the plan and the
+//! motion phase by phase: where the palm and the moved object were, and
+//! the object's pose in the palm, against the plan's. The loop for finding
+//! out why one failure of `sweep` happened.
 //!
 //! ```sh
 //! cargo run -p jpp-sim --example trace_trial -- unreachable-target joint 10 7 0
@@ -10,15 +11,8 @@
 //! Arguments: SUITE PLANNER TRIAL SEED PLANNER_SEED [IN_HAND_CORRECTION],
 //! the last in metres (`Thresholds::in_hand_correction`; default: jpp-sim's).
 
-use std::time::Instant;
-
-use jpp_core::planner::{Planner, PlannerKind, PlannerOptions, SceneModel};
-use jpp_sim::arm::ArmModel;
-use jpp_sim::bench::{Suite, observe_seed, trial_scene};
-use jpp_sim::bridge::{exec_plan, observe};
-use jpp_sim::exec::{Thresholds, execute};
-use jpp_sim::hand::HandModel;
-use jpp_sim::world::SimParams;
+use jpp_core::planner::PlannerKind;
+use jpp_sim::bench::{Bench, Suite, trial_scene};
 use nalgebra::{Isometry3, Vector3};
 
 fn show(what: &str, x: &Isometry3<f64>) -> String {
@@ -40,58 +34,50 @@ fn main() -> anyhow::Result<()> {
     let [suite, planner, trial, seed, planner_seed] = args else {
         anyhow::bail!("usage: trace_trial SUITE PLANNER TRIAL SEED PLANNER_SEED [IN_HAND_CORRECTION]");
     };
-    let mut thresholds = Thresholds::default();
+    let mut bench = Bench::bundled()?;
     if let Some(c) = correction {
-        thresholds.in_hand_correction = c;
+        bench.thresholds.in_hand_correction = c;
     }
+    bench.options.seed = planner_seed.parse()?;
     let suite = Suite::parse(suite)?;
     let kind: PlannerKind = planner.parse().map_err(anyhow::Error::msg)?;
     let (k, seed): (usize, u64) = (trial.parse()?, seed.parse()?);
-    let options = PlannerOptions { seed: planner_seed.parse()?, ..PlannerOptions::default() };
-    let (scene, steps) = trial_scene(suite, k, seed)?;
-    let (id, task) = steps.first().ok_or_else(|| anyhow::anyhow!("trial has no steps"))?;
-    let clouds = observe(&scene, id, "place", observe_seed(seed, k, 0))?;
-    let model = SceneModel::build(&clouds, &options.scene)?;
+    // The clutter first: planning and physics take a while.
+    let (scene, _) = trial_scene(suite, k, seed)?;
     println!("clutter on the place table:");
     for c in scene.objects.iter().filter(|c| c.table == "place") {
         println!("  {:>20} {}", c.object.name, show("", &c.pose.iso()));
     }
-    let plan = Planner::bundled()?.plan_in(model, task, kind, &options, Instant::now())?;
-    println!(
-        "plan: {} ({}), F = {:.3}, preshape {:.2}",
-        plan.status.name(),
-        plan.reason,
-        plan.grasp_probability,
-        plan.preshape
-    );
-    if !plan.succeeded() {
-        return Ok(());
+    let (record, traces) = bench.trace_trial(suite, k, seed, kind)?;
+    for (step, trace) in record.steps.iter().zip(&traces) {
+        let id = &trace.object_id;
+        let plan = &trace.plan;
+        println!(
+            "step {id}: plan {} ({}), F = {:.3}, preshape {:.2}",
+            plan.status.name(),
+            plan.reason,
+            plan.grasp_probability,
+            plan.preshape
+        );
+        let Some(out) = &trace.outcome else { continue };
+        let o = trace.start.objects.iter().find(|o| &o.id == id).ok_or_else(|| anyhow::anyhow!("no object {id}"))?;
+        println!("object {id} ({})", o.object.name);
+        let start = o.pose.iso();
+        let planned_in_palm = plan.grasp_palm.inverse() * start;
+        println!("{}", show("grasp palm", &plan.grasp_palm));
+        println!("{}", show("place palm", &plan.place_palm));
+        println!("{}", show("object start", &start));
+        println!("{}", show("object planned", &(plan.place_palm * planned_in_palm)));
+        println!("{}", show("planned object in palm", &planned_in_palm));
+        for p in &out.phases {
+            println!("{:>9} t={:6.2} {}", p.phase, p.time, show("palm", &p.palm.iso()));
+            println!("{:>18} {}", "", show("object", &p.object.iso()));
+            println!("{:>18} {}", "", show("in palm", &(p.palm.iso().inverse() * p.object.iso())));
+        }
+        println!("grasp: {:?}", out.grasp);
+        println!("place: {:?}", out.place);
+        println!("arm: {:?}", out.arm);
+        println!("recorded: {}", if step.failure.is_empty() { "placed" } else { &step.failure });
     }
-    let i = scene.object_index(id).ok_or_else(|| anyhow::anyhow!("no object {id}"))?;
-    let o = &scene.objects[i];
-    println!("object {id} ({})", o.object.name);
-    let start = o.pose.iso();
-    let planned_in_palm = plan.grasp_palm.inverse() * start;
-    println!("{}", show("grasp palm", &plan.grasp_palm));
-    println!("{}", show("place palm", &plan.place_palm));
-    println!("{}", show("object start", &start));
-    println!("{}", show("object planned", &(plan.place_palm * planned_in_palm)));
-    println!("{}", show("planned object in palm", &planned_in_palm));
-    let out = execute(
-        &scene,
-        &exec_plan(&plan, id)?,
-        &HandModel::bundled()?,
-        &ArmModel::bundled()?,
-        &SimParams::default(),
-        &thresholds,
-    )?;
-    for p in &out.phases {
-        println!("{:>9} t={:6.2} {}", p.phase, p.time, show("palm", &p.palm.iso()));
-        println!("{:>18} {}", "", show("object", &p.object.iso()));
-        println!("{:>18} {}", "", show("in palm", &(p.palm.iso().inverse() * p.object.iso())));
-    }
-    println!("grasp: {:?}", out.grasp);
-    println!("place: {:?}", out.place);
-    println!("arm: {:?}", out.arm);
     Ok(())
 }

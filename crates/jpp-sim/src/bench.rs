@@ -29,7 +29,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::arm::ArmModel;
 use crate::bridge::{exec_plan, observe};
-use crate::exec::{Thresholds, execute};
+use crate::exec::{ExecOutcome, Thresholds, execute};
 use crate::hand::HandModel;
 use crate::object::{ObjectSpec, Split, in_split, standard_library};
 use crate::pose::Pose;
@@ -347,6 +347,20 @@ impl Bench {
 
     /// Runs trial `k` of `suite` with planner `kind`.
     pub fn run_trial(&self, suite: Suite, k: usize, seed: u64, kind: PlannerKind) -> Result<TrialRecord> {
+        Ok(self.trace_trial(suite, k, seed, kind)?.0)
+    }
+
+    /// [`run_trial`](Self::run_trial), also handing back each step's plan
+    /// and execution: what the `trace_trial` example prints, to find out
+    /// why one step ended as it did.
+    pub fn trace_trial(
+        &self,
+        suite: Suite,
+        k: usize,
+        seed: u64,
+        kind: PlannerKind,
+    ) -> Result<(TrialRecord, Vec<StepTrace>)> {
+        let mut traces = Vec::new();
         let (mut scene, steps) = trial_scene(suite, k, seed)?;
         let place_clutter = scene.objects.iter().filter(|o| o.table == "place").count();
         let mut record = TrialRecord {
@@ -394,9 +408,11 @@ impl Bench {
             if plan.status != PlanStatus::Success {
                 rec.failure = format!("no plan ({}): {}", plan.status.name(), short(&plan.reason));
                 record.steps.push(rec);
+                traces.push(StepTrace { object_id: id.clone(), start: scene.clone(), plan, outcome: None });
                 break;
             }
             let before = scene.objects[i].pose.iso();
+            let start_scene = scene.clone();
             let out = execute(&scene, &exec_plan(&plan, id)?, &self.hand, &self.arm, &self.params, &self.thresholds)?;
             for (oid, pose) in &out.final_poses {
                 if let Some(j) = scene.object_index(oid) {
@@ -439,18 +455,32 @@ impl Bench {
             }
             let ok = rec.place_success;
             record.steps.push(rec);
+            let placed: Vec<Point3<f64>> = clouds.object.iter().map(|p| plan.place_transform * p).collect();
+            traces.push(StepTrace { object_id: id.clone(), start: start_scene, plan, outcome: Some(out) });
             if !ok {
                 break;
             }
             // The next pick sees the place scene with this object where the
             // robot believes it put it: the SDF updated, not rebuilt.
             let mut m = m;
-            let placed: Vec<Point3<f64>> = clouds.object.iter().map(|p| plan.place_transform * p).collect();
             m.add_placed(&placed)?;
             model = Some(m);
         }
-        Ok(record)
+        Ok((record, traces))
     }
+}
+
+/// One step of [`Bench::trace_trial`].
+#[derive(Clone, Debug)]
+pub struct StepTrace {
+    /// The scene id of the object moved.
+    pub object_id: String,
+    /// The true scene before the step.
+    pub start: Scene,
+    /// The plan.
+    pub plan: Plan,
+    /// Its execution (None without a plan).
+    pub outcome: Option<ExecOutcome>,
 }
 
 fn seconds(p: &Plan) -> [f64; 5] {

@@ -218,7 +218,18 @@ pub struct CalibrationBin {
     pub held: usize,
     /// Their mean F.
     pub mean_predicted: f64,
+    /// Those the plan held with the object's centre of mass more than
+    /// [`OFF_CENTRE`] from the palm's approach axis (`com_in_palm`).
+    pub off_centre: usize,
+    /// Those of them that held.
+    pub off_centre_held: usize,
 }
+
+/// How far (metres) the object's centre of mass may lie from the palm's
+/// approach axis before [`calibration`] counts a grasp as off centre: the
+/// joint planner's grasps rated low and held farther off centre failed
+/// most (docs/results_analysis.md, 2026-12-19).
+pub const OFF_CENTRE: f64 = 0.01;
 
 /// Every planner's executed grasps, all suites pooled, binned by F
 /// ([`CALIBRATION_EDGES`]); planners in the order they first appear,
@@ -228,7 +239,7 @@ pub fn calibration(records: &[TrialRecord]) -> Vec<CalibrationBin> {
     let last = CALIBRATION_EDGES.len() - 2;
     let mut out = Vec::new();
     for planner in planners {
-        let mut bins = vec![(0usize, 0usize, 0.0f64); last + 1];
+        let mut bins = vec![(0usize, 0usize, 0.0f64, 0usize, 0usize); last + 1];
         let executed = records
             .iter()
             .filter(|r| r.planner == planner)
@@ -240,14 +251,20 @@ pub fn calibration(records: &[TrialRecord]) -> Vec<CalibrationBin> {
             bins[k].0 += 1;
             bins[k].1 += s.grasp_success as usize;
             bins[k].2 += f;
+            if s.com_in_palm.is_some_and(|c| c[1].hypot(c[2]) > OFF_CENTRE) {
+                bins[k].3 += 1;
+                bins[k].4 += s.grasp_success as usize;
+            }
         }
-        for (k, (n, held, sum)) in bins.into_iter().enumerate().filter(|(_, b)| b.0 > 0) {
+        for (k, (n, held, sum, off, off_held)) in bins.into_iter().enumerate().filter(|(_, b)| b.0 > 0) {
             out.push(CalibrationBin {
                 planner: planner.to_string(),
                 range: [CALIBRATION_EDGES[k], CALIBRATION_EDGES[k + 1]],
                 grasps: n,
                 held,
                 mean_predicted: sum / n as f64,
+                off_centre: off,
+                off_centre_held: off_held,
             });
         }
     }
@@ -262,17 +279,20 @@ pub fn calibration_markdown(bins: &[CalibrationBin]) -> String {
     let mut out = String::from(
         "\n## The grasp term against execution\n\nExecuted grasps, all suites, by the planner's predicted \
          grasp probability F (the classifier's, whose logarithm the planners maximise), and how many held \
-         in physics:\n\n| planner | F | grasps | mean F | held |\n|---|---|---|---|---|\n",
+         in physics; the last column, those planned with the object's centre of mass more than 1 cm from \
+         the palm's approach axis (`com_in_palm`):\n\n| planner | F | grasps | mean F | held | off centre: \
+         held |\n|---|---|---|---|---|---|\n",
     );
     for b in bins {
         out += &format!(
-            "| {} | {:.2}–{:.2} | {} | {:.3} | {} |\n",
+            "| {} | {:.2}–{:.2} | {} | {:.3} | {} | {} |\n",
             b.planner,
             b.range[0],
             b.range[1],
             b.grasps,
             b.mean_predicted,
-            pct(b.held, b.grasps)
+            pct(b.held, b.grasps),
+            pct(b.off_centre_held, b.off_centre)
         );
     }
     out
@@ -566,10 +586,17 @@ mod tests {
         for (s, (f, held, planned)) in records[0].steps.iter_mut().zip(steps) {
             s.grasp_probability = f;
             s.grasp_success = held;
+            s.com_in_palm = Some([0.2, 0.0, 0.004]);
             if !planned {
                 s.plan_status = "infeasible".into();
             }
         }
+        // Off centre: 1.2 cm from the approach axis (held) and 1.01 cm
+        // (not held; how far along the axis does not count); one step
+        // without a record.
+        records[0].steps[1].com_in_palm = Some([0.2, 0.012, 0.0]);
+        records[0].steps[2].com_in_palm = Some([0.29, 0.006, -0.0081]);
+        records[0].steps[3].com_in_palm = None;
         records.push(record("u", "sequential", 0, 0, &[true]));
         records[1].steps[0].grasp_probability = f64::NAN;
         let bins = calibration(&records);
@@ -578,7 +605,10 @@ mod tests {
         assert_eq!(view, [("joint", [0.0, 0.02], 1, 0), ("joint", [0.02, 0.05], 2, 1), ("joint", [0.5, 1.0], 2, 2)]);
         assert!((bins[1].mean_predicted - 0.025).abs() < 1e-12 && (bins[2].mean_predicted - 0.8).abs() < 1e-12);
         let md = calibration_markdown(&bins);
-        assert!(md.contains("| joint | 0.02–0.05 | 2 | 0.025 | 50 % (1/2) |"), "{md}");
+        let off: Vec<(usize, usize)> = bins.iter().map(|b| (b.off_centre, b.off_centre_held)).collect();
+        assert_eq!(off, [(0, 0), (2, 1), (0, 0)]);
+        assert!(md.contains("| joint | 0.02–0.05 | 2 | 0.025 | 50 % (1/2) | 50 % (1/2) |"), "{md}");
+        assert!(md.contains("| joint | 0.50–1.00 | 2 | 0.800 | 100 % (2/2) | – |"), "{md}");
         assert_eq!(calibration_markdown(&[]), "");
     }
 
