@@ -5,7 +5,7 @@
 //! The object stands upright as on the pick table, on a 1 cm grid over
 //! the place table and at 24 turns about the vertical. A pose counts as
 //! free when every corner of the object's base box lies inside the table
-//! by the planner's footprint margin (4 cm) and the object keeps the
+//! by the planner's default footprint margin (4 cm) and the object keeps the
 //! clearance from every clutter object (parry distances between the true
 //! shapes). For each clearance it prints the free poses and the one
 //! nearest the `unreachable-target` corner (0.75, 0.6).
@@ -18,12 +18,11 @@
 
 use std::f64::consts::PI;
 
+use jpp_core::planner::PlannerOptions;
 use jpp_sim::bench::{Suite, trial_scene};
 use jpp_sim::scene::object_distance;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
-/// The planner's default `footprint_margin` (metres).
-const MARGIN: f64 = 0.04;
 /// The corner `unreachable-target` asks for.
 const CORNER: [f64; 2] = [0.75, 0.6];
 
@@ -38,6 +37,7 @@ fn main() -> anyhow::Result<()> {
     let object = &scene.objects[moved].object;
     let table = scene.table("place").ok_or_else(|| anyhow::anyhow!("no place table"))?;
     let clutter: Vec<_> = scene.objects.iter().filter(|o| o.table == "place").collect();
+    let margin = PlannerOptions::default().footprint_margin;
     let (lo, hi) = object.local_aabb();
     let base = [(lo.x, lo.y), (hi.x, lo.y), (lo.x, hi.y), (hi.x, hi.y)].map(|(x, y)| Point3::new(x, y, 0.0));
     let steps_of = |size: f64| (size / 0.01).round() as i32;
@@ -55,7 +55,7 @@ fn main() -> anyhow::Result<()> {
                 );
                 if !base.iter().all(|c| {
                     let p = pose * c;
-                    table.contains_xy(p.x, p.y, MARGIN)
+                    table.contains_xy(p.x, p.y, margin)
                 }) {
                     continue;
                 }
