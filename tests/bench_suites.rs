@@ -50,7 +50,9 @@ fn a_short_run_records_every_step_and_writes_a_report() {
     assert_eq!(traces.len(), again.steps.len());
     for (t, s) in traces.iter().zip(&again.steps) {
         assert_eq!(t.outcome.is_some(), s.plan_status == "success");
-        assert_eq!(t.outcome.as_ref().map(|o| o.success), t.outcome.as_ref().map(|_| s.place_success));
+        if let Some(o) = &t.outcome {
+            assert_eq!(o.success, s.place_success);
+        }
         assert!(t.start.object_index(&t.object_id).is_some());
     }
     let summaries = summarise(&records);

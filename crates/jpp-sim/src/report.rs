@@ -239,7 +239,18 @@ pub fn calibration(records: &[TrialRecord]) -> Vec<CalibrationBin> {
     let last = CALIBRATION_EDGES.len() - 2;
     let mut out = Vec::new();
     for planner in planners {
-        let mut bins = vec![(0usize, 0usize, 0.0f64, 0usize, 0usize); last + 1];
+        // Counts, and the sum of F in `mean_predicted` until the end.
+        let mut bins: Vec<CalibrationBin> = (0..=last)
+            .map(|k| CalibrationBin {
+                planner: planner.to_string(),
+                range: [CALIBRATION_EDGES[k], CALIBRATION_EDGES[k + 1]],
+                grasps: 0,
+                held: 0,
+                mean_predicted: 0.0,
+                off_centre: 0,
+                off_centre_held: 0,
+            })
+            .collect();
         let executed = records
             .iter()
             .filter(|r| r.planner == planner)
@@ -247,26 +258,20 @@ pub fn calibration(records: &[TrialRecord]) -> Vec<CalibrationBin> {
             .filter(|s| s.plan_status == "success" && s.grasp_probability.is_finite());
         for s in executed {
             let f = s.grasp_probability.clamp(0.0, 1.0);
-            let k = CALIBRATION_EDGES[1..=last].iter().take_while(|&&e| f >= e).count();
-            bins[k].0 += 1;
-            bins[k].1 += s.grasp_success as usize;
-            bins[k].2 += f;
+            let b = &mut bins[CALIBRATION_EDGES[1..=last].iter().take_while(|&&e| f >= e).count()];
+            b.grasps += 1;
+            b.held += s.grasp_success as usize;
+            b.mean_predicted += f;
             if s.com_in_palm.is_some_and(|c| c[1].hypot(c[2]) > OFF_CENTRE) {
-                bins[k].3 += 1;
-                bins[k].4 += s.grasp_success as usize;
+                b.off_centre += 1;
+                b.off_centre_held += s.grasp_success as usize;
             }
         }
-        for (k, (n, held, sum, off, off_held)) in bins.into_iter().enumerate().filter(|(_, b)| b.0 > 0) {
-            out.push(CalibrationBin {
-                planner: planner.to_string(),
-                range: [CALIBRATION_EDGES[k], CALIBRATION_EDGES[k + 1]],
-                grasps: n,
-                held,
-                mean_predicted: sum / n as f64,
-                off_centre: off,
-                off_centre_held: off_held,
-            });
-        }
+        out.extend(
+            bins.into_iter()
+                .filter(|b| b.grasps > 0)
+                .map(|b| CalibrationBin { mean_predicted: b.mean_predicted / b.grasps as f64, ..b }),
+        );
     }
     out
 }
