@@ -106,3 +106,41 @@ fn trial_scenes_repeat_for_a_seed_and_follow_the_suites() {
         assert!(a.objects.iter().all(|o| o.object.split() == jpp_sim::object::Split::Test), "{}", suite.name());
     }
 }
+
+#[test]
+fn training_split_scenes_hold_training_objects_only_and_draw_on_more_of_them() {
+    use jpp_sim::bench::trial_scene_in;
+    use jpp_sim::object::Split;
+    let mut targets = std::collections::BTreeSet::new();
+    for k in 0..12 {
+        let (scene, steps) = trial_scene_in(Suite::UnreachableTarget, k, 5, Split::Train).unwrap();
+        assert!(scene.objects.iter().all(|o| o.object.split() == Split::Train), "trial {k}");
+        let target = scene.objects.iter().find(|o| o.id == steps[0].0).unwrap();
+        targets.insert(target.object.name.clone());
+    }
+    // The benchmark cycles through 10 held-out targets; the training split
+    // gives every object of the kind, so 12 trials give 12 targets.
+    assert_eq!(targets.len(), 12, "{targets:?}");
+    // Every suite can be drawn from it (cups and blocks included).
+    for suite in Suite::ALL {
+        let (scene, _) = trial_scene_in(suite, 0, 5, Split::Train).unwrap();
+        assert!(scene.objects.iter().all(|o| o.object.split() == Split::Train), "{}", suite.name());
+    }
+}
+
+#[test]
+fn a_bench_with_networks_from_a_directory_plans_as_the_bundled_ones_do() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models");
+    let loaded = Bench::with_models(&dir).unwrap();
+    let bundled = Bench::bundled().unwrap();
+    // The same files, so the same trial, step for step.
+    let a = loaded.run_trial(Suite::UnreachableTarget, 1, 11, PlannerKind::Joint).unwrap();
+    let b = bundled.run_trial(Suite::UnreachableTarget, 1, 11, PlannerKind::Joint).unwrap();
+    let view = |r: &jpp_sim::bench::TrialRecord| {
+        r.steps.iter().map(|s| (s.plan_status.clone(), s.grasp_probability, s.failure.clone())).collect::<Vec<_>>()
+    };
+    assert_eq!(view(&a), view(&b));
+    // A directory without the networks is an error that names the file.
+    let err = Bench::with_models(std::path::Path::new("no/such/models")).err().unwrap().to_string();
+    assert!(err.contains("grasp_prior.json"), "{err}");
+}

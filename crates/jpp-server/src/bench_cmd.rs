@@ -10,7 +10,9 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use jpp_core::planner::PlannerKind;
 use jpp_sim::bench::{Bench, Suite, TrialRecord};
-use jpp_sim::report::{calibration, calibration_markdown, likelihood_png, markdown, paired, summarise};
+use jpp_sim::report::{
+    by_object, by_object_markdown, calibration, calibration_markdown, likelihood_png, markdown, paired, summarise,
+};
 
 /// Arguments of `jpp bench`.
 #[derive(Debug, Clone, Args)]
@@ -99,6 +101,7 @@ pub fn run(args: &BenchArgs) -> Result<String> {
         rayon::current_num_threads()
     );
     let mut report = markdown(&summaries, &paired(&records, PlannerKind::Joint.name()), &header, &plots);
+    report += &by_object_markdown(&by_object(&records));
     report += &calibration_markdown(&calibration(&records));
     write(&report_path, report.as_bytes())?;
     Ok(summaries

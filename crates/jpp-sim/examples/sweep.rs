@@ -13,7 +13,8 @@
 //! difference smaller than their spread is noise
 //! (docs/results_analysis.md). `out=FILE` also writes every trial's record
 //! as JSON (as `jpp bench` writes `trials.json`), to pair two runs trial
-//! by trial afterwards.
+//! by trial afterwards. `models=DIR` plans with the grasp networks in
+//! DIR instead of the shipped ones.
 
 use jpp_core::planner::PlannerKind;
 use jpp_sim::bench::{Bench, Suite, TrialRecord};
@@ -79,7 +80,13 @@ fn main() -> anyhow::Result<()> {
     let suite = Suite::parse(suite)?;
     let kind: PlannerKind = planner.parse().map_err(anyhow::Error::msg)?;
     let (trials, seed): (usize, u64) = (trials.parse()?, seed.parse()?);
-    let mut bench = Bench::bundled()?;
+    // `models=DIR` plans with the grasp networks in DIR (retrained ones,
+    // before they replace `models/`).
+    let models = rest.iter().find_map(|kv| kv.strip_prefix("models="));
+    let mut bench = match models {
+        Some(dir) => Bench::with_models(std::path::Path::new(dir))?,
+        None => Bench::bundled()?,
+    };
     // `only=K` runs trial K alone (of the same scenes and seeds).
     let mut only: Option<usize> = None;
     let mut planner_seeds: Option<Vec<u64>> = None;
@@ -87,6 +94,7 @@ fn main() -> anyhow::Result<()> {
     for kv in rest {
         let (k, v) = kv.split_once('=').ok_or_else(|| anyhow::anyhow!("{kv}: not key=value"))?;
         match k {
+            "models" => {}
             "only" => only = Some(v.parse()?),
             "out" => out = Some(v.into()),
             "planner_seeds" => planner_seeds = Some(v.split(',').map(str::parse).collect::<Result<_, _>>()?),

@@ -153,21 +153,47 @@ pub struct TrialRecord {
     pub steps: Vec<StepRecord>,
 }
 
-/// The 10 held-out objects of `unreachable-target` (no lying capsules, no balls).
-fn held_out_objects() -> Result<Vec<ObjectSpec>> {
-    held_out(|o| !o.is_rotation_invariant() && !o.name.contains("capsule"), 10)
+/// The targets of `unreachable-target` and `clutter-pack` (no lying
+/// capsules, no balls): 10 held-out objects, or from the training split
+/// every object of the kind.
+fn target_objects(split: Split) -> Result<Vec<ObjectSpec>> {
+    suite_objects(split, |o| !o.is_rotation_invariant() && !o.name.contains("capsule"), 10)
 }
 
 fn no_objects(what: &str) -> Error {
-    Error::Invalid(format!("the held-out set has no {what}"))
+    Error::Invalid(format!("the object set has no {what}"))
 }
 
-fn held_out(filter: impl Fn(&ObjectSpec) -> bool, n: usize) -> Result<Vec<ObjectSpec>> {
-    let v: Vec<ObjectSpec> = in_split(&standard_library(), Split::Test).into_iter().filter(filter).take(n).collect();
+/// The suite's objects of a kind: the first `n` of the held-out split (the
+/// benchmark's), or every one of the training split (for collecting data
+/// the grasp networks may be trained on), at least `n`.
+fn suite_objects(split: Split, filter: impl Fn(&ObjectSpec) -> bool, n: usize) -> Result<Vec<ObjectSpec>> {
+    let all = in_split(&standard_library(), split).into_iter().filter(filter);
+    let v: Vec<ObjectSpec> = match split {
+        Split::Test => all.take(n).collect(),
+        Split::Train => all.collect(),
+    };
     if v.len() < n {
-        return Err(Error::Invalid(format!("the held-out set has only {} objects of the kind needed", v.len())));
+        return Err(Error::Invalid(format!("the {split:?} split has only {} objects of the kind needed", v.len())));
     }
     Ok(v)
+}
+
+/// `n` objects of a kind for one trial (the cups of `inline`, the blocks
+/// of `stack`): the first `n` of the held-out split, the same in every
+/// trial (the benchmark's; `rng` untouched), or `n` different ones drawn
+/// by `rng` from the training split.
+fn draw_objects(
+    split: Split,
+    filter: impl Fn(&ObjectSpec) -> bool,
+    n: usize,
+    rng: &mut Xoshiro256PlusPlus,
+) -> Result<Vec<ObjectSpec>> {
+    let mut pool = suite_objects(split, filter, n)?;
+    if split == Split::Test {
+        return Ok(pool);
+    }
+    Ok((0..n).map(|_| pool.swap_remove(rng.random_range(0..pool.len()))).collect())
 }
 
 /// Places `objects` on `table` at random, clutter ids `prefix_k`, restricted
@@ -197,12 +223,20 @@ fn scatter(
     out
 }
 
-/// The scene of trial `k` and its steps (object id, task). Random draws
-/// that do not fit on the tables are redrawn (deterministically).
+/// The scene of trial `k` and its steps (object id, task), objects from
+/// the held-out split. Random draws that do not fit on the tables are
+/// redrawn (deterministically).
 pub fn trial_scene(suite: Suite, k: usize, seed: u64) -> Result<(Scene, Vec<(String, Task)>)> {
+    trial_scene_in(suite, k, seed, Split::Test)
+}
+
+/// [`trial_scene`] with the objects from `split`: `Split::Train` gives the
+/// suites' scenes with objects the grasp networks may be trained on (every
+/// object of the kind, where the benchmark takes the first few held-out).
+pub fn trial_scene_in(suite: Suite, k: usize, seed: u64, split: Split) -> Result<(Scene, Vec<(String, Task)>)> {
     let mut last = None;
     for attempt in 0..20u64 {
-        match try_scene(suite, k, seed ^ (attempt << 48), attempt as f64) {
+        match try_scene(suite, k, seed ^ (attempt << 48), attempt as f64, split) {
             Ok(s) => return Ok(s),
             Err(e) => last = Some(e),
         }
@@ -210,10 +244,10 @@ pub fn trial_scene(suite: Suite, k: usize, seed: u64) -> Result<(Scene, Vec<(Str
     Err(last.unwrap_or_else(|| Error::Invalid("no scene".into())))
 }
 
-fn try_scene(suite: Suite, k: usize, seed: u64, attempt: f64) -> Result<(Scene, Vec<(String, Task)>)> {
+fn try_scene(suite: Suite, k: usize, seed: u64, attempt: f64, split: Split) -> Result<(Scene, Vec<(String, Task)>)> {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed ^ (k as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15));
     let mut scene = Scene { robot_base: Pose::default(), tables: default_tables(), objects: vec![], target: None };
-    let library = in_split(&standard_library(), Split::Test);
+    let library = in_split(&standard_library(), split);
     // Clutter that stays put: no balls, no lying capsules (they roll away when touched).
     let clutter: Vec<ObjectSpec> =
         library.iter().filter(|o| !o.is_rotation_invariant() && !o.name.contains("capsule")).cloned().collect();
@@ -226,7 +260,7 @@ fn try_scene(suite: Suite, k: usize, seed: u64, attempt: f64) -> Result<(Scene, 
     let cfg = SceneConfig::default();
     let steps = match suite {
         Suite::UnreachableTarget => {
-            let objects = held_out_objects()?;
+            let objects = target_objects(split)?;
             let target = objects[k % objects.len()].clone();
             place_random(&mut scene, &mut rng, &cfg, "target", "pick", target)?;
             let n = 4 + k % 4;
@@ -240,7 +274,7 @@ fn try_scene(suite: Suite, k: usize, seed: u64, attempt: f64) -> Result<(Scene, 
             )]
         }
         Suite::ClutterPack => {
-            let objects = held_out_objects()?;
+            let objects = target_objects(split)?;
             let target = objects[k % objects.len()].clone();
             place_random(&mut scene, &mut rng, &cfg, "target", "pick", target)?;
             let c = pick(&mut rng, 3);
@@ -262,13 +296,15 @@ fn try_scene(suite: Suite, k: usize, seed: u64, attempt: f64) -> Result<(Scene, 
             vec![("target".to_string(), Task::Pack)]
         }
         Suite::Inline => {
-            // Cups: the held-out cylinders a hand can close around.
-            let cups = held_out(
+            // Cups: the cylinders a hand can close around.
+            let cups = draw_objects(
+                split,
                 |o| {
                     let (lo, hi) = o.local_aabb();
                     o.name.contains("cylinder") && o.parts.len() == 1 && (hi.x - lo.x) < 0.08 && hi.z < 0.21
                 },
                 4,
+                &mut rng,
             )?;
             // Far enough apart for the open hand between them.
             scatter(&mut scene, &mut rng, "pick", &cups, "cup_", None, 0.07)?;
@@ -276,12 +312,14 @@ fn try_scene(suite: Suite, k: usize, seed: u64, attempt: f64) -> Result<(Scene, 
             (0..4).map(|i| (format!("cup_{i}"), Task::Inline { point: [0.5, 0.35], angle })).collect()
         }
         Suite::Stack => {
-            let mut blocks = held_out(
+            let mut blocks = draw_objects(
+                split,
                 |o| {
                     let (lo, hi) = o.local_aabb();
                     o.name.contains("box") && hi.z < 0.11 && (hi.x - lo.x).min(hi.y - lo.y) < 0.076
                 },
                 5,
+                &mut rng,
             )?;
             // Narrowest first: the easiest to pinch go to the bottom of the stack.
             let narrow = |o: &ObjectSpec| {
@@ -330,6 +368,10 @@ pub struct Bench {
     pub thresholds: Thresholds,
     /// Options of every plan.
     pub options: PlannerOptions,
+    /// Which split the trials' objects come from: the held-out one
+    /// (`Split::Test`, the default: the benchmark), or the training one,
+    /// for data the grasp networks may learn from ([`trial_scene_in`]).
+    pub objects: Split,
 }
 
 impl Bench {
@@ -342,7 +384,17 @@ impl Bench {
             params: SimParams::default(),
             thresholds: Thresholds::default(),
             options: PlannerOptions::default(),
+            objects: Split::Test,
         })
+    }
+
+    /// [`bundled`](Self::bundled), with the grasp networks loaded from
+    /// `dir` (`GraspModel::load`) instead of the shipped ones: for
+    /// measuring retrained networks before they replace `models/`.
+    pub fn with_models(dir: &std::path::Path) -> Result<Self> {
+        let model = jpp_core::grasp::GraspModel::load(dir)?;
+        let robot = jpp_core::planner::HandArm::bundled(Isometry3::identity())?;
+        Ok(Self { planner: Planner::new(robot, std::sync::Arc::new(model)), ..Self::bundled()? })
     }
 
     /// Runs trial `k` of `suite` with planner `kind`.
@@ -361,7 +413,7 @@ impl Bench {
         kind: PlannerKind,
     ) -> Result<(TrialRecord, Vec<StepTrace>)> {
         let mut traces = Vec::new();
-        let (mut scene, steps) = trial_scene(suite, k, seed)?;
+        let (mut scene, steps) = trial_scene_in(suite, k, seed, self.objects)?;
         let place_clutter = scene.objects.iter().filter(|o| o.table == "place").count();
         let mut record = TrialRecord {
             suite: suite.name().into(),

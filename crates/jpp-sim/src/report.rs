@@ -303,6 +303,91 @@ pub fn calibration_markdown(bins: &[CalibrationBin]) -> String {
     out
 }
 
+/// One suite × object × planner: how the steps that carried that object
+/// ended.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ObjectRow {
+    /// Suite name.
+    pub suite: String,
+    /// The object's name (`StepRecord::object`).
+    pub object: String,
+    /// Planner name.
+    pub planner: String,
+    /// Steps attempted with the object.
+    pub steps: usize,
+    /// Those that ended without a plan.
+    pub unplanned: usize,
+    /// Those whose grasp held.
+    pub grasps: usize,
+    /// Those whose placement succeeded.
+    pub places: usize,
+}
+
+/// Every step counted by suite, object and planner, each in the order it
+/// first appears: which objects the failures of a suite come from.
+pub fn by_object(records: &[TrialRecord]) -> Vec<ObjectRow> {
+    let mut rows: Vec<ObjectRow> = Vec::new();
+    for r in records {
+        for s in &r.steps {
+            let i = match rows.iter().position(|o| o.suite == r.suite && o.object == s.object && o.planner == r.planner)
+            {
+                Some(i) => i,
+                None => {
+                    rows.push(ObjectRow {
+                        suite: r.suite.clone(),
+                        object: s.object.clone(),
+                        planner: r.planner.clone(),
+                        steps: 0,
+                        unplanned: 0,
+                        grasps: 0,
+                        places: 0,
+                    });
+                    rows.len() - 1
+                }
+            };
+            let o = &mut rows[i];
+            o.steps += 1;
+            o.unplanned += (s.plan_status != "success") as usize;
+            o.grasps += s.grasp_success as usize;
+            o.places += s.place_success as usize;
+        }
+    }
+    rows
+}
+
+/// The rows of [`by_object`] as a Markdown section: a table per suite, an
+/// object per line and a column per planner (empty without rows).
+pub fn by_object_markdown(rows: &[ObjectRow]) -> String {
+    if rows.is_empty() {
+        return String::new();
+    }
+    let mut out = String::from(
+        "\n## Object by object\n\nPlaced of the steps that carried each object, and of those that did not \
+         place, how many had no plan and how many grasps did not hold (the rest failed on the transfer or \
+         the release):\n",
+    );
+    for suite in in_order_of_appearance(rows.iter().map(|r| r.suite.as_str())) {
+        let planners = in_order_of_appearance(rows.iter().filter(|r| r.suite == suite).map(|r| r.planner.as_str()));
+        out += &format!("\n{suite}:\n\n| object | {} |\n|---|", planners.join(" | "));
+        out += &"---|".repeat(planners.len());
+        out += "\n";
+        for object in in_order_of_appearance(rows.iter().filter(|r| r.suite == suite).map(|r| r.object.as_str())) {
+            out += &format!("| {object} |");
+            for planner in &planners {
+                match rows.iter().find(|r| r.suite == suite && r.object == object && r.planner == *planner) {
+                    Some(r) => {
+                        let not_held = r.steps.saturating_sub(r.unplanned + r.grasps);
+                        out += &format!(" {}/{} · {} no plan · {} not held |", r.places, r.steps, r.unplanned, not_held)
+                    }
+                    None => out += " – |",
+                }
+            }
+            out += "\n";
+        }
+    }
+    out
+}
+
 fn pct(a: usize, b: usize) -> String {
     if b == 0 { "–".into() } else { format!("{:.0} % ({a}/{b})", 100.0 * a as f64 / b as f64) }
 }
@@ -615,6 +700,45 @@ mod tests {
         assert!(md.contains("| joint | 0.02–0.05 | 2 | 0.025 | 50 % (1/2) | 50 % (1/2) |"), "{md}");
         assert!(md.contains("| joint | 0.50–1.00 | 2 | 0.800 | 100 % (2/2) | – |"), "{md}");
         assert_eq!(calibration_markdown(&[]), "");
+    }
+
+    #[test]
+    fn objects_are_counted_per_suite_and_planner_with_how_their_steps_failed() {
+        let mut records = vec![
+            record("u", "joint", 0, 0, &[true]),
+            record("u", "joint", 1, 0, &[false]),
+            record("u", "joint", 2, 0, &[false]),
+            record("u", "sequential", 0, 0, &[false]),
+            record("s", "joint", 0, 0, &[true, true, false]),
+        ];
+        records[1].steps[0].object = "l_block".into();
+        records[1].steps[0].grasp_success = false;
+        records[3].steps[0].plan_status = "infeasible".into();
+        records[3].steps[0].grasp_success = false;
+        records[4].steps[1].object = "cup".into();
+        let rows = by_object(&records);
+        let view: Vec<(&str, &str, &str, usize, usize, usize, usize)> = rows
+            .iter()
+            .map(|r| {
+                (r.suite.as_str(), r.object.as_str(), r.planner.as_str(), r.steps, r.unplanned, r.grasps, r.places)
+            })
+            .collect();
+        assert_eq!(
+            view,
+            [
+                ("u", "box", "joint", 2, 0, 2, 1),
+                ("u", "l_block", "joint", 1, 0, 0, 0),
+                ("u", "box", "sequential", 1, 1, 0, 0),
+                ("s", "box", "joint", 2, 0, 2, 1),
+                ("s", "cup", "joint", 1, 0, 1, 1),
+            ]
+        );
+        let md = by_object_markdown(&rows);
+        assert!(md.contains("u:\n\n| object | joint | sequential |\n|---|---|---|\n"), "{md}");
+        assert!(md.contains("| box | 1/2 · 0 no plan · 0 not held | 0/1 · 1 no plan · 0 not held |"), "{md}");
+        assert!(md.contains("| l_block | 0/1 · 0 no plan · 1 not held | – |"), "{md}");
+        assert!(md.contains("s:\n\n| object | joint |\n|---|---|\n| box | 1/2"), "{md}");
+        assert_eq!(by_object_markdown(&[]), "");
     }
 
     #[test]

@@ -1,0 +1,134 @@
+//! How far the planner's object model, completed from one partial view,
+//! lies from the true object: the benchmark's scenes observed as `jpp
+//! bench` observes them, the model built as the planner builds it
+//! (`SceneModel::build`: the seen cloud mirrored through the centre of its
+//! box, filled down to its support), and its SDF read on a 4 mm grid over
+//! the true object's shapes.
+//!
+//! Per object it prints, over the trials that move it: the share of the
+//! true object's volume that the model leaves out (model distance > 4 mm:
+//! outside the model by more than its voxel), the deepest such point (a
+//! finger planned to brush the model there is that far inside the real
+//! object), and the model's volume against the true one (its SDF < 0
+//! over the grid around both, against the true shapes).
+//!
+//! ```sh
+//! cargo run --release -p jpp-sim --example object_model_error -- unreachable-target 30 1,2,3,7,11,2026
+//! ```
+//!
+//! Arguments: SUITE TRIALS SEEDS (comma-separated), then `mirror=0` to
+//! measure the model without the mirrored back.
+
+use std::collections::BTreeMap;
+
+use jpp_core::planner::{SceneModel, SceneOptions};
+use jpp_sim::bench::{Suite, observe_seed, trial_scene};
+use jpp_sim::bridge::observe;
+use jpp_sim::object::{ObjectSpec, Primitive};
+use nalgebra::{Isometry3, Point3};
+use rayon::prelude::*;
+
+/// Grid step of the measurement (metres).
+const STEP: f64 = 0.004;
+
+/// Whether `p` (object frame) lies inside the object's true shapes.
+fn inside(object: &ObjectSpec, p: &Point3<f64>) -> bool {
+    object.parts.iter().any(|part| {
+        let q = part.pose.iso().inverse_transform_point(p);
+        match part.shape {
+            Primitive::Box { size } => (0..3).all(|a| q[a].abs() <= size[a] / 2.0),
+            Primitive::Cylinder { radius, length } => q.x.hypot(q.y) <= radius && q.z.abs() <= length / 2.0,
+            Primitive::Sphere { radius } => q.coords.norm() <= radius,
+            Primitive::Capsule { radius, length } => {
+                let z = q.z.clamp(-length / 2.0, length / 2.0);
+                (q.coords - nalgebra::Vector3::new(0.0, 0.0, z)).norm() <= radius
+            }
+        }
+    })
+}
+
+/// One trial's figures: (object, volume left out, deepest left out, model volume / true).
+fn measure(suite: Suite, k: usize, seed: u64, opts: &SceneOptions) -> anyhow::Result<(String, f64, f64, f64)> {
+    let (scene, steps) = trial_scene(suite, k, seed)?;
+    let (id, _) = steps.first().ok_or_else(|| anyhow::anyhow!("trial {k} has no steps"))?;
+    let i = scene.object_index(id).ok_or_else(|| anyhow::anyhow!("no object {id}"))?;
+    let clouds = observe(&scene, id, "place", observe_seed(seed, k, 0))?;
+    let model = SceneModel::build(&clouds, opts)?;
+    let sdf = model.object_sdf.as_ref().ok_or_else(|| anyhow::anyhow!("trial {k}: no object SDF"))?;
+    let obj = &scene.objects[i];
+    let pose: Isometry3<f64> = obj.pose.iso();
+    let (lo, hi) = obj.object.local_aabb();
+    let pad = 0.03;
+    let n = |a: usize| ((hi[a] - lo[a] + 2.0 * pad) / STEP).ceil() as usize;
+    let (mut true_n, mut left_out, mut deepest, mut model_n) = (0usize, 0usize, 0f64, 0usize);
+    for ix in 0..=n(0) {
+        for iy in 0..=n(1) {
+            for iz in 0..=n(2) {
+                let local = Point3::new(
+                    lo.x - pad + STEP * ix as f64,
+                    lo.y - pad + STEP * iy as f64,
+                    lo.z - pad + STEP * iz as f64,
+                );
+                let d = sdf.field().sample(&(pose * local)).distance;
+                if d < 0.0 {
+                    model_n += 1;
+                }
+                if inside(&obj.object, &local) {
+                    true_n += 1;
+                    if d > STEP {
+                        left_out += 1;
+                        deepest = deepest.max(d);
+                    }
+                }
+            }
+        }
+    }
+    let t = true_n.max(1) as f64;
+    Ok((obj.object.name.clone(), left_out as f64 / t, deepest, model_n as f64 / t))
+}
+
+fn main() -> anyhow::Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let [suite, trials, seeds, rest @ ..] = args.as_slice() else {
+        anyhow::bail!("usage: object_model_error SUITE TRIALS SEEDS [mirror=0|1]");
+    };
+    let suite = Suite::parse(suite)?;
+    let trials: usize = trials.parse()?;
+    let seeds: Vec<u64> = seeds.split(',').map(str::parse).collect::<Result<_, _>>()?;
+    let mut opts = SceneOptions::default();
+    for kv in rest {
+        match kv.split_once('=') {
+            Some(("mirror", v)) => opts.mirror_object = v != "0",
+            _ => anyhow::bail!("unknown setting {kv}"),
+        }
+    }
+    let runs: Vec<(u64, usize)> = seeds.iter().flat_map(|&s| (0..trials).map(move |k| (s, k))).collect();
+    let rows: Vec<(String, f64, f64, f64)> =
+        runs.par_iter().map(|&(s, k)| measure(suite, k, s, &opts)).collect::<anyhow::Result<_>>()?;
+    let mut by: BTreeMap<&str, Vec<&(String, f64, f64, f64)>> = BTreeMap::new();
+    for r in &rows {
+        by.entry(r.0.as_str()).or_default().push(r);
+    }
+    println!(
+        "| object | trials | volume left out (mean) | deepest left out (median, max) | model volume / true (mean) |"
+    );
+    println!("|---|---|---|---|---|");
+    let line = |name: &str, v: &[&(String, f64, f64, f64)]| {
+        let m = v.len() as f64;
+        let mut deep: Vec<f64> = v.iter().map(|r| r.2).collect();
+        deep.sort_by(f64::total_cmp);
+        println!(
+            "| {name} | {} | {:.1} % | {:.1} cm, {:.1} cm | {:.2} |",
+            v.len(),
+            100.0 * v.iter().map(|r| r.1).sum::<f64>() / m,
+            100.0 * deep[deep.len() / 2],
+            100.0 * deep[deep.len() - 1],
+            v.iter().map(|r| r.3).sum::<f64>() / m
+        );
+    };
+    for (name, v) in &by {
+        line(name, v);
+    }
+    line("all", &rows.iter().collect::<Vec<_>>());
+    Ok(())
+}
