@@ -165,21 +165,18 @@ pub fn paired(records: &[TrialRecord], planner: &str) -> Vec<Paired> {
         }) else {
             continue;
         };
-        let at = match out.iter().position(|p| p.suite == r.suite && p.baseline == r.planner) {
-            Some(i) => i,
-            None => {
-                out.push(Paired {
-                    suite: r.suite.clone(),
-                    planner: planner.to_string(),
-                    baseline: r.planner.clone(),
-                    pairs: 0,
-                    wins: 0,
-                    losses: 0,
-                });
-                out.len() - 1
-            }
-        };
-        let p = &mut out[at];
+        let p = row_for(
+            &mut out,
+            |p| p.suite == r.suite && p.baseline == r.planner,
+            || Paired {
+                suite: r.suite.clone(),
+                planner: planner.to_string(),
+                baseline: r.planner.clone(),
+                pairs: 0,
+                wins: 0,
+                losses: 0,
+            },
+        );
         p.pairs += 1;
         match placed(mine).cmp(&placed(r)) {
             std::cmp::Ordering::Greater => p.wins += 1,
@@ -323,29 +320,38 @@ pub struct ObjectRow {
     pub places: usize,
 }
 
+/// The row of `rows` that `is` picks, pushed from `new` when there is none
+/// yet (rows stay in the order they first appear).
+fn row_for<T>(rows: &mut Vec<T>, is: impl Fn(&T) -> bool, new: impl FnOnce() -> T) -> &mut T {
+    let i = match rows.iter().position(is) {
+        Some(i) => i,
+        None => {
+            rows.push(new());
+            rows.len() - 1
+        }
+    };
+    &mut rows[i]
+}
+
 /// Every step counted by suite, object and planner, each in the order it
 /// first appears: which objects the failures of a suite come from.
 pub fn by_object(records: &[TrialRecord]) -> Vec<ObjectRow> {
     let mut rows: Vec<ObjectRow> = Vec::new();
     for r in records {
         for s in &r.steps {
-            let i = match rows.iter().position(|o| o.suite == r.suite && o.object == s.object && o.planner == r.planner)
-            {
-                Some(i) => i,
-                None => {
-                    rows.push(ObjectRow {
-                        suite: r.suite.clone(),
-                        object: s.object.clone(),
-                        planner: r.planner.clone(),
-                        steps: 0,
-                        unplanned: 0,
-                        grasps: 0,
-                        places: 0,
-                    });
-                    rows.len() - 1
-                }
-            };
-            let o = &mut rows[i];
+            let o = row_for(
+                &mut rows,
+                |o| o.suite == r.suite && o.object == s.object && o.planner == r.planner,
+                || ObjectRow {
+                    suite: r.suite.clone(),
+                    object: s.object.clone(),
+                    planner: r.planner.clone(),
+                    steps: 0,
+                    unplanned: 0,
+                    grasps: 0,
+                    places: 0,
+                },
+            );
             o.steps += 1;
             o.unplanned += (s.plan_status != "success") as usize;
             o.grasps += s.grasp_success as usize;
