@@ -377,8 +377,13 @@ pub struct Bench {
 impl Bench {
     /// The bundled robot, networks and jpp-sim's default thresholds.
     pub fn bundled() -> Result<Self> {
+        Self::with_planner(Planner::bundled()?)
+    }
+
+    /// The bundled hand, arm and judge around `planner`.
+    fn with_planner(planner: Planner) -> Result<Self> {
         Ok(Self {
-            planner: Planner::bundled()?,
+            planner,
             hand: HandModel::bundled()?,
             arm: ArmModel::bundled()?,
             params: SimParams::default(),
@@ -394,7 +399,7 @@ impl Bench {
     pub fn with_models(dir: &std::path::Path) -> Result<Self> {
         let model = jpp_core::grasp::GraspModel::load(dir)?;
         let robot = jpp_core::planner::HandArm::bundled(Isometry3::identity())?;
-        Ok(Self { planner: Planner::new(robot, std::sync::Arc::new(model)), ..Self::bundled()? })
+        Self::with_planner(Planner::new(robot, std::sync::Arc::new(model)))
     }
 
     /// Runs trial `k` of `suite` with planner `kind`.
