@@ -633,7 +633,9 @@ impl Planner {
     /// `Pack`, `Stack`, `Inline` or a `CustomCost`; `planner` is `"joint"`,
     /// `"sequential"` or `"sampling"`. `camera` (x, y, z) is where the
     /// clouds were seen from, if known; `grasp_camera`, where the grasp
-    /// cloud was, if another camera saw it. The same `seed` gives the same plan.
+    /// cloud and the object were, if another camera saw them (the object's
+    /// mirrored back then loses what that camera saw through). The same
+    /// `seed` gives the same plan.
     /// `grasp_weight` and `place_weight` weigh the objective's two terms,
     /// −w_g ln P(grasp) − w_p ln L(placement) (default 1 and 0.5; the
     /// paper's are 1 and 1; a higher `place_weight` buys placements nearer
@@ -665,7 +667,8 @@ impl Planner {
         let object = arrays::points(object_cloud, "object_cloud", true)?;
         let PlaceSide { place, grasp, table, camera, grasp_camera } =
             place_side(place_cloud, grasp_cloud, table, camera, grasp_camera)?;
-        let scene = Scene { object, place, grasp, table, camera, grasp_camera };
+        // The pick camera saw the object too.
+        let scene = Scene { object, place, grasp, table, camera, grasp_camera, object_camera: grasp_camera };
         let planner = self.inner.clone();
         let result = interruptible(py, move || planner.plan(&scene, &task, kind, &opts))?;
         self.finish(py, result, py_cost)
@@ -709,6 +712,7 @@ impl Planner {
                     table: st.side.table,
                     camera: st.side.camera,
                     grasp_camera: st.side.grasp_camera,
+                    object_camera: st.side.grasp_camera,
                 };
                 match &st.model {
                     Some(m) => {

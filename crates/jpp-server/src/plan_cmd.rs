@@ -123,6 +123,7 @@ pub fn run(args: &PlanArgs) -> Result<(Plan, String)> {
         table,
         camera: None,
         grasp_camera: None,
+        object_camera: None,
     };
     let model = match &args.robot {
         Some(urdf) => RobotModel::from_urdf_file(urdf, &[]).with_context(|| format!("robot {}", urdf.display()))?,

@@ -17,7 +17,8 @@
 //! ```
 //!
 //! Arguments: SUITE TRIALS SEEDS (comma-separated), then `mirror=0` to
-//! measure the model without the mirrored back.
+//! measure the model without the mirrored back, `carve=0` to keep the
+//! mirrored points the pick camera saw through (no `object_camera`).
 
 use std::collections::BTreeMap;
 
@@ -48,11 +49,20 @@ fn inside(object: &ObjectSpec, p: &Point3<f64>) -> bool {
 }
 
 /// One trial's figures: (object, volume left out, deepest left out, model volume / true).
-fn measure(suite: Suite, k: usize, seed: u64, opts: &SceneOptions) -> anyhow::Result<(String, f64, f64, f64)> {
+fn measure(
+    suite: Suite,
+    k: usize,
+    seed: u64,
+    opts: &SceneOptions,
+    carve: bool,
+) -> anyhow::Result<(String, f64, f64, f64)> {
     let (scene, steps) = trial_scene(suite, k, seed)?;
     let (id, _) = steps.first().ok_or_else(|| anyhow::anyhow!("trial {k} has no steps"))?;
     let i = scene.object_index(id).ok_or_else(|| anyhow::anyhow!("no object {id}"))?;
-    let clouds = observe(&scene, id, "place", observe_seed(seed, k, 0))?;
+    let mut clouds = observe(&scene, id, "place", observe_seed(seed, k, 0))?;
+    if !carve {
+        clouds.object_camera = None;
+    }
     let model = SceneModel::build(&clouds, opts)?;
     let sdf = model.object_sdf.as_ref().ok_or_else(|| anyhow::anyhow!("trial {k}: no object SDF"))?;
     let obj = &scene.objects[i];
@@ -90,21 +100,23 @@ fn measure(suite: Suite, k: usize, seed: u64, opts: &SceneOptions) -> anyhow::Re
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let [suite, trials, seeds, rest @ ..] = args.as_slice() else {
-        anyhow::bail!("usage: object_model_error SUITE TRIALS SEEDS [mirror=0|1]");
+        anyhow::bail!("usage: object_model_error SUITE TRIALS SEEDS [mirror=0|1] [carve=0|1]");
     };
     let suite = Suite::parse(suite)?;
     let trials: usize = trials.parse()?;
     let seeds: Vec<u64> = seeds.split(',').map(str::parse).collect::<Result<_, _>>()?;
     let mut opts = SceneOptions::default();
+    let mut carve = true;
     for kv in rest {
         match kv.split_once('=') {
             Some(("mirror", v)) => opts.mirror_object = v != "0",
+            Some(("carve", v)) => carve = v != "0",
             _ => anyhow::bail!("unknown setting {kv}"),
         }
     }
     let runs: Vec<(u64, usize)> = seeds.iter().flat_map(|&s| (0..trials).map(move |k| (s, k))).collect();
     let rows: Vec<(String, f64, f64, f64)> =
-        runs.par_iter().map(|&(s, k)| measure(suite, k, s, &opts)).collect::<anyhow::Result<_>>()?;
+        runs.par_iter().map(|&(s, k)| measure(suite, k, s, &opts, carve)).collect::<anyhow::Result<_>>()?;
     let mut by: BTreeMap<&str, Vec<&(String, f64, f64, f64)>> = BTreeMap::new();
     for r in &rows {
         by.entry(r.0.as_str()).or_default().push(r);

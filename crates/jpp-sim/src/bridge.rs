@@ -38,7 +38,8 @@ pub fn observe(scene: &Scene, object: &str, place_table: &str, seed: u64) -> Res
         .table(&scene.objects[i].table)
         .ok_or_else(|| Error::Invalid(format!("object {object:?} stands on no table")))?;
     let place = scene.table(place_table).ok_or_else(|| Error::Invalid(format!("no table named {place_table:?}")))?;
-    let pick_view = render(scene, &table_camera(pick), seed)?;
+    let pick_cam = table_camera(pick);
+    let pick_view = render(scene, &pick_cam, seed)?;
     let place_cam = table_camera(place);
     let place_view = render(scene, &place_cam, seed ^ 0x9e37_79b9)?;
     let object_cloud = pick_view.object_cloud(i);
@@ -61,6 +62,9 @@ pub fn observe(scene: &Scene, object: &str, place_table: &str, seed: u64) -> Res
         // grasps that did not rise (docs/results_analysis.md).
         camera: Some(Point3::from(place_cam.pose.iso().translation.vector)),
         grasp_camera: None,
+        // The pick camera saw the object: the mirrored back loses what it
+        // saw through.
+        object_camera: Some(Point3::from(pick_cam.pose.iso().translation.vector)),
     })
 }
 

@@ -845,6 +845,7 @@ pub(crate) mod tests {
             table: Table { min: [0.25, 0.1], max: [0.75, 0.6], z: 0.0 },
             camera: None,
             grasp_camera: None,
+            object_camera: None,
         };
         let scene = SceneModel::build(&scene, &SceneOptions::default()).unwrap();
         let model = Arc::new(GraspModel::bundled().unwrap());

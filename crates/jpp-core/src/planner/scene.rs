@@ -86,6 +86,11 @@ pub struct Scene {
     /// grasp SDF). The pick and place views often come from different
     /// cameras; one camera that saw both is given twice.
     pub grasp_camera: Option<Point3<f64>>,
+    /// Camera origin of the object cloud, if known: the mirrored back
+    /// ([`SceneOptions::mirror_object`]) then loses the points this camera
+    /// saw through (nearer than what it saw along their ray, in the object
+    /// cloud or in the grasp cloud when that came from the same camera).
+    pub object_camera: Option<Point3<f64>>,
 }
 
 /// Sizes used to build a [`SceneModel`].
@@ -111,8 +116,13 @@ pub struct SceneOptions {
     /// Complete the object's unseen back by mirroring its cloud through
     /// the vertical axis at the centre of its bounding box, for its
     /// collision points (a single view sees only the near side; the grasp
-    /// network still reads the cloud as seen).
+    /// network still reads the cloud as seen). With
+    /// [`Scene::object_camera`], mirrored points in space the camera saw
+    /// empty are dropped.
     pub mirror_object: bool,
+    /// How much nearer the camera than what it saw along the ray a
+    /// mirrored point must lie to be dropped as seen-empty (metres).
+    pub carve_tolerance: f64,
 }
 
 impl Default for SceneOptions {
@@ -125,6 +135,7 @@ impl Default for SceneOptions {
             object_voxel: 0.01,
             max_object_points: 160,
             mirror_object: true,
+            carve_tolerance: 0.015,
         }
     }
 }
@@ -235,6 +246,57 @@ fn scene_sdf_of(parts: &[(&[Point3<f64>], Fill)], opts: &SceneOptions) -> Result
     Ok(Some(sdf))
 }
 
+/// The nearest depth a camera saw in each direction: a depth image of the
+/// clouds it took, rebuilt on a grid of [`SeenDepth::BIN`]-wide cells of
+/// the image plane (normal to the camera's ray to `towards`).
+struct SeenDepth {
+    camera: Point3<f64>,
+    /// Optical axis and the image plane's two axes.
+    axes: [Vector3<f64>; 3],
+    nearest: std::collections::HashMap<(i64, i64), f64>,
+}
+
+impl SeenDepth {
+    /// Cell width on the image plane at unit depth: about two pixels of
+    /// jpp-sim's camera (60° over 240 rows), so that a surface seen leaves
+    /// few cells empty (an empty cell drops nothing).
+    const BIN: f64 = 0.008;
+
+    fn new<'a>(
+        camera: Point3<f64>,
+        towards: &Point3<f64>,
+        clouds: impl IntoIterator<Item = &'a [Point3<f64>]>,
+    ) -> Self {
+        let axis = (towards - camera).try_normalize(1e-9).unwrap_or(-Vector3::z());
+        let side = axis.cross(&Vector3::z()).try_normalize(1e-6).unwrap_or(Vector3::x());
+        let mut seen = Self { camera, axes: [axis, side, axis.cross(&side)], nearest: Default::default() };
+        for p in clouds.into_iter().flatten() {
+            if let Some((cell, depth)) = seen.cell(p) {
+                let d = seen.nearest.entry(cell).or_insert(f64::INFINITY);
+                *d = d.min(depth);
+            }
+        }
+        seen
+    }
+
+    /// The image cell `p` projects into and its distance from the camera
+    /// (None behind the camera).
+    fn cell(&self, p: &Point3<f64>) -> Option<((i64, i64), f64)> {
+        let v = p - self.camera;
+        let s = v.dot(&self.axes[0]);
+        (s > 1e-6).then(|| {
+            let at = |a: &Vector3<f64>| (v.dot(a) / s / Self::BIN).floor() as i64;
+            ((at(&self.axes[1]), at(&self.axes[2])), v.norm())
+        })
+    }
+
+    /// Whether the camera saw something more than `tolerance` beyond `p`
+    /// along its ray: `p` is then in space seen empty.
+    fn saw_through(&self, p: &Point3<f64>, tolerance: f64) -> bool {
+        self.cell(p).and_then(|(c, depth)| self.nearest.get(&c).map(|&seen| seen > depth + tolerance)).unwrap_or(false)
+    }
+}
+
 fn fill_for(camera: Option<Point3<f64>>, support_z: f64, opts: &SceneOptions) -> Fill {
     match camera {
         Some(camera) => Fill::Tabletop { camera, thickness: opts.occlusion_thickness, table_z: support_z },
@@ -295,7 +357,9 @@ impl SceneModel {
         if let Some(g) = &scene.grasp {
             check_cloud("grasp", g, true)?;
         }
-        for (name, c) in [("camera", scene.camera), ("grasp camera", scene.grasp_camera)] {
+        for (name, c) in
+            [("camera", scene.camera), ("grasp camera", scene.grasp_camera), ("object camera", scene.object_camera)]
+        {
             if let Some(c) = c
                 && !c.coords.iter().all(|v| v.is_finite())
             {
@@ -323,7 +387,17 @@ impl SceneModel {
                 hi = [hi[0].max(p.x), hi[1].max(p.y)];
             }
             let c = [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])];
-            solid.extend(scene.object.iter().map(|p| Point3::new(2.0 * c[0] - p.x, 2.0 * c[1] - p.y, p.z)));
+            let mirrored = scene.object.iter().map(|p| Point3::new(2.0 * c[0] - p.x, 2.0 * c[1] - p.y, p.z));
+            match scene.object_camera {
+                Some(camera) => {
+                    let same_view = scene.grasp_camera.is_none_or(|g| (g - camera).norm() < 1e-6);
+                    let background = if same_view { scene.grasp.as_deref().unwrap_or(&[]) } else { &[] };
+                    let centre = Point3::from(frame.pose.translation.vector);
+                    let seen = SeenDepth::new(camera, &centre, [scene.object.as_slice(), background]);
+                    solid.extend(mirrored.filter(|p| !seen.saw_through(p, opts.carve_tolerance)));
+                }
+                None => solid.extend(mirrored),
+            }
         }
         let mut h = opts.object_voxel;
         let points = loop {
@@ -462,6 +536,7 @@ mod tests {
             table: Table { min: [0.25, 0.1], max: [0.75, 0.6], z: 0.0 },
             camera: None,
             grasp_camera: None,
+            object_camera: None,
         };
         let m = SceneModel::build(&scene, &SceneOptions::default()).unwrap();
         // The back half (x > centre) was never seen; the filled shell covers it.
@@ -494,6 +569,7 @@ mod tests {
             // The place camera looks from the far side (+x) of the pick.
             camera: Some(Point3::new(1.2, -0.4, 0.07)),
             grasp_camera,
+            object_camera: None,
         };
         let at = |grasp_camera, x: f64| {
             let m = SceneModel::build(&scene(grasp_camera), &SceneOptions::default()).unwrap();
@@ -525,6 +601,7 @@ mod tests {
             table: Table { min: [0.1, 0.1], max: [0.75, 0.6], z: 0.0 },
             camera,
             grasp_camera: None,
+            object_camera: None,
         };
         // Under 2 cm behind the seen side (x = 0.46 here), inside the real
         // can; the 3 cm fill along the camera's rays reaches it.
@@ -549,12 +626,101 @@ mod tests {
     #[test]
     fn bad_clouds_are_errors() {
         let t = Table { min: [0.0, 0.0], max: [1.0, 1.0], z: 0.0 };
-        let empty = Scene { object: vec![], place: vec![], grasp: None, table: t, camera: None, grasp_camera: None };
+        let empty = Scene {
+            object: vec![],
+            place: vec![],
+            grasp: None,
+            table: t,
+            camera: None,
+            grasp_camera: None,
+            object_camera: None,
+        };
         let e = SceneModel::build(&empty, &SceneOptions::default()).unwrap_err();
         assert!(e.to_string().contains("object cloud is empty"), "{e}");
         let mut nan = Scene { object: can(0.5, 0.5, 0.03, 0.1), ..empty.clone() };
         nan.place.push(Point3::new(f64::NAN, 0.0, 0.0));
         let e = SceneModel::build(&nan, &SceneOptions::default()).unwrap_err();
         assert!(e.to_string().contains("place cloud has a non-finite point at index 0"), "{e}");
+    }
+
+    /// What a pinhole camera at `eye` sees of axis-aligned boxes (lo, hi)
+    /// standing on the table z = 0: the first hit of every ray of a
+    /// 0.25°-spaced fan towards the origin (slab test), split into the
+    /// boxes' points and the table's.
+    fn cast(eye: Point3<f64>, boxes: &[([f64; 3], [f64; 3])]) -> (Vec<Point3<f64>>, Vec<Point3<f64>>) {
+        let axis = (Point3::origin() - eye).normalize();
+        let side = axis.cross(&Vector3::z()).normalize();
+        let up = side.cross(&axis);
+        let (mut object, mut table) = (Vec::new(), Vec::new());
+        for i in -60..=60 {
+            for j in -60..=60 {
+                let (a, b) = (f64::from(i) * 0.25f64.to_radians(), f64::from(j) * 0.25f64.to_radians());
+                let d = (axis + side * a.tan() + up * b.tan()).normalize();
+                let hit_box = boxes
+                    .iter()
+                    .filter_map(|(lo, hi)| {
+                        let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
+                        for k in 0..3 {
+                            let (u, v) = ((lo[k] - eye[k]) / d[k], (hi[k] - eye[k]) / d[k]);
+                            t0 = t0.max(u.min(v));
+                            t1 = t1.min(u.max(v));
+                        }
+                        (t0 <= t1).then_some(t0)
+                    })
+                    .fold(f64::INFINITY, f64::min);
+                let hit_table = if d.z < 0.0 { -eye.z / d.z } else { f64::INFINITY };
+                if hit_box < hit_table {
+                    object.push(eye + d * hit_box);
+                } else if hit_table.is_finite() {
+                    table.push(eye + d * hit_table);
+                }
+            }
+        }
+        (object, table)
+    }
+
+    /// With the pick camera, the mirrored back loses what that camera saw
+    /// through: an L's riser mirrored to the near end of its base stands
+    /// where the camera saw the base's top behind it, and goes; the real
+    /// riser stays. A box's mirrored back lies behind its seen faces and is
+    /// kept whole.
+    #[test]
+    fn the_mirrored_back_loses_what_the_camera_saw_through() {
+        let eye = Point3::new(-0.5, 0.0, 0.6);
+        let model = |boxes: &[([f64; 3], [f64; 3])], object_camera: Option<Point3<f64>>| {
+            let (object, table) = cast(eye, boxes);
+            let scene = Scene {
+                object,
+                place: vec![],
+                grasp: Some(table),
+                table: Table { min: [0.5, -0.2], max: [0.9, 0.2], z: 0.0 },
+                camera: None,
+                grasp_camera: None,
+                object_camera,
+            };
+            SceneModel::build(&scene, &SceneOptions::default()).unwrap()
+        };
+        let at = |m: &SceneModel, x: f64, z: f64| {
+            m.object_sdf.as_ref().unwrap().field().sample(&Point3::new(x, 0.0, z)).distance
+        };
+        let l = [([-0.1, -0.03, 0.0], [0.1, 0.03, 0.03]), ([0.07, -0.03, 0.0], [0.1, 0.03, 0.15])];
+        let (mirrored, carved) = (model(&l, None), model(&l, Some(eye)));
+        // The phantom riser (x ≈ −0.085) is in the mirrored model only.
+        assert!(at(&mirrored, -0.085, 0.1) < 0.0, "{}", at(&mirrored, -0.085, 0.1));
+        assert!(at(&carved, -0.085, 0.1) > 0.01, "{}", at(&carved, -0.085, 0.1));
+        // The real riser and the base are in both.
+        for m in [&mirrored, &carved] {
+            assert!(at(m, 0.085, 0.1) < 0.0, "{}", at(m, 0.085, 0.1));
+            assert!(at(m, 0.0, 0.015) < 0.0, "{}", at(m, 0.0, 0.015));
+        }
+        // Nor are any of its collision points there.
+        let phantom = |m: &SceneModel| m.object.points.iter().filter(|p| p.x < -0.065 && p.z > 0.05).count();
+        assert!(phantom(&mirrored) > 0);
+        assert_eq!(phantom(&carved), 0);
+        // A box: the mirrored back (its unseen +x half) is kept.
+        let b = [([-0.04, -0.04, 0.0], [0.04, 0.04, 0.12])];
+        let (mirrored, carved) = (model(&b, None), model(&b, Some(eye)));
+        assert_eq!(carved.object.points, mirrored.object.points);
+        assert!(at(&carved, 0.03, 0.06) < 0.0, "{}", at(&carved, 0.03, 0.06));
     }
 }

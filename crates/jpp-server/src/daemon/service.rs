@@ -84,7 +84,7 @@ impl StoredScene {
         }
     }
 
-    fn scene(&self, object: Vec<Point3<f64>>) -> Result<Scene, ApiError> {
+    fn scene(&self, object: Vec<Point3<f64>>, object_camera: Option<Point3<f64>>) -> Result<Scene, ApiError> {
         let table = self.table.ok_or_else(|| ApiError::invalid("the scene has no table: send a set_table op first"))?;
         let mut place = self.place.clone();
         place.extend(self.placed.iter().flatten());
@@ -95,6 +95,7 @@ impl StoredScene {
             table,
             camera: self.camera,
             grasp_camera: self.grasp_camera,
+            object_camera,
         })
     }
 }
@@ -296,6 +297,7 @@ impl Service {
         let kind = api::kind_from(req.planner, self.opts.default_planner)?;
         let task = api::task_from(req.task.as_ref())?;
         let object = req.object.as_ref().ok_or_else(|| ApiError::invalid("the request has no object cloud"))?;
+        let object_camera = api::camera_origin(object)?;
         let object = api::cloud_points(object, "object")?;
         let mut opts = self.opts.planner.clone();
         opts.seed = req.seed;
@@ -320,11 +322,12 @@ impl Service {
                     table: api::table_from(table)?,
                     camera: api::camera_origin(place)?,
                     grasp_camera: s.grasp.as_ref().map(api::camera_origin).transpose()?.flatten(),
+                    object_camera,
                 };
                 SceneModel::build(&scene, &opts.scene)?
             }
             Src::SceneId(id) => {
-                let (model, cached) = self.scene_model(id, object, &opts)?;
+                let (model, cached) = self.scene_model(id, object, object_camera, &opts)?;
                 diag.scene_cached = cached;
                 model
             }
@@ -342,6 +345,7 @@ impl Service {
         &self,
         id: &str,
         object: Vec<Point3<f64>>,
+        object_camera: Option<Point3<f64>>,
         opts: &PlannerOptions,
     ) -> Result<(SceneModel, bool), ApiError> {
         let (stored, version) = {
@@ -352,7 +356,7 @@ impl Service {
             s.used = self.tick();
             (s.clone(), s.version)
         };
-        let scene = stored.scene(object)?;
+        let scene = stored.scene(object, object_camera)?;
         if let Some(mut m) = stored.model {
             m.replace_pick(&scene)?;
             return Ok((m, true));
