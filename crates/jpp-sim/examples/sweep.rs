@@ -27,6 +27,7 @@ fn set(bench: &mut Bench, key: &str, v: f64) -> anyhow::Result<()> {
     match key {
         "grasp_weight" => o.grasp_weight = v,
         "occlusion_thickness" => o.scene.occlusion_thickness = v,
+        "carve_tolerance" => o.scene.carve_tolerance = v,
         "prior_weight" => o.prior_weight = v,
         "place_weight" => o.place_weight = v,
         "min_grasp_probability" => o.min_grasp_probability = v,

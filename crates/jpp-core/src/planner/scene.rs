@@ -371,6 +371,7 @@ impl SceneModel {
             ("truncation", opts.truncation),
             ("object_voxel", opts.object_voxel),
             ("plane_band", opts.plane_band),
+            ("carve_tolerance", opts.carve_tolerance),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(Error::InvalidInput(format!("scene option {name} must be > 0, got {v}")));
@@ -641,6 +642,10 @@ mod tests {
         nan.place.push(Point3::new(f64::NAN, 0.0, 0.0));
         let e = SceneModel::build(&nan, &SceneOptions::default()).unwrap_err();
         assert!(e.to_string().contains("place cloud has a non-finite point at index 0"), "{e}");
+        let carve = SceneOptions { carve_tolerance: f64::NAN, ..SceneOptions::default() };
+        let can_scene = Scene { object: can(0.5, 0.5, 0.03, 0.1), ..empty.clone() };
+        let e = SceneModel::build(&can_scene, &carve).unwrap_err();
+        assert!(e.to_string().contains("scene option carve_tolerance must be > 0"), "{e}");
     }
 
     /// What a pinhole camera at `eye` sees of axis-aligned boxes (lo, hi)
