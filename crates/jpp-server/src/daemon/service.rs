@@ -292,13 +292,9 @@ impl Service {
     }
 
     fn try_plan(&self, req: &pb::PlanRequest, received: Instant, diag: &mut pb::Diagnostics) -> Result<Plan, ApiError> {
-        use pb::plan_request::Scene as Src;
         let deadline = self.deadline(req)?;
         let kind = api::kind_from(req.planner, self.opts.default_planner)?;
         let task = api::task_from(req.task.as_ref())?;
-        let object = req.object.as_ref().ok_or_else(|| ApiError::invalid("the request has no object cloud"))?;
-        let object_camera = api::camera_origin(object)?;
-        let object = api::cloud_points(object, "object")?;
         let mut opts = self.opts.planner.clone();
         opts.seed = req.seed;
         opts.deadline = Some(deadline);
@@ -311,7 +307,26 @@ impl Service {
             }
         }
         let t_scene = Instant::now();
-        let model = match req.scene.as_ref().ok_or_else(|| ApiError::invalid("the request names no scene"))? {
+        let (model, cached) = self.request_model(req, &opts)?;
+        diag.scene_cached = cached;
+        diag.scene_seconds = t_scene.elapsed().as_secs_f64();
+        let t_plan = Instant::now();
+        let plan = self.planner.plan_in(model, &task, kind, &opts, received)?;
+        diag.plan_seconds = t_plan.elapsed().as_secs_f64();
+        Ok(plan)
+    }
+
+    /// The scene model a plan request names: built from its inline scene,
+    /// or the stored scene's (cached) model with the request's object as
+    /// the pick side. The object cloud's `camera_origin` becomes
+    /// [`Scene::object_camera`], which carves the object's mirrored back.
+    /// `true` with a cached model.
+    fn request_model(&self, req: &pb::PlanRequest, opts: &PlannerOptions) -> Result<(SceneModel, bool), ApiError> {
+        use pb::plan_request::Scene as Src;
+        let object = req.object.as_ref().ok_or_else(|| ApiError::invalid("the request has no object cloud"))?;
+        let object_camera = api::camera_origin(object)?;
+        let object = api::cloud_points(object, "object")?;
+        match req.scene.as_ref().ok_or_else(|| ApiError::invalid("the request names no scene"))? {
             Src::InlineScene(s) => {
                 let place = s.place.as_ref().ok_or_else(|| ApiError::invalid("inline scene without a place cloud"))?;
                 let table = s.table.as_ref().ok_or_else(|| ApiError::invalid("inline scene without a table"))?;
@@ -324,19 +339,10 @@ impl Service {
                     grasp_camera: s.grasp.as_ref().map(api::camera_origin).transpose()?.flatten(),
                     object_camera,
                 };
-                SceneModel::build(&scene, &opts.scene)?
+                Ok((SceneModel::build(&scene, &opts.scene)?, false))
             }
-            Src::SceneId(id) => {
-                let (model, cached) = self.scene_model(id, object, object_camera, &opts)?;
-                diag.scene_cached = cached;
-                model
-            }
-        };
-        diag.scene_seconds = t_scene.elapsed().as_secs_f64();
-        let t_plan = Instant::now();
-        let plan = self.planner.plan_in(model, &task, kind, &opts, received)?;
-        diag.plan_seconds = t_plan.elapsed().as_secs_f64();
-        Ok(plan)
+            Src::SceneId(id) => self.scene_model(id, object, object_camera, opts),
+        }
     }
 
     /// A scene model for `object` in stored scene `id`: the cached place SDF
@@ -467,5 +473,95 @@ mod tests {
         };
         // Points within 1.5 cm of the three picked ones (z = 0, 0.01, 0.02): z = 0 … 0.03.
         assert_eq!(s.update_scene(&picked).scene.unwrap().grasp_points, 15 - 4);
+    }
+
+    /// What a camera at `eye` (−x, above) sees of an L lying along x: the
+    /// base's top and front face, the riser's front face and top.
+    fn seen_l() -> Vec<Point3<f64>> {
+        let steps = |a: f64, b: f64| {
+            let n = ((b - a) / 0.005).round() as usize;
+            (0..=n).map(move |i| a + (b - a) * i as f64 / n as f64)
+        };
+        let mut out = vec![];
+        for y in steps(-0.03, 0.03) {
+            out.extend(steps(-0.1, 0.07).map(|x| Point3::new(x, y, 0.03)));
+            out.extend(steps(0.0, 0.03).map(|z| Point3::new(-0.1, y, z)));
+            out.extend(steps(0.03, 0.15).map(|z| Point3::new(0.07, y, z)));
+            out.extend(steps(0.07, 0.1).map(|x| Point3::new(x, y, 0.15)));
+        }
+        out
+    }
+
+    #[test]
+    fn the_object_clouds_camera_origin_carves_the_mirrored_back() {
+        let planner = Arc::new(Planner::bundled().unwrap());
+        let s = Service::new(planner, ServiceOptions::default(), "t");
+        let eye = Point3::new(-0.5, 0.0, 0.6);
+        let place: Vec<Point3<f64>> = (0..20).map(|i| Point3::new(0.5 + 0.005 * i as f64, 0.3, 0.05)).collect();
+        let table = pb::Table { min_x: 0.2, min_y: 0.1, max_x: 0.8, max_y: 0.6, z: 0.0 };
+        // The pick table around the L, seen by the same camera: behind the
+        // L's edges the camera sees the table, not nothing.
+        let grasp: Vec<Point3<f64>> = (0..=120)
+            .flat_map(|i| (0..=60).map(move |j| Point3::new(-0.3 + 0.005 * i as f64, -0.15 + 0.005 * j as f64, 0.0)))
+            .collect();
+        let request = |scene, camera| pb::PlanRequest {
+            scene: Some(scene),
+            object: Some(api::cloud_message(&seen_l(), camera)),
+            ..Default::default()
+        };
+        let inline = || {
+            pb::plan_request::Scene::InlineScene(pb::InlineScene {
+                place: Some(api::cloud_message(&place, None)),
+                grasp: Some(api::cloud_message(&grasp, None)),
+                table: Some(table),
+            })
+        };
+        let opts = PlannerOptions::default();
+        // Points of the phantom riser: the mirror of the real one (x ≈ 0.085) at x ≈ −0.085.
+        let phantom = |m: &SceneModel| m.object.points.iter().filter(|p| p.x < -0.065 && p.z > 0.05).count();
+        let (mirrored, _) = s.request_model(&request(inline(), None), &opts).unwrap();
+        let (carved, cached) = s.request_model(&request(inline(), Some(eye)), &opts).unwrap();
+        assert!(!cached);
+        assert!(phantom(&mirrored) > 0);
+        assert_eq!(phantom(&carved), 0);
+        // The same model as the core builds with the camera given directly.
+        let object = api::cloud_points(&api::cloud_message(&seen_l(), None), "object").unwrap();
+        let direct = Scene {
+            object,
+            place: api::cloud_points(&api::cloud_message(&place, None), "place").unwrap(),
+            grasp: Some(api::cloud_points(&api::cloud_message(&grasp, None), "grasp").unwrap()),
+            table: api::table_from(&table).unwrap(),
+            camera: None,
+            grasp_camera: None,
+            object_camera: Some(eye),
+        };
+        assert_eq!(carved.object.points, SceneModel::build(&direct, &opts.scene).unwrap().object.points);
+
+        // A stored scene: the fresh build and the cached model's new pick side both carve.
+        let op = |op| pb::SceneOp { op: Some(op) };
+        let set = pb::SceneUpdate {
+            scene_id: "l".into(),
+            ops: vec![
+                op(pb::scene_op::Op::SetTable(table)),
+                op(pb::scene_op::Op::SetCloud(pb::SetCloud {
+                    role: pb::CloudRole::Place as i32,
+                    cloud: Some(api::cloud_message(&place, None)),
+                })),
+                op(pb::scene_op::Op::SetCloud(pb::SetCloud {
+                    role: pb::CloudRole::Grasp as i32,
+                    cloud: Some(api::cloud_message(&grasp, None)),
+                })),
+            ],
+        };
+        assert_eq!(s.update_scene(&set).status.unwrap().code, pb::Code::Ok as i32);
+        let stored = || pb::plan_request::Scene::SceneId("l".into());
+        for expect_cached in [false, true, true] {
+            let (m, cached) = s.request_model(&request(stored(), Some(eye)), &opts).unwrap();
+            assert_eq!(cached, expect_cached);
+            assert_eq!(m.object.points, carved.object.points);
+        }
+        let (m, cached) = s.request_model(&request(stored(), None), &opts).unwrap();
+        assert!(cached);
+        assert_eq!(m.object.points, mirrored.object.points);
     }
 }
