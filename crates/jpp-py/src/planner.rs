@@ -357,6 +357,23 @@ struct PlaceSide {
     grasp_camera: Option<Point3<f64>>,
 }
 
+impl PlaceSide {
+    /// The planner's scene for a pick of `object` with this place side. The
+    /// pick camera (the grasp cloud's) saw the object too: its origin
+    /// carves the object's mirrored back.
+    fn scene(&self, object: Vec<Point3<f64>>) -> Scene {
+        Scene {
+            object,
+            place: self.place.clone(),
+            grasp: self.grasp.clone(),
+            table: self.table,
+            camera: self.camera,
+            grasp_camera: self.grasp_camera,
+            object_camera: self.grasp_camera,
+        }
+    }
+}
+
 /// `camera` saw both clouds unless `grasp_camera` says where the grasp
 /// cloud was seen from.
 fn place_side(
@@ -665,10 +682,7 @@ impl Planner {
         let weights = Weights { grasp: grasp_weight, place: place_weight };
         let (kind, task, py_cost, opts) = self.request(planner, task, seed, deadline, plan_motion, start, weights)?;
         let object = arrays::points(object_cloud, "object_cloud", true)?;
-        let PlaceSide { place, grasp, table, camera, grasp_camera } =
-            place_side(place_cloud, grasp_cloud, table, camera, grasp_camera)?;
-        // The pick camera saw the object too.
-        let scene = Scene { object, place, grasp, table, camera, grasp_camera, object_camera: grasp_camera };
+        let scene = place_side(place_cloud, grasp_cloud, table, camera, grasp_camera)?.scene(object);
         let planner = self.inner.clone();
         let result = interruptible(py, move || planner.plan(&scene, &task, kind, &opts))?;
         self.finish(py, result, py_cost)
@@ -705,15 +719,7 @@ impl Planner {
             // The scene's lock is held for the model only, not the plan.
             let model = {
                 let mut st = scene.lock();
-                let request = Scene {
-                    object,
-                    place: st.side.place.clone(),
-                    grasp: st.side.grasp.clone(),
-                    table: st.side.table,
-                    camera: st.side.camera,
-                    grasp_camera: st.side.grasp_camera,
-                    object_camera: st.side.grasp_camera,
-                };
+                let request = st.side.scene(object);
                 match &st.model {
                     Some(m) => {
                         let mut m = m.clone();
