@@ -18,7 +18,8 @@
 //!
 //! Arguments: SUITE TRIALS SEEDS (comma-separated), then `mirror=0` to
 //! measure the model without the mirrored back, `carve=0` to keep the
-//! mirrored points the pick camera saw through (no `object_camera`).
+//! mirrored points the pick camera saw through (no `object_camera`),
+//! `shadow=1` to fill the object's self-shadow (`SceneOptions::fill_shadow`).
 
 use std::collections::BTreeMap;
 
@@ -100,7 +101,7 @@ fn measure(
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let [suite, trials, seeds, rest @ ..] = args.as_slice() else {
-        anyhow::bail!("usage: object_model_error SUITE TRIALS SEEDS [mirror=0|1] [carve=0|1]");
+        anyhow::bail!("usage: object_model_error SUITE TRIALS SEEDS [mirror=0|1] [carve=0|1] [shadow=0|1]");
     };
     let suite = Suite::parse(suite)?;
     let trials: usize = trials.parse()?;
@@ -111,6 +112,7 @@ fn main() -> anyhow::Result<()> {
         match kv.split_once('=') {
             Some(("mirror", v)) => opts.mirror_object = v != "0",
             Some(("carve", v)) => carve = v != "0",
+            Some(("shadow", v)) => opts.fill_shadow = v != "0",
             _ => anyhow::bail!("unknown setting {kv}"),
         }
     }

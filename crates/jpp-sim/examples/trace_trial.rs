@@ -1,8 +1,10 @@
 //! Runs one benchmark trial as `jpp bench` and the `sweep` example run it
 //! (`Bench::trace_trial`) and prints, step by step, the plan and the
 //! motion phase by phase: where the palm and the moved object were, and
-//! the object's pose in the palm, against the plan's. The loop for finding
-//! out why one failure of `sweep` happened.
+//! the object's pose in the palm, against the plan's, and the open hand's
+//! spheres nearest the true object at the planned grasp (their clearance
+//! from the true shapes and from the planner's object model). The loop
+//! for finding out why one failure of `sweep` happened.
 //!
 //! ```sh
 //! cargo run -p jpp-sim --example trace_trial -- unreachable-target joint 10 7 0
@@ -11,9 +13,29 @@
 //! Arguments: SUITE PLANNER TRIAL SEED PLANNER_SEED [IN_HAND_CORRECTION],
 //! the last in metres (`Thresholds::in_hand_correction`; default: jpp-sim's).
 
-use jpp_core::planner::PlannerKind;
-use jpp_sim::bench::{Bench, Suite, trial_scene};
-use nalgebra::{Isometry3, Vector3};
+use jpp_core::planner::{HandArm, PlannerKind, SceneModel, SpherePoses};
+use jpp_sim::bench::{Bench, Suite, observe_seed, trial_scene};
+use jpp_sim::bridge::observe;
+use jpp_sim::object::ObjectSpec;
+use jpp_sim::pose::to_rapier;
+use nalgebra::{Isometry3, Point3, Vector3};
+use rapier3d::parry::query;
+use rapier3d::parry::shape::Ball;
+
+/// Signed distance (negative: how deep inside) from a ball at `c` of
+/// radius `r` to the object's true shapes at `pose`.
+fn true_clearance(object: &ObjectSpec, pose: &Isometry3<f64>, c: &Point3<f64>, r: f64) -> f64 {
+    let ball = Ball::new(r as f32);
+    let at = to_rapier(&Isometry3::translation(c.x, c.y, c.z));
+    object
+        .shapes()
+        .iter()
+        .filter_map(|(shape, part)| {
+            query::contact(&at, &ball, &to_rapier(&(pose * part)), shape.as_ref(), 1.0).ok().flatten()
+        })
+        .map(|contact| contact.dist as f64)
+        .fold(f64::INFINITY, f64::min)
+}
 
 fn show(what: &str, x: &Isometry3<f64>) -> String {
     let t = x.translation.vector;
@@ -49,7 +71,9 @@ fn main() -> anyhow::Result<()> {
         println!("  {:>20} {}", c.object.name, show("", &c.pose.iso()));
     }
     let (record, traces) = bench.trace_trial(suite, k, seed, kind)?;
-    for (step, trace) in record.steps.iter().zip(&traces) {
+    // The bench's robot (`Planner::bundled` builds it so), without loading the networks again.
+    let robot = HandArm::bundled(Isometry3::identity())?;
+    for (n, (step, trace)) in record.steps.iter().zip(&traces).enumerate() {
         let id = &trace.object_id;
         let plan = &trace.plan;
         println!(
@@ -69,6 +93,28 @@ fn main() -> anyhow::Result<()> {
         println!("{}", show("object start", &start));
         println!("{}", show("object planned", &(plan.place_palm * planned_in_palm)));
         println!("{}", show("planned object in palm", &planned_in_palm));
+        // The open hand at the planned grasp: its spheres' clearance from
+        // the planner's object model and from the true object, worst first.
+        let clouds = observe(&trace.start, id, "place", observe_seed(seed, k, n))?;
+        let model = SceneModel::build(&clouds, &bench.options.scene)?;
+        let mut sp = SpherePoses::default();
+        robot.spheres(&plan.q_grasp, plan.preshape, &mut sp)?;
+        let mut rows: Vec<(f64, f64, usize)> = (0..robot.radii().len())
+            .filter(|&i| robot.on_hand[i])
+            .map(|i| {
+                let (c, r) = (sp.centers[i], robot.radii()[i]);
+                let m = model.object_sdf.as_ref().map_or(f64::INFINITY, |s| s.field().sample(&c).distance - r);
+                (true_clearance(&o.object, &start, &c, r), m, i)
+            })
+            .collect();
+        rows.sort_by(|a, b| a.0.total_cmp(&b.0));
+        for (t, m, i) in rows.iter().take(4) {
+            let local = plan.grasp_palm.inverse() * sp.centers[*i];
+            println!(
+                "hand sphere {i:>3} at ({:+.3}, {:+.3}, {:+.3}) in the palm: true clearance {t:+.4}, model {m:+.4}",
+                local.x, local.y, local.z
+            );
+        }
         for p in &out.phases {
             println!("{:>9} t={:6.2} {}", p.phase, p.time, show("palm", &p.palm.iso()));
             println!("{:>18} {}", "", show("object", &p.object.iso()));

@@ -4,7 +4,7 @@
 
 use std::time::Instant;
 
-use nalgebra::{Point3, Vector3};
+use nalgebra::{Point3, Vector2, Vector3};
 
 use crate::grasp::{ObjectFrame, VoxelGrid, voxelize};
 use crate::sdf::{Fill, Grid, Sdf};
@@ -123,6 +123,28 @@ pub struct SceneOptions {
     /// How much nearer the camera than what it saw along the ray a
     /// mirrored point must lie to be dropped as seen-empty (metres).
     pub carve_tolerance: f64,
+    /// With [`Scene::object_camera`], fill the object's self-shadow: a
+    /// column of its footprint with no seen point, between two seen
+    /// columns along the camera's horizontal ray, is solid up to the lower
+    /// of the two (the base an L's riser hides). Behind a convex object
+    /// nothing brackets the shadow, so nothing is added. Off: it halves
+    /// the error of the L-shapes' models in jpp-sim and placed no more
+    /// (`docs/results_analysis.md`, "Measured and not kept", 2026-12-21).
+    pub fill_shadow: bool,
+    /// The same for the place scene's clutter, with [`Scene::camera`]:
+    /// what lies hidden between two seen clutter columns along the place
+    /// camera's horizontal ray, and the camera did not see through, is
+    /// solid up to the lower of the two (the base of an L behind its
+    /// riser, the space behind one object up to the next). Off: in
+    /// jpp-sim it traded failed releases for runs without a plan, 478
+    /// placed against 479 (`docs/results_analysis.md`, "Measured and not
+    /// kept", 2026-12-21).
+    pub fill_place_shadow: bool,
+    /// With `fill_place_shadow`, the longest hidden run (metres, along the
+    /// camera's horizontal ray between the two seen columns) that is
+    /// filled: the base behind a riser, not the shadow between two objects
+    /// (∞ fills every run).
+    pub place_shadow_max_gap: f64,
 }
 
 impl Default for SceneOptions {
@@ -136,6 +158,9 @@ impl Default for SceneOptions {
             max_object_points: 160,
             mirror_object: true,
             carve_tolerance: 0.015,
+            fill_shadow: false,
+            fill_place_shadow: false,
+            place_shadow_max_gap: 0.08,
         }
     }
 }
@@ -166,8 +191,9 @@ pub struct SceneModel {
     /// The object.
     pub object: ObjectModel,
     /// Place-scene points above the table plane (the clutter): the place
-    /// cloud's first, then those of the objects placed since
-    /// ([`add_placed`](Self::add_placed)).
+    /// cloud's first, then the hidden solid between them
+    /// ([`SceneOptions::fill_place_shadow`]), then those of the objects
+    /// placed since ([`add_placed`](Self::add_placed)).
     pub clutter: Vec<Point3<f64>>,
     /// How many of `clutter` came from the place cloud.
     pub seen_clutter: usize,
@@ -297,6 +323,56 @@ impl SeenDepth {
     }
 }
 
+/// The object's self-shadow, as points on the top of its hidden columns
+/// (the object's solid fills below them to the support): on a grid of `h`
+/// cells over the seen cloud's xy box, a cell with no seen point that has
+/// seen cells on both sides along the camera's horizontal ray through it,
+/// nearer and farther, at most `max_gap` apart, at the lower of their two
+/// heights. Each such cell gets points at most `spacing` apart.
+fn shadow_gaps(cloud: &[Point3<f64>], camera: &Point3<f64>, h: f64, spacing: f64, max_gap: f64) -> Vec<Point3<f64>> {
+    let k = (h / spacing).ceil().max(1.0) as usize;
+    let cell = |x: f64, y: f64| ((x / h).floor() as i64, (y / h).floor() as i64);
+    let mut top: std::collections::HashMap<(i64, i64), f64> = Default::default();
+    let (mut lo, mut hi) = ((i64::MAX, i64::MAX), (i64::MIN, i64::MIN));
+    for p in cloud {
+        let c = cell(p.x, p.y);
+        let z = top.entry(c).or_insert(f64::NEG_INFINITY);
+        *z = z.max(p.z);
+        lo = (lo.0.min(c.0), lo.1.min(c.1));
+        hi = (hi.0.max(c.0), hi.1.max(c.1));
+    }
+    let inside = |c: (i64, i64)| c.0 >= lo.0 && c.0 <= hi.0 && c.1 >= lo.1 && c.1 <= hi.1;
+    let reach = (((hi.0 - lo.0).pow(2) + (hi.1 - lo.1).pow(2)) as f64).sqrt() + 2.0;
+    let mut out = vec![];
+    for i in lo.0..=hi.0 {
+        for j in lo.1..=hi.1 {
+            if top.contains_key(&(i, j)) {
+                continue;
+            }
+            let centre = Vector2::new((i as f64 + 0.5) * h, (j as f64 + 0.5) * h);
+            let Some(away) = (centre - camera.xy().coords).try_normalize(1e-6) else { continue };
+            // The first seen cell along ±`away`, in half-cell steps.
+            let first = |sign: f64| {
+                (1..=(2.0 * reach) as usize)
+                    .map(|k| centre + away * (sign * 0.5 * h * k as f64))
+                    .map(|q| cell(q.x, q.y))
+                    .take_while(|&c| inside(c))
+                    .enumerate()
+                    .find_map(|(k, c)| top.get(&c).map(|&z| (k + 1, z)))
+            };
+            if let (Some((kn, near)), Some((kf, far))) = (first(-1.0), first(1.0))
+                && (kn + kf) as f64 * 0.5 * h <= max_gap
+            {
+                let at = |n: usize, base: f64| base + (n as f64 + 0.5) * h / k as f64;
+                for (a, b) in (0..k).flat_map(|a| (0..k).map(move |b| (a, b))) {
+                    out.push(Point3::new(at(a, i as f64 * h), at(b, j as f64 * h), near.min(far)));
+                }
+            }
+        }
+    }
+    out
+}
+
 fn fill_for(camera: Option<Point3<f64>>, support_z: f64, opts: &SceneOptions) -> Fill {
     match camera {
         Some(camera) => Fill::Tabletop { camera, thickness: opts.occlusion_thickness, table_z: support_z },
@@ -377,10 +453,24 @@ impl SceneModel {
                 return Err(Error::InvalidInput(format!("scene option {name} must be > 0, got {v}")));
             }
         }
+        if opts.place_shadow_max_gap.is_nan() || opts.place_shadow_max_gap <= 0.0 {
+            return Err(Error::InvalidInput(format!(
+                "scene option place_shadow_max_gap must be > 0 (∞ for every run), got {}",
+                opts.place_shadow_max_gap
+            )));
+        }
         let frame = ObjectFrame::from_cloud(&scene.object)?;
         let voxels = voxelize(&scene.object)?;
         let support_z = scene.object.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
         let mut solid = scene.object.clone();
+        // What the object's camera saw, to drop guessed solid in space it saw empty.
+        let seen = scene.object_camera.filter(|_| opts.mirror_object || opts.fill_shadow).map(|camera| {
+            let same_view = scene.grasp_camera.is_none_or(|g| (g - camera).norm() < 1e-6);
+            let background = if same_view { scene.grasp.as_deref().unwrap_or(&[]) } else { &[] };
+            let centre = Point3::from(frame.pose.translation.vector);
+            SeenDepth::new(camera, &centre, [scene.object.as_slice(), background])
+        });
+        let unseen = |p: &Point3<f64>| seen.as_ref().is_none_or(|s| !s.saw_through(p, opts.carve_tolerance));
         if opts.mirror_object {
             let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
             for p in &scene.object {
@@ -389,16 +479,16 @@ impl SceneModel {
             }
             let c = [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])];
             let mirrored = scene.object.iter().map(|p| Point3::new(2.0 * c[0] - p.x, 2.0 * c[1] - p.y, p.z));
-            match scene.object_camera {
-                Some(camera) => {
-                    let same_view = scene.grasp_camera.is_none_or(|g| (g - camera).norm() < 1e-6);
-                    let background = if same_view { scene.grasp.as_deref().unwrap_or(&[]) } else { &[] };
-                    let centre = Point3::from(frame.pose.translation.vector);
-                    let seen = SeenDepth::new(camera, &centre, [scene.object.as_slice(), background]);
-                    solid.extend(mirrored.filter(|p| !seen.saw_through(p, opts.carve_tolerance)));
-                }
-                None => solid.extend(mirrored),
-            }
+            solid.extend(mirrored.filter(unseen));
+        }
+        if opts.fill_shadow
+            && let Some(camera) = scene.object_camera
+        {
+            solid.extend(
+                shadow_gaps(&scene.object, &camera, opts.object_voxel, 0.5 * opts.voxel_size, f64::INFINITY)
+                    .into_iter()
+                    .filter(unseen),
+            );
         }
         let mut h = opts.object_voxel;
         let points = loop {
@@ -415,17 +505,31 @@ impl SceneModel {
         let object_sdf = scene_sdf(&solid, Fill::Support { table_z: support_z }, opts)?;
 
         let table = scene.table;
-        let clutter: Vec<Point3<f64>> =
+        let mut clutter: Vec<Point3<f64>> =
             scene.place.iter().filter(|p| p.z > table.z + opts.plane_band).copied().collect();
+        let seen_clutter = clutter.len();
+        if opts.fill_place_shadow
+            && let Some(camera) = scene.camera
+            && !clutter.is_empty()
+        {
+            let centre = clutter.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / clutter.len() as f64;
+            let seen = SeenDepth::new(camera, &Point3::from(centre), [scene.place.as_slice()]);
+            let hidden =
+                shadow_gaps(&clutter, &camera, opts.object_voxel, 0.5 * opts.voxel_size, opts.place_shadow_max_gap)
+                    .into_iter()
+                    .filter(|p| !seen.saw_through(p, opts.carve_tolerance));
+            clutter.extend(hidden);
+        }
         let place_fill = fill_for(scene.camera, table.z, opts);
-        let place_sdf = scene_sdf(&clutter, place_fill, opts)?;
+        let (seen, hidden) = clutter.split_at(seen_clutter);
+        let place_sdf = scene_sdf_of(&[(seen, place_fill), (hidden, Fill::Support { table_z: table.z })], opts)?;
         let grasp_clutter: Vec<Point3<f64>> =
             scene.grasp.iter().flatten().filter(|p| p.z > support_z + opts.plane_band).copied().collect();
         let grasp_sdf = scene_sdf(&grasp_clutter, fill_for(scene.grasp_camera, support_z, opts), opts)?;
         Ok(Self {
             table,
             object,
-            seen_clutter: clutter.len(),
+            seen_clutter,
             clutter,
             place_fill,
             place_sdf,
@@ -646,6 +750,13 @@ mod tests {
         let can_scene = Scene { object: can(0.5, 0.5, 0.03, 0.1), ..empty.clone() };
         let e = SceneModel::build(&can_scene, &carve).unwrap_err();
         assert!(e.to_string().contains("scene option carve_tolerance must be > 0"), "{e}");
+        for gap in [f64::NAN, 0.0] {
+            let opts = SceneOptions { place_shadow_max_gap: gap, ..SceneOptions::default() };
+            let e = SceneModel::build(&can_scene, &opts).unwrap_err();
+            assert!(e.to_string().contains("place_shadow_max_gap must be > 0"), "{e}");
+        }
+        let every = SceneOptions { place_shadow_max_gap: f64::INFINITY, ..SceneOptions::default() };
+        assert!(SceneModel::build(&can_scene, &every).is_ok());
     }
 
     /// What a pinhole camera at `eye` sees of axis-aligned boxes (lo, hi)
@@ -684,6 +795,33 @@ mod tests {
         (object, table)
     }
 
+    /// The model of `boxes` as the camera at `eye` sees them (the object
+    /// cloud, the table behind it as the grasp cloud), with
+    /// `object_camera` as the object cloud's camera.
+    fn cast_model(
+        eye: Point3<f64>,
+        boxes: &[([f64; 3], [f64; 3])],
+        object_camera: Option<Point3<f64>>,
+        opts: &SceneOptions,
+    ) -> SceneModel {
+        let (object, table) = cast(eye, boxes);
+        let scene = Scene {
+            object,
+            place: vec![],
+            grasp: Some(table),
+            table: Table { min: [0.5, -0.2], max: [0.9, 0.2], z: 0.0 },
+            camera: None,
+            grasp_camera: None,
+            object_camera,
+        };
+        SceneModel::build(&scene, opts).unwrap()
+    }
+
+    /// The object SDF at (x, 0, z).
+    fn at(m: &SceneModel, x: f64, z: f64) -> f64 {
+        m.object_sdf.as_ref().unwrap().field().sample(&Point3::new(x, 0.0, z)).distance
+    }
+
     /// With the pick camera, the mirrored back loses what that camera saw
     /// through: an L's riser mirrored to the near end of its base stands
     /// where the camera saw the base's top behind it, and goes; the real
@@ -693,20 +831,7 @@ mod tests {
     fn the_mirrored_back_loses_what_the_camera_saw_through() {
         let eye = Point3::new(-0.5, 0.0, 0.6);
         let model = |boxes: &[([f64; 3], [f64; 3])], object_camera: Option<Point3<f64>>| {
-            let (object, table) = cast(eye, boxes);
-            let scene = Scene {
-                object,
-                place: vec![],
-                grasp: Some(table),
-                table: Table { min: [0.5, -0.2], max: [0.9, 0.2], z: 0.0 },
-                camera: None,
-                grasp_camera: None,
-                object_camera,
-            };
-            SceneModel::build(&scene, &SceneOptions::default()).unwrap()
-        };
-        let at = |m: &SceneModel, x: f64, z: f64| {
-            m.object_sdf.as_ref().unwrap().field().sample(&Point3::new(x, 0.0, z)).distance
+            cast_model(eye, boxes, object_camera, &SceneOptions::default())
         };
         let l = [([-0.1, -0.03, 0.0], [0.1, 0.03, 0.03]), ([0.07, -0.03, 0.0], [0.1, 0.03, 0.15])];
         let (mirrored, carved) = (model(&l, None), model(&l, Some(eye)));
@@ -727,5 +852,80 @@ mod tests {
         let (mirrored, carved) = (model(&b, None), model(&b, Some(eye)));
         assert_eq!(carved.object.points, mirrored.object.points);
         assert!(at(&carved, 0.03, 0.06) < 0.0, "{}", at(&carved, 0.03, 0.06));
+    }
+
+    /// With the pick camera, an L seen riser-first gets the part of its
+    /// base the riser hides (bracketed by the riser and the base's top
+    /// seen beyond the shadow); a box and an L seen base-first get nothing
+    /// from the fill.
+    #[test]
+    fn the_objects_self_shadow_between_seen_parts_is_filled() {
+        let eye = Point3::new(-0.5, 0.0, 0.6);
+        let model = |boxes: &[([f64; 3], [f64; 3])], fill_shadow: bool| {
+            cast_model(eye, boxes, Some(eye), &SceneOptions { fill_shadow, ..SceneOptions::default() })
+        };
+        // The riser's top edge (x = −0.07, z = 0.15) shades the base's top
+        // (z = 0.03) from the camera up to x ≈ 0.045.
+        let riser_first = [([-0.1, -0.03, 0.0], [0.1, 0.03, 0.03]), ([-0.1, -0.03, 0.0], [-0.07, 0.03, 0.15])];
+        let (open, filled) = (model(&riser_first, false), model(&riser_first, true));
+        for x in [-0.02, 0.0, 0.02] {
+            assert!(at(&open, x, 0.015) > 0.005, "x {x}: {}", at(&open, x, 0.015));
+            assert!(at(&filled, x, 0.015) < 0.0, "x {x}: {}", at(&filled, x, 0.015));
+        }
+        // Nothing above the base: the fill stops at the lower of the two sides.
+        assert!(at(&filled, 0.0, 0.06) > 0.02, "{}", at(&filled, 0.0, 0.06));
+        let hidden = |m: &SceneModel| m.object.points.iter().filter(|p| p.x.abs() < 0.03 && p.z < 0.04).count();
+        assert!(hidden(&filled) > hidden(&open), "{} {}", hidden(&filled), hidden(&open));
+        // Seen base-first, and a box: the same model either way.
+        let base_first = [([-0.1, -0.03, 0.0], [0.1, 0.03, 0.03]), ([0.07, -0.03, 0.0], [0.1, 0.03, 0.15])];
+        let cube = [([-0.04, -0.04, 0.0], [0.04, 0.04, 0.12])];
+        for boxes in [&base_first[..], &cube[..]] {
+            assert_eq!(model(boxes, true).object.points, model(boxes, false).object.points);
+        }
+    }
+
+    /// With the place camera, what an L in the clutter hides behind its
+    /// riser is solid in the place SDF, where the hidden run is no longer
+    /// than `place_shadow_max_gap`; the table the camera sees between two
+    /// boxes stays free; a lone box's clutter is unchanged.
+    #[test]
+    fn the_clutters_shadow_between_seen_parts_is_filled() {
+        let eye = Point3::new(-0.5, 0.0, 0.6);
+        let model = |boxes: &[([f64; 3], [f64; 3])], fill_place_shadow: bool, place_shadow_max_gap: f64| {
+            let (clutter, table) = cast(eye, boxes);
+            let scene = Scene {
+                object: can(0.0, -0.5, 0.03, 0.1),
+                place: clutter.into_iter().chain(table).collect(),
+                grasp: None,
+                table: Table { min: [-0.3, -0.3], max: [0.3, 0.3], z: 0.0 },
+                camera: Some(eye),
+                grasp_camera: None,
+                object_camera: None,
+            };
+            let opts = SceneOptions { fill_place_shadow, place_shadow_max_gap, ..SceneOptions::default() };
+            SceneModel::build(&scene, &opts).unwrap()
+        };
+        let place = |m: &SceneModel, x: f64, z: f64| {
+            m.place_sdf.as_ref().unwrap().field().sample(&Point3::new(x, 0.0, z)).distance
+        };
+        // The riser's top edge (x = −0.07, z = 0.09) shades the base's top
+        // (z = 0.03) up to x ≈ −0.02: a hidden run of about 5 cm.
+        let riser_first = [([-0.1, -0.03, 0.0], [0.1, 0.03, 0.03]), ([-0.1, -0.03, 0.0], [-0.07, 0.03, 0.09])];
+        let gap = SceneOptions::default().place_shadow_max_gap;
+        let (open, filled, short) =
+            (model(&riser_first, false, gap), model(&riser_first, true, gap), model(&riser_first, true, 0.03));
+        for x in [-0.045, -0.035] {
+            assert!(place(&open, x, 0.015) > 0.005, "x {x}: {}", place(&open, x, 0.015));
+            assert!(place(&filled, x, 0.015) < 0.0, "x {x}: {}", place(&filled, x, 0.015));
+            assert!(place(&short, x, 0.015) > 0.005, "x {x}: {}", place(&short, x, 0.015));
+        }
+        assert_eq!(filled.seen_clutter, open.clutter.len());
+        // Two boxes with the table seen between them: with every run filled,
+        // the gap the camera saw stays free.
+        let two = [([-0.15, -0.03, 0.0], [-0.1, 0.03, 0.06]), ([0.05, -0.03, 0.0], [0.1, 0.03, 0.06])];
+        let filled = model(&two, true, f64::INFINITY);
+        assert!(place(&filled, 0.0, 0.01) > 0.02, "{}", place(&filled, 0.0, 0.01));
+        let cube = [([-0.04, -0.04, 0.0], [0.04, 0.04, 0.12])];
+        assert_eq!(model(&cube, true, f64::INFINITY).clutter, model(&cube, false, gap).clutter);
     }
 }
