@@ -459,6 +459,7 @@ fn a_table_with_no_room_is_infeasible_and_says_what_is_in_the_way() {
     // A crate covering the whole table, 20 cm tall: its top face, seen.
     let t = clouds.table;
     clouds.place.clear();
+    clouds.place_labels = None; // A cloud of our own: no segmentation.
     for i in 0..=50 {
         for j in 0..=50 {
             let (x, y) = (
@@ -486,6 +487,7 @@ fn a_gap_too_narrow_for_the_clearance_is_planned_with_the_fallback_clearance() {
     let t = clouds.table;
     let (half, h) = (0.0525, 0.08);
     clouds.place.clear();
+    clouds.place_labels = None; // A cloud of our own: no segmentation.
     for j in 0..=50 {
         let y = t.min[1] + (t.max[1] - t.min[1]) * j as f64 / 50.0;
         for i in 0..=20 {

@@ -15,7 +15,9 @@ use jpp_core::planner::{Margin, Plan, PlanStatus, PlannerKind, Segment, Table, T
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion};
 
 /// The generated messages (`jpp.v1`).
-#[allow(missing_docs, clippy::doc_lazy_continuation, clippy::doc_overindented_list_items)]
+// Generated: prost lays out oneofs as it does (an inline scene is larger than a
+// scene id since a cloud may carry labels).
+#[allow(missing_docs, clippy::doc_lazy_continuation, clippy::doc_overindented_list_items, clippy::large_enum_variant)]
 pub mod pb {
     include!(concat!(env!("OUT_DIR"), "/jpp.v1.rs"));
 }
@@ -109,7 +111,43 @@ pub fn cloud_message(points: &[Point3<f64>], camera: Option<Point3<f64>>) -> pb:
             data.extend_from_slice(&(c as f32).to_le_bytes());
         }
     }
-    pb::PointCloud { frame_id: "world".into(), timestamp_ns: 0, data, camera_origin: camera.map(|c| vec3(&c)) }
+    pb::PointCloud {
+        frame_id: "world".into(),
+        timestamp_ns: 0,
+        data,
+        camera_origin: camera.map(|c| vec3(&c)),
+        labels: vec![],
+    }
+}
+
+/// [`cloud_message`] with an instance label per point.
+pub fn labelled_cloud_message(
+    points: &[Point3<f64>],
+    camera: Option<Point3<f64>>,
+    labels: &[u32],
+) -> Result<pb::PointCloud, ApiError> {
+    if labels.len() != points.len() {
+        return Err(ApiError::invalid(format!("{} labels for {} points", labels.len(), points.len())));
+    }
+    Ok(pb::PointCloud {
+        labels: labels.iter().flat_map(|l| l.to_le_bytes()).collect(),
+        ..cloud_message(points, camera)
+    })
+}
+
+/// A cloud's instance labels (None without), one per point of its data.
+pub fn cloud_labels(cloud: &pb::PointCloud, what: &str) -> Result<Option<Vec<u32>>, ApiError> {
+    if cloud.labels.is_empty() {
+        return Ok(None);
+    }
+    let points = cloud.data.len() / 12;
+    if cloud.labels.len() != 4 * points {
+        return Err(ApiError::invalid(format!(
+            "{what} cloud has {} bytes of labels for {points} points (4 bytes, a little-endian uint32, each)",
+            cloud.labels.len()
+        )));
+    }
+    Ok(Some(cloud.labels.chunks_exact(4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect()))
 }
 
 /// The camera origin of a cloud, if finite.
@@ -410,6 +448,21 @@ mod tests {
         let mut frame = msg;
         frame.frame_id = "camera".into();
         assert!(cloud_points(&frame, "place").unwrap_err().message.contains("frame 'camera'"));
+    }
+
+    #[test]
+    fn labels_round_trip_and_a_wrong_count_is_named() {
+        let pts = vec![Point3::new(0.1, -0.2, 0.3), Point3::new(1.0, 2.0, -3.5)];
+        assert_eq!(cloud_labels(&cloud_message(&pts, None), "place").unwrap(), None);
+        let msg = labelled_cloud_message(&pts, None, &[7, u32::MAX]).unwrap();
+        let back = pb::PointCloud::decode(msg.encode_to_vec().as_slice()).unwrap();
+        assert_eq!(cloud_labels(&back, "place").unwrap(), Some(vec![7, u32::MAX]));
+        assert_eq!(cloud_points(&back, "place").unwrap().len(), 2);
+        let mut short = back;
+        short.labels.truncate(7);
+        let e = cloud_labels(&short, "place").unwrap_err();
+        assert!(e.message.contains("7 bytes of labels for 2 points"), "{}", e.message);
+        assert!(labelled_cloud_message(&pts, None, &[1]).is_err());
     }
 
     #[test]

@@ -77,6 +77,25 @@ pub fn vector(obj: &Bound<'_, PyAny>, n: Option<usize>, what: &str) -> PyResult<
     Ok(v)
 }
 
+/// `n` instance labels (whole numbers from 0 to 2³² − 1), one per point
+/// of a cloud of `n`.
+pub fn labels(obj: &Bound<'_, PyAny>, n: usize, what: &str) -> PyResult<Vec<u32>> {
+    let v = vector(obj, None, what)?;
+    if v.len() != n {
+        return Err(invalid(format!("{what} has {} labels for {n} points (one per point)", v.len())));
+    }
+    v.iter()
+        .enumerate()
+        .map(|(i, &x)| {
+            if x.fract() == 0.0 && (0.0..=f64::from(u32::MAX)).contains(&x) {
+                Ok(x as u32)
+            } else {
+                Err(invalid(format!("{what}[{i}] = {x} is not a label (a whole number from 0 to 2^32 - 1)")))
+            }
+        })
+        .collect()
+}
+
 /// A fixed-size vector.
 pub fn fixed<const N: usize>(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<[f64; N]> {
     let v = vector(obj, Some(N), what)?;

@@ -351,6 +351,7 @@ fn table_of(table: &Bound<'_, PyAny>) -> PyResult<core::Table> {
 /// place and the grasp cloud.
 struct PlaceSide {
     place: Vec<Point3<f64>>,
+    place_labels: Option<Vec<u32>>,
     grasp: Option<Vec<Point3<f64>>>,
     table: core::Table,
     camera: Option<Point3<f64>>,
@@ -370,6 +371,7 @@ impl PlaceSide {
             camera: self.camera,
             grasp_camera: self.grasp_camera,
             object_camera: self.grasp_camera,
+            place_labels: self.place_labels.clone(),
         }
     }
 }
@@ -382,12 +384,15 @@ fn place_side(
     table: &Bound<'_, PyAny>,
     camera: Option<Bound<'_, PyAny>>,
     grasp_camera: Option<Bound<'_, PyAny>>,
+    place_labels: Option<Bound<'_, PyAny>>,
 ) -> PyResult<PlaceSide> {
     let origin =
         |c: Option<Bound<'_, PyAny>>, name: &str| c.map(|c| arrays::fixed::<3>(&c, name).map(Point3::from)).transpose();
     let camera = origin(camera, "camera")?;
+    let place = arrays::points(place_cloud, "place_cloud", true)?;
     Ok(PlaceSide {
-        place: arrays::points(place_cloud, "place_cloud", true)?,
+        place_labels: place_labels.map(|l| arrays::labels(&l, place.len(), "place_labels")).transpose()?,
+        place,
         grasp: grasp_cloud.map(|g| arrays::points(&g, "grasp_cloud", true)).transpose()?,
         table: table_of(table)?,
         camera,
@@ -424,17 +429,19 @@ impl PlaceScene {
     /// The place scene's cloud ((N, 3), world), its `table`, and optionally
     /// the clutter at the pick (`grasp_cloud`), the camera origin of the
     /// clouds (`camera`) and, if another camera saw the grasp cloud, its
-    /// origin (`grasp_camera`).
+    /// origin (`grasp_camera`), and an instance label per point of the
+    /// place cloud (`place_labels`, as for `Planner.plan`).
     #[new]
-    #[pyo3(signature = (place_cloud, table, grasp_cloud=None, camera=None, grasp_camera=None))]
+    #[pyo3(signature = (place_cloud, table, grasp_cloud=None, camera=None, grasp_camera=None, place_labels=None))]
     fn new(
         place_cloud: &Bound<'_, PyAny>,
         table: &Bound<'_, PyAny>,
         grasp_cloud: Option<Bound<'_, PyAny>>,
         camera: Option<Bound<'_, PyAny>>,
         grasp_camera: Option<Bound<'_, PyAny>>,
+        place_labels: Option<Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
-        let side = place_side(place_cloud, grasp_cloud, table, camera, grasp_camera)?;
+        let side = place_side(place_cloud, grasp_cloud, table, camera, grasp_camera, place_labels)?;
         let state = SceneState { side, placed: 0, model: None };
         Ok(Self { state: Mutex::new(state) })
     }
@@ -456,7 +463,8 @@ impl PlaceScene {
             if let Some(m) = &mut st.model {
                 m.add_placed(&moved)?;
             }
-            st.side.place.extend(moved);
+            let side = &mut st.side;
+            core::add_place_object(&mut side.place, &mut side.place_labels, &moved);
             st.placed += 1;
             Ok(())
         })
@@ -651,15 +659,18 @@ impl Planner {
     /// `"sequential"` or `"sampling"`. `camera` (x, y, z) is where the
     /// clouds were seen from, if known; `grasp_camera`, where the grasp
     /// cloud and the object were, if another camera saw them (the object's
-    /// mirrored back then loses what that camera saw through). The same
-    /// `seed` gives the same plan.
+    /// mirrored back then loses what that camera saw through).
+    /// `place_labels`, one whole number per point of `place_cloud`, is an
+    /// instance segmentation of it (the same label for one object's
+    /// points): the fill of the clutter's hidden parts then keeps to each
+    /// object's own shadow. The same `seed` gives the same plan.
     /// `grasp_weight` and `place_weight` weigh the objective's two terms,
     /// −w_g ln P(grasp) − w_p ln L(placement) (default 1 and 0.5; the
     /// paper's are 1 and 1; a higher `place_weight` buys placements nearer
     /// the task's optimum with grasps less likely to hold).
     /// A plan that is infeasible, unreachable or without a path is returned
     /// with that `status` and a `reason`; bad input raises.
-    #[pyo3(signature = (object_cloud, place_cloud, grasp_cloud=None, *, table, task, planner="joint", camera=None, grasp_camera=None, seed=0, deadline=None, plan_motion=true, start=None, grasp_weight=None, place_weight=None))]
+    #[pyo3(signature = (object_cloud, place_cloud, grasp_cloud=None, *, table, task, planner="joint", camera=None, grasp_camera=None, place_labels=None, seed=0, deadline=None, plan_motion=true, start=None, grasp_weight=None, place_weight=None))]
     #[allow(clippy::too_many_arguments)]
     fn plan(
         &self,
@@ -672,6 +683,7 @@ impl Planner {
         planner: &str,
         camera: Option<Bound<'_, PyAny>>,
         grasp_camera: Option<Bound<'_, PyAny>>,
+        place_labels: Option<Bound<'_, PyAny>>,
         seed: u64,
         deadline: Option<f64>,
         plan_motion: bool,
@@ -682,7 +694,7 @@ impl Planner {
         let weights = Weights { grasp: grasp_weight, place: place_weight };
         let (kind, task, py_cost, opts) = self.request(planner, task, seed, deadline, plan_motion, start, weights)?;
         let object = arrays::points(object_cloud, "object_cloud", true)?;
-        let scene = place_side(place_cloud, grasp_cloud, table, camera, grasp_camera)?.scene(object);
+        let scene = place_side(place_cloud, grasp_cloud, table, camera, grasp_camera, place_labels)?.scene(object);
         let planner = self.inner.clone();
         let result = interruptible(py, move || planner.plan(&scene, &task, kind, &opts))?;
         self.finish(py, result, py_cost)

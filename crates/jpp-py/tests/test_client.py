@@ -12,7 +12,7 @@ import pytest
 
 import jpp
 from jpp import proto
-from jpp.client import DaemonError, InvalidRequestError, NoDaemonError, PlannerClient, pose_message
+from jpp.client import DaemonError, InvalidRequestError, NoDaemonError, PlannerClient, cloud_message, pose_message
 
 import conftest
 from conftest import BundledScene, Daemon, start_daemon
@@ -44,6 +44,26 @@ def test_inline_plan_is_the_in_process_plan(client: PlannerClient, planner: jpp.
     assert np.array_equal(remote.q_place, local.q_place)
     assert np.array_equal(remote.place_transform, local.place_transform)
     assert np.array_equal(remote.joint_trajectory(), local.joint_trajectory())
+
+
+def test_place_labels_travel_with_the_cloud(client: PlannerClient, planner: jpp.Planner, scene: BundledScene) -> None:
+    labels = (scene.place[:, 0] > np.median(scene.place[:, 0])).astype(np.uint32)
+    remote = client.plan(
+        scene.object, scene.task, place_cloud=scene.place, table=scene.table, place_labels=labels, plan_motion=False
+    )
+    local = planner.plan(
+        scene.object, scene.place, table=scene.table, task=scene.task, place_labels=labels, plan_motion=False
+    )
+    assert remote.status == local.status == "success"
+    assert np.array_equal(remote.q_place, local.q_place)
+    msg = cloud_message(scene.place, None, "place_cloud", labels)
+    assert len(msg.labels) == 4 * len(scene.place)
+    with pytest.raises(jpp.InvalidInputError, match="one per point"):
+        cloud_message(scene.place, None, "place_cloud", labels[:-1])
+    with pytest.raises(jpp.InvalidInputError, match="whole numbers"):
+        cloud_message(scene.place, None, "place_cloud", labels - 2.5)
+    with pytest.raises(jpp.InvalidInputError, match="without place_cloud"):
+        client.update_scene("labels", place_labels=labels)
 
 
 def test_persistent_scene_and_placement(client: PlannerClient, scene: BundledScene) -> None:

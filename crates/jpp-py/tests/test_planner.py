@@ -259,6 +259,30 @@ def test_bad_input_raises_and_infeasible_does_not(planner: jpp.Planner, scene: B
     assert p.status in ("unreachable", "infeasible") and p.reason, p
 
 
+def test_place_labels_are_checked_and_reach_the_scene(planner: jpp.Planner, scene: BundledScene) -> None:
+    n = len(scene.place)
+    with pytest.raises(jpp.InvalidInputError, match=f"place_labels has 3 labels for {n} points"):
+        planner.plan(scene.object, scene.place, table=scene.table, task=scene.task, place_labels=[0, 1, 2])
+    halves = np.zeros(n)
+    halves[0] = 0.5
+    with pytest.raises(jpp.InvalidInputError, match=r"place_labels\[0\] = 0.5 is not a label"):
+        planner.plan(scene.object, scene.place, table=scene.table, task=scene.task, place_labels=halves)
+    # One label for the whole cloud: one object, as without labels.
+    one = np.zeros(n, dtype=np.uint32)
+    labelled = planner.plan(
+        scene.object, scene.place, scene.grasp, table=scene.table, task=scene.task, place_labels=one, plan_motion=False
+    )
+    plain = planner.plan(scene.object, scene.place, scene.grasp, table=scene.table, task=scene.task, plan_motion=False)
+    assert labelled.status == "success" and labelled == plain
+    # A persistent scene labels what is placed in it as an object of its own:
+    # its cloud and labels still match at the next (fresh) build.
+    s = jpp.Scene(scene.place, scene.table, scene.grasp, place_labels=one)
+    s.placed(scene.object, labelled.place_transform)
+    assert s.place_points == n + len(scene.object)
+    again = planner.plan_in(s, scene.object, task=scene.task, plan_motion=False)
+    assert again.status in ("success", "infeasible", "unreachable") and (again.succeeded or again.reason)
+
+
 def test_planning_releases_the_gil(planner: jpp.Planner, scene: BundledScene) -> None:
     planning = threading.Event()
     done = threading.Event()

@@ -124,6 +124,7 @@ pub fn run(args: &PlanArgs) -> Result<(Plan, String)> {
         camera: None,
         grasp_camera: None,
         object_camera: None,
+        place_labels: None,
     };
     let model = match &args.robot {
         Some(urdf) => RobotModel::from_urdf_file(urdf, &[]).with_context(|| format!("robot {}", urdf.display()))?,

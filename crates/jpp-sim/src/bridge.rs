@@ -45,6 +45,7 @@ pub fn observe(scene: &Scene, object: &str, place_table: &str, seed: u64) -> Res
     let object_cloud = pick_view.object_cloud(i);
     let grasp_cloud: Vec<Point3<f64>> = pick_view.environment_cloud(Some(i));
     let place_cloud = place_view.environment_cloud(Some(i));
+    let place_labels = place_view.environment_labels(Some(i));
     let (hx, hy) = (place.size[0] / 2.0, place.size[1] / 2.0);
     Ok(planner::Scene {
         object: object_cloud,
@@ -65,6 +66,9 @@ pub fn observe(scene: &Scene, object: &str, place_table: &str, seed: u64) -> Res
         // The pick camera saw the object: the mirrored back loses what it
         // saw through.
         object_camera: Some(Point3::from(pick_cam.pose.iso().translation.vector)),
+        // Which object each place point is on, as an instance segmentation
+        // of the place view would say.
+        place_labels: Some(place_labels),
     })
 }
 

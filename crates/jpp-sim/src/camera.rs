@@ -152,6 +152,20 @@ impl Render {
         self.cloud(|h| except.is_none_or(|e| h != Hit::Object(e)))
     }
 
+    /// An instance segmentation of [`environment_cloud`](Self::environment_cloud):
+    /// the label of each of its points, in its order, 0 for a table and
+    /// `1 + j` for object `j`.
+    pub fn environment_labels(&self, except: Option<usize>) -> Vec<u32> {
+        self.hits
+            .iter()
+            .filter(|&&h| h != Hit::None && except.is_none_or(|e| h != Hit::Object(e)))
+            .map(|h| match h {
+                Hit::Object(j) => 1 + *j as u32,
+                _ => 0,
+            })
+            .collect()
+    }
+
     /// Depth in millimetres, as a 16-bit grey PNG (0 = no return).
     pub fn depth_png(&self) -> Result<Vec<u8>> {
         let mut out = Vec::new();

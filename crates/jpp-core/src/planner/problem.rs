@@ -846,6 +846,7 @@ pub(crate) mod tests {
             camera: None,
             grasp_camera: None,
             object_camera: None,
+            place_labels: None,
         };
         let scene = SceneModel::build(&scene, &SceneOptions::default()).unwrap();
         let model = Arc::new(GraspModel::bundled().unwrap());

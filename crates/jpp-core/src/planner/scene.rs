@@ -91,6 +91,13 @@ pub struct Scene {
     /// saw through (nearer than what it saw along their ray, in the object
     /// cloud or in the grasp cloud when that came from the same camera).
     pub object_camera: Option<Point3<f64>>,
+    /// One instance label per point of `place`, as an instance
+    /// segmentation of the place view gives them: points with the same
+    /// label belong to one object (the table's points may carry any
+    /// label). With labels, [`SceneOptions::fill_place_shadow`] fills only
+    /// the shadow an object casts on itself (an L's base behind its riser),
+    /// never the space between two objects.
+    pub place_labels: Option<Vec<u32>>,
 }
 
 /// Sizes used to build a [`SceneModel`].
@@ -135,15 +142,20 @@ pub struct SceneOptions {
     /// what lies hidden between two seen clutter columns along the place
     /// camera's horizontal ray, and the camera did not see through, is
     /// solid up to the lower of the two (the base of an L behind its
-    /// riser, the space behind one object up to the next). Off: in
-    /// jpp-sim it traded failed releases for runs without a plan, 478
-    /// placed against 479 (`docs/results_analysis.md`, "Measured and not
-    /// kept", 2026-12-21).
+    /// riser). With [`Scene::place_labels`] only the columns of one object
+    /// bracket a run, so the space between two objects stays as it was;
+    /// without, the clutter is taken as one, and only runs up to
+    /// `place_shadow_max_gap` are filled. On: in jpp-sim's
+    /// unreachable-target trials (six scene seeds × planner seeds 0–2)
+    /// joint placed 483 of 540 with labels against 479 without the fill
+    /// (failed releases 23 → 17), and 479 without labels
+    /// (`docs/results_analysis.md`, change 20).
     pub fill_place_shadow: bool,
     /// With `fill_place_shadow`, the longest hidden run (metres, along the
     /// camera's horizontal ray between the two seen columns) that is
-    /// filled: the base behind a riser, not the shadow between two objects
-    /// (∞ fills every run).
+    /// filled: without labels, the base behind a riser rather than the
+    /// shadow between two objects (∞ fills every run). Labelled objects'
+    /// own runs were all shorter in jpp-sim (8 cm and ∞ planned alike).
     pub place_shadow_max_gap: f64,
 }
 
@@ -159,7 +171,7 @@ impl Default for SceneOptions {
             mirror_object: true,
             carve_tolerance: 0.015,
             fill_shadow: false,
-            fill_place_shadow: false,
+            fill_place_shadow: true,
             place_shadow_max_gap: 0.08,
         }
     }
@@ -215,6 +227,24 @@ pub struct SceneModel {
     pub build_seconds: f64,
     /// The options used.
     pub options: SceneOptions,
+}
+
+impl Scene {
+    /// Adds one more object's `points` (a placed object, as seen at the
+    /// pick and moved to where it was placed) to the place cloud, under a
+    /// label of its own when the cloud is labelled.
+    pub fn add_place_object(&mut self, points: &[Point3<f64>]) {
+        add_place_object(&mut self.place, &mut self.place_labels, points);
+    }
+}
+
+/// [`Scene::add_place_object`] on a place cloud and its labels.
+pub fn add_place_object(place: &mut Vec<Point3<f64>>, labels: &mut Option<Vec<u32>>, points: &[Point3<f64>]) {
+    place.extend_from_slice(points);
+    if let Some(l) = labels {
+        let fresh = l.iter().max().map_or(0, |m| m.saturating_add(1));
+        l.extend(std::iter::repeat_n(fresh, points.len()));
+    }
 }
 
 fn check_cloud(name: &str, points: &[Point3<f64>], allow_empty: bool) -> Result<()> {
@@ -459,6 +489,15 @@ impl SceneModel {
                 opts.place_shadow_max_gap
             )));
         }
+        if let Some(labels) = &scene.place_labels
+            && labels.len() != scene.place.len()
+        {
+            return Err(Error::InvalidInput(format!(
+                "the place cloud has {} points but {} instance labels (one per point)",
+                scene.place.len(),
+                labels.len()
+            )));
+        }
         let frame = ObjectFrame::from_cloud(&scene.object)?;
         let voxels = voxelize(&scene.object)?;
         let support_z = scene.object.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
@@ -514,10 +553,27 @@ impl SceneModel {
         {
             let centre = clutter.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / clutter.len() as f64;
             let seen = SeenDepth::new(camera, &Point3::from(centre), [scene.place.as_slice()]);
-            let hidden =
-                shadow_gaps(&clutter, &camera, opts.object_voxel, 0.5 * opts.voxel_size, opts.place_shadow_max_gap)
-                    .into_iter()
-                    .filter(|p| !seen.saw_through(p, opts.carve_tolerance));
+            // Each labelled object's shadow on itself, or, without labels,
+            // the clutter's as one.
+            let objects: Vec<Vec<Point3<f64>>> = match &scene.place_labels {
+                Some(labels) => {
+                    let mut by: std::collections::BTreeMap<u32, Vec<Point3<f64>>> = Default::default();
+                    for (p, l) in scene.place.iter().zip(labels) {
+                        if p.z > table.z + opts.plane_band {
+                            by.entry(*l).or_default().push(*p);
+                        }
+                    }
+                    by.into_values().collect()
+                }
+                None => vec![clutter.clone()],
+            };
+            let hidden: Vec<Point3<f64>> = objects
+                .iter()
+                .flat_map(|o| {
+                    shadow_gaps(o, &camera, opts.object_voxel, 0.5 * opts.voxel_size, opts.place_shadow_max_gap)
+                })
+                .filter(|p| !seen.saw_through(p, opts.carve_tolerance))
+                .collect();
             clutter.extend(hidden);
         }
         let place_fill = fill_for(scene.camera, table.z, opts);
@@ -548,7 +604,13 @@ impl SceneModel {
     pub fn replace_pick(&mut self, scene: &Scene) -> Result<()> {
         let start = Instant::now();
         let mut fresh = Self::build(
-            &Scene { object: scene.object.clone(), place: vec![], grasp: scene.grasp.clone(), ..scene.clone() },
+            &Scene {
+                object: scene.object.clone(),
+                place: vec![],
+                place_labels: None,
+                grasp: scene.grasp.clone(),
+                ..scene.clone()
+            },
             &self.options,
         )?;
         self.object = fresh.object;
@@ -642,6 +704,7 @@ mod tests {
             camera: None,
             grasp_camera: None,
             object_camera: None,
+            place_labels: None,
         };
         let m = SceneModel::build(&scene, &SceneOptions::default()).unwrap();
         // The back half (x > centre) was never seen; the filled shell covers it.
@@ -674,6 +737,7 @@ mod tests {
             // The place camera looks from the far side (+x) of the pick.
             camera: Some(Point3::new(1.2, -0.4, 0.07)),
             grasp_camera,
+            place_labels: None,
             object_camera: None,
         };
         let at = |grasp_camera, x: f64| {
@@ -705,6 +769,7 @@ mod tests {
             grasp: None,
             table: Table { min: [0.1, 0.1], max: [0.75, 0.6], z: 0.0 },
             camera,
+            place_labels: None,
             grasp_camera: None,
             object_camera: None,
         };
@@ -736,6 +801,7 @@ mod tests {
             place: vec![],
             grasp: None,
             table: t,
+            place_labels: None,
             camera: None,
             grasp_camera: None,
             object_camera: None,
@@ -764,6 +830,16 @@ mod tests {
     /// 0.25°-spaced fan towards the origin (slab test), split into the
     /// boxes' points and the table's.
     fn cast(eye: Point3<f64>, boxes: &[([f64; 3], [f64; 3])]) -> (Vec<Point3<f64>>, Vec<Point3<f64>>) {
+        let (object, table) = cast_labelled(eye, boxes);
+        (object.into_iter().map(|(p, _)| p).collect(), table)
+    }
+
+    /// [`cast`] with the index of the box each point is on.
+    #[allow(clippy::type_complexity)]
+    fn cast_labelled(
+        eye: Point3<f64>,
+        boxes: &[([f64; 3], [f64; 3])],
+    ) -> (Vec<(Point3<f64>, usize)>, Vec<Point3<f64>>) {
         let axis = (Point3::origin() - eye).normalize();
         let side = axis.cross(&Vector3::z()).normalize();
         let up = side.cross(&axis);
@@ -774,19 +850,20 @@ mod tests {
                 let d = (axis + side * a.tan() + up * b.tan()).normalize();
                 let hit_box = boxes
                     .iter()
-                    .filter_map(|(lo, hi)| {
+                    .enumerate()
+                    .filter_map(|(b, (lo, hi))| {
                         let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
                         for k in 0..3 {
                             let (u, v) = ((lo[k] - eye[k]) / d[k], (hi[k] - eye[k]) / d[k]);
                             t0 = t0.max(u.min(v));
                             t1 = t1.min(u.max(v));
                         }
-                        (t0 <= t1).then_some(t0)
+                        (t0 <= t1).then_some((t0, b))
                     })
-                    .fold(f64::INFINITY, f64::min);
+                    .fold((f64::INFINITY, 0), |a, h| if h.0 < a.0 { h } else { a });
                 let hit_table = if d.z < 0.0 { -eye.z / d.z } else { f64::INFINITY };
-                if hit_box < hit_table {
-                    object.push(eye + d * hit_box);
+                if hit_box.0 < hit_table {
+                    object.push((eye + d * hit_box.0, hit_box.1));
                 } else if hit_table.is_finite() {
                     table.push(eye + d * hit_table);
                 }
@@ -809,6 +886,7 @@ mod tests {
             object,
             place: vec![],
             grasp: Some(table),
+            place_labels: None,
             table: Table { min: [0.5, -0.2], max: [0.9, 0.2], z: 0.0 },
             camera: None,
             grasp_camera: None,
@@ -896,6 +974,7 @@ mod tests {
             let scene = Scene {
                 object: can(0.0, -0.5, 0.03, 0.1),
                 place: clutter.into_iter().chain(table).collect(),
+                place_labels: None,
                 grasp: None,
                 table: Table { min: [-0.3, -0.3], max: [0.3, 0.3], z: 0.0 },
                 camera: Some(eye),
@@ -927,5 +1006,57 @@ mod tests {
         assert!(place(&filled, 0.0, 0.01) > 0.02, "{}", place(&filled, 0.0, 0.01));
         let cube = [([-0.04, -0.04, 0.0], [0.04, 0.04, 0.12])];
         assert_eq!(model(&cube, true, f64::INFINITY).clutter, model(&cube, false, gap).clutter);
+    }
+
+    /// With instance labels, only an object's shadow on itself is filled:
+    /// the hidden table between a tall box and a low one behind it stays
+    /// free (filled without labels), while an L labelled as one object
+    /// gets its hidden base as without labels. Labels that do not match
+    /// the place cloud are an error.
+    #[test]
+    fn with_instance_labels_only_an_objects_own_shadow_is_filled() {
+        let eye = Point3::new(-0.5, 0.0, 0.6);
+        let model = |boxes: &[([f64; 3], [f64; 3])], objects: Option<&[u32]>| {
+            let (clutter, table) = cast_labelled(eye, boxes);
+            let labels = objects.map(|o| clutter.iter().map(|(_, b)| o[*b]).chain(table.iter().map(|_| 0)).collect());
+            let scene = Scene {
+                object: can(0.0, -0.5, 0.03, 0.1),
+                place: clutter.into_iter().map(|(p, _)| p).chain(table).collect(),
+                grasp: None,
+                table: Table { min: [-0.3, -0.3], max: [0.3, 0.3], z: 0.0 },
+                camera: Some(eye),
+                grasp_camera: None,
+                object_camera: None,
+                place_labels: labels,
+            };
+            SceneModel::build(&scene, &SceneOptions { fill_place_shadow: true, ..SceneOptions::default() })
+        };
+        let place = |m: &SceneModel, x: f64, z: f64| {
+            m.place_sdf.as_ref().unwrap().field().sample(&Point3::new(x, 0.0, z)).distance
+        };
+        // The tall box's top edge (x = −0.12, z = 0.12) hides the table up
+        // to the low box's top (z = 0.04), seen from x ≈ −0.057.
+        let two = [([-0.15, -0.03, 0.0], [-0.12, 0.03, 0.12]), ([-0.06, -0.03, 0.0], [0.0, 0.03, 0.04])];
+        let (one, apart) = (model(&two, None).unwrap(), model(&two, Some(&[1, 2])).unwrap());
+        assert!(place(&one, -0.08, 0.015) < 0.0, "{}", place(&one, -0.08, 0.015));
+        assert!(place(&apart, -0.08, 0.015) > 0.01, "{}", place(&apart, -0.08, 0.015));
+        // An L, riser first: its two boxes are one object.
+        let l = [([-0.1, -0.03, 0.0], [0.1, 0.03, 0.03]), ([-0.1, -0.03, 0.0], [-0.07, 0.03, 0.09])];
+        let (plain, labelled) = (model(&l, None).unwrap(), model(&l, Some(&[1, 1])).unwrap());
+        assert!(place(&labelled, -0.04, 0.015) < 0.0, "{}", place(&labelled, -0.04, 0.015));
+        assert_eq!(labelled.clutter, plain.clutter);
+        let (clutter, table) = cast_labelled(eye, &l);
+        let scene = Scene {
+            object: can(0.0, -0.5, 0.03, 0.1),
+            place: clutter.into_iter().map(|(p, _)| p).chain(table).collect(),
+            grasp: None,
+            table: Table { min: [-0.3, -0.3], max: [0.3, 0.3], z: 0.0 },
+            camera: Some(eye),
+            grasp_camera: None,
+            object_camera: None,
+            place_labels: Some(vec![1; 10]),
+        };
+        let e = SceneModel::build(&scene, &SceneOptions::default()).unwrap_err();
+        assert!(e.to_string().contains("instance labels (one per point)"), "{e}");
     }
 }

@@ -168,6 +168,7 @@ class Scene:
         grasp_cloud: npt.ArrayLike | None = None,
         camera: npt.ArrayLike | None = None,
         grasp_camera: npt.ArrayLike | None = None,
+        place_labels: npt.ArrayLike | None = None,
     ) -> Scene: ...
     def placed(self, object_cloud: npt.ArrayLike, place_transform: npt.ArrayLike) -> None: ...
     @property
@@ -200,6 +201,7 @@ class Planner:
         planner: str = "joint",
         camera: npt.ArrayLike | None = None,
         grasp_camera: npt.ArrayLike | None = None,
+        place_labels: npt.ArrayLike | None = None,
         seed: int = 0,
         deadline: float | None = None,
         plan_motion: bool = True,

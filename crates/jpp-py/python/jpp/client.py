@@ -87,10 +87,26 @@ def _points(points: npt.ArrayLike, what: str) -> np.ndarray:
     return a
 
 
-def cloud_message(points: npt.ArrayLike, camera: Sequence[float] | None = None, what: str = "cloud") -> Any:
-    """A ``jpp.v1.PointCloud`` of (N, 3) world points (sent as float32)."""
+def cloud_message(
+    points: npt.ArrayLike,
+    camera: Sequence[float] | None = None,
+    what: str = "cloud",
+    labels: npt.ArrayLike | None = None,
+) -> Any:
+    """A ``jpp.v1.PointCloud`` of (N, 3) world points (sent as float32), with
+    an instance label per point (whole numbers, sent as uint32) if given."""
     a = _points(points, what)
     msg = proto.PointCloud(frame_id="world", timestamp_ns=time.time_ns(), data=a.astype("<f4").tobytes())
+    if labels is not None:
+        try:
+            lab = np.asarray(labels, dtype=np.float64)
+        except (TypeError, ValueError) as e:
+            raise InvalidInputError(f"{what} labels must be numbers: {e}") from e
+        if lab.shape != (len(a),):
+            raise InvalidInputError(f"{what} labels must have shape ({len(a)},), one per point, got {lab.shape}")
+        if not np.all((lab == np.floor(lab)) & (lab >= 0) & (lab < 2**32)):
+            raise InvalidInputError(f"{what} labels must be whole numbers from 0 to 2**32 - 1")
+        msg.labels = lab.astype("<u4").tobytes()
     if camera is not None:
         x, y, z = (float(v) for v in camera)
         msg.camera_origin.CopyFrom(proto.Vec3(x=x, y=y, z=z))
@@ -311,6 +327,7 @@ class PlannerClient:
         grasp_cloud: npt.ArrayLike | None = None,
         table: Table | Sequence[float] | None = None,
         camera: Sequence[float] | None = None,
+        place_labels: npt.ArrayLike | None = None,
         planner: str = "joint",
         deadline: float | None = None,
         seed: int = 0,
@@ -319,7 +336,8 @@ class PlannerClient:
         request_id: str = "",
     ) -> Plan:
         """Plans on a daemon, in a scene it holds (``scene_id``) or one sent
-        with the request (``place_cloud``, ``table``, optional ``grasp_cloud``).
+        with the request (``place_cloud``, ``table``, optional ``grasp_cloud``
+        and ``place_labels``, an instance label per place point).
         Returns the :class:`jpp.Plan`; an error answer raises a :class:`DaemonError`."""
         if planner not in _PLANNERS:
             raise InvalidInputError(f"unknown planner '{planner}': expected joint, sequential or sampling")
@@ -327,13 +345,13 @@ class PlannerClient:
         req.object.CopyFrom(cloud_message(object_cloud, camera, "object_cloud"))
         req.task.CopyFrom(_task_message(task))
         if scene_id is not None:
-            if place_cloud is not None or grasp_cloud is not None or table is not None:
+            if place_cloud is not None or grasp_cloud is not None or table is not None or place_labels is not None:
                 raise InvalidInputError("give scene_id or the inline scene (place_cloud, table), not both")
             req.scene_id = scene_id
         else:
             if place_cloud is None or table is None:
                 raise InvalidInputError("without scene_id the request needs place_cloud and table")
-            req.inline_scene.place.CopyFrom(cloud_message(place_cloud, camera, "place_cloud"))
+            req.inline_scene.place.CopyFrom(cloud_message(place_cloud, camera, "place_cloud", place_labels))
             req.inline_scene.table.CopyFrom(_table_message(table))
             if grasp_cloud is not None:
                 req.inline_scene.grasp.CopyFrom(cloud_message(grasp_cloud, camera, "grasp_cloud"))
@@ -356,21 +374,27 @@ class PlannerClient:
         grasp_cloud: npt.ArrayLike | None = None,
         table: Table | Sequence[float] | None = None,
         camera: Sequence[float] | None = None,
+        place_labels: npt.ArrayLike | None = None,
         placed: tuple[npt.ArrayLike, npt.ArrayLike] | None = None,
         picked: tuple[npt.ArrayLike, float] | None = None,
         delete: bool = False,
     ) -> Any:
         """Changes scene ``scene_id`` on every daemon (creating it): new place or
-        grasp clouds, the table, an executed placement ``placed=(object_cloud,
+        grasp clouds (``place_labels``: an instance label per place point),
+        the table, an executed placement ``placed=(object_cloud,
         place_transform)`` (its SDF is updated, not rebuilt), an executed pick
         ``picked=(object_cloud, radius)``, or ``delete``. The operations apply
         in that order, all or none. Returns the ``jpp.v1.SceneInfo``."""
         msg = proto.SceneUpdate(scene_id=scene_id)
-        for role, cloud in (("CLOUD_ROLE_PLACE", place_cloud), ("CLOUD_ROLE_GRASP", grasp_cloud)):
+        if place_labels is not None and place_cloud is None:
+            raise InvalidInputError("place_labels without place_cloud")
+        clouds = (("CLOUD_ROLE_PLACE", place_cloud, place_labels), ("CLOUD_ROLE_GRASP", grasp_cloud, None))
+        for role, cloud, labels in clouds:
             if cloud is not None:
                 op = msg.ops.add()
                 op.set_cloud.role = proto.enums["CloudRole"].Value(role)
-                op.set_cloud.cloud.CopyFrom(cloud_message(cloud, camera, role.split("_")[-1].lower() + "_cloud"))
+                what = role.split("_")[-1].lower() + "_cloud"
+                op.set_cloud.cloud.CopyFrom(cloud_message(cloud, camera, what, labels))
         if table is not None:
             msg.ops.add().set_table.CopyFrom(_table_message(table))
         if placed is not None:
@@ -394,17 +418,25 @@ class PlannerClient:
         return answers[0].scene
 
     def stream_cloud(
-        self, scene_id: str, role: str, points: npt.ArrayLike, camera: Sequence[float] | None = None
+        self,
+        scene_id: str,
+        role: str,
+        points: npt.ArrayLike,
+        camera: Sequence[float] | None = None,
+        labels: npt.ArrayLike | None = None,
     ) -> None:
         """Publishes a cloud for scene ``scene_id`` (``role``: ``"place"`` or
-        ``"grasp"``) on ``jpp/<ns>/scene/<id>/cloud/<role>``, as a camera node
+        ``"grasp"``; a place cloud may carry an instance label per point) on
+        ``jpp/<ns>/scene/<id>/cloud/<role>``, as a camera node
         would: every daemon replaces that cloud of the scene (creating it).
         Fire and forget: nothing answers; see :meth:`statuses` for the result."""
         if role not in ("place", "grasp"):
             raise InvalidInputError(f"role must be 'place' or 'grasp', got {role!r}")
+        if labels is not None and role != "place":
+            raise InvalidInputError("only a place cloud takes labels")
         if not scene_id or any(c in scene_id for c in "/*$?#"):
             raise InvalidInputError(f"scene_id must be one non-empty key chunk, got {scene_id!r}")
-        msg = cloud_message(points, camera, f"{role} cloud")
+        msg = cloud_message(points, camera, f"{role} cloud", labels)
         try:
             self._session.put(f"{self._prefix}/scene/{scene_id}/cloud/{role}", msg.SerializeToString())
         except zenoh.ZError as e:

@@ -43,6 +43,8 @@ struct StoredScene {
     camera: Option<Point3<f64>>,
     grasp_camera: Option<Point3<f64>>,
     place: Vec<Point3<f64>>,
+    /// The place cloud's instance labels, if it came with them.
+    place_labels: Option<Vec<u32>>,
     grasp: Option<Vec<Point3<f64>>>,
     /// Placed objects' points (world), in the order they were reported.
     placed: Vec<Vec<Point3<f64>>>,
@@ -86,17 +88,20 @@ impl StoredScene {
 
     fn scene(&self, object: Vec<Point3<f64>>, object_camera: Option<Point3<f64>>) -> Result<Scene, ApiError> {
         let table = self.table.ok_or_else(|| ApiError::invalid("the scene has no table: send a set_table op first"))?;
-        let mut place = self.place.clone();
-        place.extend(self.placed.iter().flatten());
-        Ok(Scene {
+        let mut scene = Scene {
             object,
-            place,
+            place: self.place.clone(),
             grasp: self.grasp.clone(),
             table,
             camera: self.camera,
             grasp_camera: self.grasp_camera,
             object_camera,
-        })
+            place_labels: self.place_labels.clone(),
+        };
+        for p in &self.placed {
+            scene.add_place_object(p);
+        }
+        Ok(scene)
     }
 }
 
@@ -192,6 +197,7 @@ impl Service {
                     match pb::CloudRole::try_from(c.role) {
                         Ok(pb::CloudRole::Place) => {
                             s.place = api::cloud_points(cloud, "place").map_err(at)?;
+                            s.place_labels = api::cloud_labels(cloud, "place").map_err(at)?;
                             s.camera = api::camera_origin(cloud).map_err(at)?.or(s.camera);
                             s.placed.clear();
                         }
@@ -337,6 +343,7 @@ impl Service {
                     table: api::table_from(table)?,
                     camera: api::camera_origin(place)?,
                     grasp_camera: s.grasp.as_ref().map(api::camera_origin).transpose()?.flatten(),
+                    place_labels: api::cloud_labels(place, "place")?,
                     object_camera,
                 };
                 Ok((SceneModel::build(&scene, &opts.scene)?, false))
@@ -401,6 +408,7 @@ impl Service {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::Vector3;
 
     fn update(id: &str, n: usize) -> pb::SceneUpdate {
         let points: Vec<Point3<f64>> = (0..n).map(|i| Point3::new(0.3 + i as f64 * 1e-4, 0.3, 0.05)).collect();
@@ -532,6 +540,7 @@ mod tests {
             grasp: Some(api::cloud_points(&api::cloud_message(&grasp, None), "grasp").unwrap()),
             table: api::table_from(&table).unwrap(),
             camera: None,
+            place_labels: None,
             grasp_camera: None,
             object_camera: Some(eye),
         };
@@ -563,5 +572,82 @@ mod tests {
         let (m, cached) = s.request_model(&request(stored(), None), &opts).unwrap();
         assert!(cached);
         assert_eq!(m.object.points, mirrored.object.points);
+    }
+
+    /// The place cloud's labels reach the model from an inline and from a
+    /// stored scene (placed objects under labels of their own): with the
+    /// shadow fill on, a tall box's shadow up to a low box behind it is
+    /// filled without labels and not with them; a wrong count is an error.
+    #[test]
+    fn the_place_clouds_labels_keep_the_shadow_fill_to_each_object() {
+        let planner = Arc::new(Planner::bundled().unwrap());
+        let s = Service::new(planner, ServiceOptions::default(), "t");
+        let eye = Point3::new(-0.5, 0.0, 0.6);
+        // Points on the parallelogram `a` + [0, 1]·`u` + [0, 1]·`v`, n + 1 a side.
+        let grid = |a: [f64; 3], u: [f64; 3], v: [f64; 3], n: usize| {
+            let (a, u, v) = (Point3::from(a), Vector3::from(u), Vector3::from(v));
+            (0..=n).flat_map(move |i| (0..=n).map(move |j| a + (u * i as f64 + v * j as f64) / n as f64))
+        };
+        // A tall box's front and top (label 1), a low box's top behind its
+        // shadow (label 2), the table the camera sees around them (0).
+        let mut place: Vec<(Point3<f64>, u32)> = vec![];
+        place.extend(grid([-0.15, -0.03, 0.0], [0.0, 0.0, 0.12], [0.0, 0.06, 0.0], 12).map(|p| (p, 1)));
+        place.extend(grid([-0.15, -0.03, 0.12], [0.03, 0.0, 0.0], [0.0, 0.06, 0.0], 6).map(|p| (p, 1)));
+        place.extend(grid([-0.055, -0.03, 0.04], [0.055, 0.0, 0.0], [0.0, 0.06, 0.0], 6).map(|p| (p, 2)));
+        place.extend(
+            grid([-0.3, -0.2, 0.0], [0.6, 0.0, 0.0], [0.0, 0.4, 0.0], 60)
+                .filter(|p| p.y.abs() > 0.035 || p.x < -0.155 || p.x > 0.005)
+                .map(|p| (p, 0)),
+        );
+        let (points, labels): (Vec<Point3<f64>>, Vec<u32>) = place.into_iter().unzip();
+        let table = pb::Table { min_x: -0.3, min_y: -0.2, max_x: 0.3, max_y: 0.2, z: 0.0 };
+        let mut opts = PlannerOptions::default();
+        opts.scene.fill_place_shadow = true;
+        let request = |scene| pb::PlanRequest {
+            scene: Some(scene),
+            object: Some(api::cloud_message(&seen_l(), None)),
+            ..Default::default()
+        };
+        let inline = |cloud: pb::PointCloud| {
+            request(pb::plan_request::Scene::InlineScene(pb::InlineScene {
+                place: Some(cloud),
+                grasp: None,
+                table: Some(table),
+            }))
+        };
+        let labelled = api::labelled_cloud_message(&points, Some(eye), &labels).unwrap();
+        let (one, _) = s.request_model(&inline(api::cloud_message(&points, Some(eye))), &opts).unwrap();
+        assert!(one.clutter.len() > one.seen_clutter, "{} {}", one.clutter.len(), one.seen_clutter);
+        let (apart, _) = s.request_model(&inline(labelled.clone()), &opts).unwrap();
+        assert_eq!(apart.clutter.len(), apart.seen_clutter);
+        let mut short = labelled.clone();
+        short.labels.truncate(8);
+        let e = s.request_model(&inline(short), &opts).unwrap_err();
+        assert_eq!(e.code, pb::Code::InvalidArgument);
+        assert!(e.message.contains("bytes of labels"), "{}", e.message);
+
+        // Stored, with an object placed before the first plan: the model is
+        // built from the place cloud and the placed points, labelled.
+        let op = |op| pb::SceneOp { op: Some(op) };
+        let placed: Vec<Point3<f64>> = grid([0.15, 0.1, 0.05], [0.05, 0.0, 0.0], [0.0, 0.05, 0.0], 10).collect();
+        let set = pb::SceneUpdate {
+            scene_id: "p".into(),
+            ops: vec![
+                op(pb::scene_op::Op::SetTable(table)),
+                op(pb::scene_op::Op::SetCloud(pb::SetCloud {
+                    role: pb::CloudRole::Place as i32,
+                    cloud: Some(labelled),
+                })),
+                op(pb::scene_op::Op::Placed(pb::Placed {
+                    object: Some(api::cloud_message(&placed, None)),
+                    place_transform: None,
+                })),
+            ],
+        };
+        assert_eq!(s.update_scene(&set).status.unwrap().code, pb::Code::Ok as i32);
+        let (m, cached) = s.request_model(&request(pb::plan_request::Scene::SceneId("p".into())), &opts).unwrap();
+        assert!(!cached);
+        assert_eq!(m.seen_clutter, apart.seen_clutter + placed.len());
+        assert_eq!(m.clutter.len(), m.seen_clutter);
     }
 }
