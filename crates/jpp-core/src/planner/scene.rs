@@ -1016,10 +1016,11 @@ mod tests {
     #[test]
     fn with_instance_labels_only_an_objects_own_shadow_is_filled() {
         let eye = Point3::new(-0.5, 0.0, 0.6);
-        let model = |boxes: &[([f64; 3], [f64; 3])], objects: Option<&[u32]>| {
+        // `objects[b]`: the label of box b's points (the table's are 0).
+        let scene = |boxes: &[([f64; 3], [f64; 3])], objects: Option<&[u32]>| {
             let (clutter, table) = cast_labelled(eye, boxes);
             let labels = objects.map(|o| clutter.iter().map(|(_, b)| o[*b]).chain(table.iter().map(|_| 0)).collect());
-            let scene = Scene {
+            Scene {
                 object: can(0.0, -0.5, 0.03, 0.1),
                 place: clutter.into_iter().map(|(p, _)| p).chain(table).collect(),
                 grasp: None,
@@ -1028,8 +1029,13 @@ mod tests {
                 grasp_camera: None,
                 object_camera: None,
                 place_labels: labels,
-            };
-            SceneModel::build(&scene, &SceneOptions { fill_place_shadow: true, ..SceneOptions::default() })
+            }
+        };
+        let model = |boxes: &[([f64; 3], [f64; 3])], objects: Option<&[u32]>| {
+            SceneModel::build(
+                &scene(boxes, objects),
+                &SceneOptions { fill_place_shadow: true, ..SceneOptions::default() },
+            )
         };
         let place = |m: &SceneModel, x: f64, z: f64| {
             m.place_sdf.as_ref().unwrap().field().sample(&Point3::new(x, 0.0, z)).distance
@@ -1045,18 +1051,8 @@ mod tests {
         let (plain, labelled) = (model(&l, None).unwrap(), model(&l, Some(&[1, 1])).unwrap());
         assert!(place(&labelled, -0.04, 0.015) < 0.0, "{}", place(&labelled, -0.04, 0.015));
         assert_eq!(labelled.clutter, plain.clutter);
-        let (clutter, table) = cast_labelled(eye, &l);
-        let scene = Scene {
-            object: can(0.0, -0.5, 0.03, 0.1),
-            place: clutter.into_iter().map(|(p, _)| p).chain(table).collect(),
-            grasp: None,
-            table: Table { min: [-0.3, -0.3], max: [0.3, 0.3], z: 0.0 },
-            camera: Some(eye),
-            grasp_camera: None,
-            object_camera: None,
-            place_labels: Some(vec![1; 10]),
-        };
-        let e = SceneModel::build(&scene, &SceneOptions::default()).unwrap_err();
+        let wrong = Scene { place_labels: Some(vec![1; 10]), ..scene(&l, None) };
+        let e = SceneModel::build(&wrong, &SceneOptions::default()).unwrap_err();
         assert!(e.to_string().contains("instance labels (one per point)"), "{e}");
     }
 }
