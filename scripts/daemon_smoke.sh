@@ -10,7 +10,8 @@ cd "$(dirname "$0")/.."
 port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])' 2>/dev/null || echo 17447)
 endpoint="tcp/127.0.0.1:$port"
 rm -rf out/serve && mkdir -p out/serve
-cargo build --locked --quiet -p jpp-server --bin jpp --example plan_client
+# All binaries and examples, as in scripts/demo.sh (one build for CI).
+cargo build --locked --quiet --bins --examples
 target="${CARGO_TARGET_DIR:-target}/debug"
 "$target/jpp" serve --listen "$endpoint" --namespace smoke --log-dir out/serve/logs 2> out/serve/serve.log &
 pid=$!

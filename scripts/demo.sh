@@ -8,8 +8,14 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 mkdir -p out
-cargo run --locked --quiet -p jpp-server --bin jpp -- demo --out out/demo
-cargo run --locked --quiet -p jpp-sim --bin jpp-sim -- execute \
+# The workspace's binaries (jpp, jpp-sim) and examples, built together and
+# not with `cargo run -p`: cargo resolves features over what it is asked to
+# build, and this selection is the one `cargo test` builds, so CI compiles
+# every dependency once (docs/ci.md).
+cargo build --locked --quiet --bins --examples
+bin="${CARGO_TARGET_DIR:-target}/debug"
+"$bin/jpp" demo --out out/demo
+"$bin/jpp-sim" execute \
     --scene assets/scenes/pick_place/scene.json --jpp-plan out/demo/plan.json \
     > out/demo/outcome.json
 summary() {
@@ -27,16 +33,16 @@ summary "jpp demo plan executed" out/demo/outcome.json
 # partial-view depth cloud, see assets/scenes/tabletop/scene.json for its
 # camera and workspace), with an occlusion fill: out/tabletop_sdf.{npy,json}
 # and a PNG slice.
-cargo run --locked --quiet -p jpp-server --bin jpp -- sdf \
+"$bin/jpp" sdf \
     --cloud assets/scenes/tabletop/cloud.ply \
     --voxel-size 0.005 --min 0,-0.3,-0.05 --max 0.8,0.3,0.35 \
     --fill occlusion --camera -0.2,0.05,0.8 --thickness 0.03 --truncation 0.1 \
     --out out/tabletop_sdf.npy --png out/tabletop_slice.png --slice-z 0.02
 # jpp-sim alone: render the bundled pick-and-place scene's depth views and
 # clouds (out/pick_place/{pick,place}/), and execute its hand-made plan.
-cargo run --locked --quiet -p jpp-sim --bin jpp-sim -- render \
+"$bin/jpp-sim" render \
     --scene assets/scenes/pick_place/scene.json --out out/pick_place > out/pick_place_render.json
-cargo run --locked --quiet -p jpp-sim --bin jpp-sim -- execute \
+"$bin/jpp-sim" execute \
     --scene assets/scenes/pick_place/scene.json --plan assets/scenes/pick_place/plan.json \
     > out/pick_place_outcome.json
 summary "hand-made plan" out/pick_place_outcome.json

@@ -15,8 +15,9 @@ rm -rf "$wheels"
 maturin build --manifest-path crates/jpp-py/Cargo.toml --profile dev --out "$wheels" --quiet
 "${pip[@]}" --force-reinstall --no-deps "$wheels"/jpp-*.whl
 
-# The daemon binary the client tests start.
-cargo build --quiet -p jpp-server --bin jpp
+# The daemon binary the client tests start (all binaries and examples, as
+# in scripts/demo.sh, so that the build is the one `cargo test` made).
+cargo build --locked --quiet --bins --examples
 export JPP_BIN="$target/debug/jpp"
 
 # The stubs against the installed extension, then the package and tests typed.

@@ -1,14 +1,15 @@
 #!/usr/bin/env bash
 # The whole test suite, exactly as CI runs it (.ci/run calls this):
-# formatting, lints, unit + integration + end-to-end tests, doc tests, the
-# API docs without rustdoc warnings, and
+# formatting, clippy lints, unit + integration + end-to-end tests, doc tests,
 # the README's demo and the daemon as smoke tests, then the Python package
-# (its wheel built by maturin, pytest, stubs). Needs the Rust toolchain and
-# Python 3 with pip (the Python steps install their packages).
+# (its wheel built by maturin, pytest, stubs). Needs the Rust toolchain with
+# rustfmt and clippy, and Python 3 with pip (the Python steps install their
+# packages). The API docs are checked by scripts/doc_check.sh, not here (see
+# docs/ci.md: it would compile every dependency a second time).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-step() { printf '\n==> %s\n' "$*"; }
+step() { printf '\n==> %s (%s)\n' "$*" "$(date +%T)"; }
 need() {
     if ! cargo "$1" --version >/dev/null 2>&1; then
         echo "error: 'cargo $1' is missing; install it with: rustup component add $2" >&2
@@ -18,11 +19,22 @@ need() {
 need fmt rustfmt
 need clippy clippy
 
+# Clippy runs inside the one build of the workspace instead of as `cargo
+# clippy`, whose check build would compile every dependency a second time
+# (a third of a cold CI run). `cargo clippy` does the same: clippy-driver as
+# the compiler of the workspace's own crates, `CLIPPY_ARGS` its arguments
+# ("-D warnings"). Every cargo command below, maturin's included, sees the
+# same two variables, so they all share the build.
+export RUSTC_WORKSPACE_WRAPPER="$(rustc --print sysroot)/bin/clippy-driver"
+export CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
+
 step "cargo fmt --check"
 cargo fmt --all -- --check
 
-step "cargo clippy (warnings are errors)"
-cargo clippy --locked --workspace --all-targets -- -D warnings
+step "build every target, clippy's lints on (warnings are errors)"
+marker="${CARGO_TARGET_DIR:-target}/.test-sh-started"
+mkdir -p "$(dirname "$marker")" && touch "$marker"
+cargo test --locked --no-run --all-targets
 
 step "tests"
 if cargo nextest --version >/dev/null 2>&1; then
@@ -35,9 +47,6 @@ fi
 step "doc tests"
 cargo test --locked --doc
 
-step "API docs (rustdoc warnings are errors: broken links, stray HTML)"
-RUSTDOCFLAGS="-D warnings" cargo doc --locked --workspace --no-deps --quiet
-
 step "demo (README quickstart)"
 bash scripts/demo.sh
 
@@ -46,3 +55,6 @@ bash scripts/daemon_smoke.sh
 
 step "python: the jpp package (pyo3 bindings, Zenoh client, type stubs)"
 bash scripts/python_test.sh
+
+step "one build: maturin's build of jpp-py reused the test build's dependencies"
+python3 scripts/check_build_reuse.py "$marker"
