@@ -21,10 +21,10 @@ need clippy clippy
 
 # Clippy runs inside the one build of the workspace instead of as `cargo
 # clippy`, whose check build would compile every dependency a second time
-# (about a quarter of a cold CI run). `cargo clippy` does the same: clippy-driver as
-# the compiler of the workspace's own crates, `CLIPPY_ARGS` its arguments
-# ("-D warnings"). Every cargo command below, maturin's included, sees the
-# same two variables, so they all share the build.
+# (about a quarter of a cold CI run). `cargo clippy` does the same thing:
+# clippy-driver as the compiler of the workspace's own crates, CLIPPY_ARGS
+# its arguments ("-D warnings"). Every cargo command below, maturin's
+# included, sees the same two variables, so they all share the build.
 export RUSTC_WORKSPACE_WRAPPER="$(rustc --print sysroot)/bin/clippy-driver"
 export CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
 
