@@ -25,7 +25,6 @@ import sys
 TEST_BUILD = ["cargo", "test", "--locked", "--no-run", "--all-targets"]
 WHEEL = ["cargo", "rustc", "--locked", "--profile", "dev", "--manifest-path",
          "crates/jpp-py/Cargo.toml", "--lib", "--crate-type", "cdylib"]
-JPP_PY_ONLY = ("pyo3", "numpy", "rustc-hash", "target-lexicon", "memoffset", "indoc", "unindent")
 
 
 def unit_graph(command):
@@ -64,12 +63,11 @@ def main():
     stale = 0
     for i in roots:
         k = keys[i]
-        if k[0].startswith(JPP_PY_ONLY):
-            continue  # a crate only the extension uses: built for it alone anyway
-        stale += 1
         alike = [t for t in test_keys if t[:2] == k[:2]]
-        print(f"the wheel builds {label(k)}; the test build has "
-              f"{[label(t) for t in alike] or 'no such crate'}")
+        if not alike:
+            continue  # a crate only the extension uses (pyo3, ...): built for it anyway
+        stale += 1
+        print(f"the wheel builds {label(k)}; the test build has {[label(t) for t in alike]}")
         for t in alike:
             if t[:5] == k[:5]:
                 print(f"  same features, other dependencies: the wheel's "
