@@ -108,6 +108,31 @@ fn trial_scenes_repeat_for_a_seed_and_follow_the_suites() {
 }
 
 #[test]
+fn denser_scenes_add_place_clutter_and_none_gives_the_benchmarks_own() {
+    use jpp_sim::bench::{trial_scene_in, trial_scene_with};
+    use jpp_sim::object::Split;
+    for suite in Suite::ALL {
+        for k in 0..4 {
+            let (bench, _) = trial_scene_in(suite, k, 5, Split::Test).unwrap();
+            let (same, _) = trial_scene_with(suite, k, 5, Split::Test, 0).unwrap();
+            assert_eq!(bench.to_json(), same.to_json(), "{} trial {k}", suite.name());
+            let (dense, steps) = trial_scene_with(suite, k, 5, Split::Test, 3).unwrap();
+            let place = |s: &jpp_sim::scene::Scene| s.objects.iter().filter(|o| o.table == "place").count();
+            let own = match suite {
+                Suite::UnreachableTarget => 4 + k % 4,
+                Suite::ClutterPack => 3 + k % 2,
+                _ => 0,
+            };
+            assert_eq!(place(&bench), own, "{} trial {k}", suite.name());
+            let added = if own > 0 { 3 } else { 0 };
+            assert_eq!(place(&dense), own + added, "{} trial {k}", suite.name());
+            // The task is the same: the same object (by kind) to move first.
+            assert_eq!(steps[0].0, dense.target.clone().unwrap());
+        }
+    }
+}
+
+#[test]
 fn training_split_scenes_hold_training_objects_only_and_draw_on_more_of_them() {
     use jpp_sim::bench::trial_scene_in;
     use jpp_sim::object::Split;

@@ -14,7 +14,8 @@
 //! (docs/results_analysis.md). `out=FILE` also writes every trial's record
 //! as JSON (as `jpp bench` writes `trials.json`), to pair two runs trial
 //! by trial afterwards. `models=DIR` plans with the grasp networks in
-//! DIR instead of the shipped ones.
+//! DIR instead of the shipped ones. `extra_place_clutter=N` puts N more
+//! clutter objects on every trial's place table (`trial_scene_with`).
 
 use jpp_core::planner::PlannerKind;
 use jpp_sim::bench::{Bench, Suite, TrialRecord};
@@ -71,6 +72,7 @@ fn set(bench: &mut Bench, key: &str, v: f64) -> anyhow::Result<()> {
         "distal_torque" => bench.params.distal_torque = v,
         "link_mass" => bench.params.link_mass = v,
         "fbias" => bench.params.friction_in_bias_pass = v > 0.0,
+        "extra_place_clutter" => bench.extra_place_clutter = v as usize,
         _ => anyhow::bail!("unknown setting {key}"),
     }
     Ok(())
@@ -156,9 +158,10 @@ fn main() -> anyhow::Result<()> {
             r.trial,
             if planner_seeds.len() > 1 { format!(" (planner seed {})", r.planner_seed) } else { String::new() },
             s.map(|s| format!(
-                "{:>16} F={:.2} grasp offset {} release error {} | {}",
+                "{:>16} F={:.2} clearance {} grasp offset {} release error {} | {}",
                 s.object,
                 s.grasp_probability,
+                s.object_clearance.map_or(" -  ".into(), |c| format!("{c:.2}")),
                 s.grasp_offset.map_or("  -  ".into(), |v| format!("{v:.3}")),
                 s.release_error.map_or("  -  ".into(), |v| format!("{v:.3}")),
                 if s.failure.is_empty() { "ok" } else { &s.failure }

@@ -128,6 +128,12 @@ pub struct StepRecord {
     /// None without a plan.
     #[serde(default)]
     pub com_in_palm: Option<[f64; 3]>,
+    /// The clearance the plan kept between the placed object and the place
+    /// clutter in the planner's SDF (metres; `Plan::object_clearance`: the
+    /// options' own, or the narrower fallback where none kept it). None
+    /// without a plan.
+    #[serde(default)]
+    pub object_clearance: Option<f64>,
     /// Plan time per stage (seconds): sdf, priors, solve, motion, total.
     pub plan_seconds: [f64; 5],
 }
@@ -234,9 +240,26 @@ pub fn trial_scene(suite: Suite, k: usize, seed: u64) -> Result<(Scene, Vec<(Str
 /// suites' scenes with objects the grasp networks may be trained on (every
 /// object of the kind, where the benchmark takes the first few held-out).
 pub fn trial_scene_in(suite: Suite, k: usize, seed: u64, split: Split) -> Result<(Scene, Vec<(String, Task)>)> {
+    trial_scene_with(suite, k, seed, split, 0)
+}
+
+/// [`trial_scene_in`] with `extra_place_clutter` more clutter objects on
+/// the place table than the suite's own (`unreachable-target`: 4–7 on the
+/// table; `clutter-pack`: 3–4 in the cluster, whose square grows as needed
+/// to fit them): the benchmark's scenes made denser, to measure how the
+/// planners' difference depends on the clutter (the paper's Fig. 12). The
+/// other suites have no place clutter and ignore it. 0 gives the
+/// benchmark's scenes exactly.
+pub fn trial_scene_with(
+    suite: Suite,
+    k: usize,
+    seed: u64,
+    split: Split,
+    extra_place_clutter: usize,
+) -> Result<(Scene, Vec<(String, Task)>)> {
     let mut last = None;
     for attempt in 0..20u64 {
-        match try_scene(suite, k, seed ^ (attempt << 48), attempt as f64, split) {
+        match try_scene(suite, k, seed ^ (attempt << 48), attempt as f64, split, extra_place_clutter) {
             Ok(s) => return Ok(s),
             Err(e) => last = Some(e),
         }
@@ -244,7 +267,14 @@ pub fn trial_scene_in(suite: Suite, k: usize, seed: u64, split: Split) -> Result
     Err(last.unwrap_or_else(|| Error::Invalid("no scene".into())))
 }
 
-fn try_scene(suite: Suite, k: usize, seed: u64, attempt: f64, split: Split) -> Result<(Scene, Vec<(String, Task)>)> {
+fn try_scene(
+    suite: Suite,
+    k: usize,
+    seed: u64,
+    attempt: f64,
+    split: Split,
+    extra: usize,
+) -> Result<(Scene, Vec<(String, Task)>)> {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed ^ (k as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15));
     let mut scene = Scene { robot_base: Pose::default(), tables: default_tables(), objects: vec![], target: None };
     let library = in_split(&standard_library(), split);
@@ -263,7 +293,7 @@ fn try_scene(suite: Suite, k: usize, seed: u64, attempt: f64, split: Split) -> R
             let objects = target_objects(split)?;
             let target = objects[k % objects.len()].clone();
             place_random(&mut scene, &mut rng, &cfg, "target", "pick", target)?;
-            let n = 4 + k % 4;
+            let n = 4 + k % 4 + extra;
             let c = pick(&mut rng, n);
             scatter(&mut scene, &mut rng, "place", &c, "place_clutter_", None, cfg.min_gap)?;
             // The far corner of the place table, at the object's centroid height.
@@ -280,7 +310,7 @@ fn try_scene(suite: Suite, k: usize, seed: u64, attempt: f64, split: Split) -> R
             let c = pick(&mut rng, 3);
             scatter(&mut scene, &mut rng, "pick", &c, "pick_clutter_", None, cfg.min_gap)?;
             // A cluster in one corner of the place table.
-            let n = 3 + k % 2;
+            let n = 3 + k % 2 + extra;
             let c = pick(&mut rng, n);
             // (A cluster that does not fit is redrawn in a slightly larger square.)
             let corner = [[0.4, 0.25], [0.4, 0.45], [0.6, 0.25], [0.6, 0.45]][k % 4];
@@ -290,7 +320,7 @@ fn try_scene(suite: Suite, k: usize, seed: u64, attempt: f64, split: Split) -> R
                 "place",
                 &c,
                 "place_clutter_",
-                Some((corner, 0.26 + 0.01 * attempt)),
+                Some((corner, 0.26 + 0.02 * extra as f64 + 0.01 * attempt)),
                 cfg.min_gap,
             )?;
             vec![("target".to_string(), Task::Pack)]
@@ -372,6 +402,9 @@ pub struct Bench {
     /// (`Split::Test`, the default: the benchmark), or the training one,
     /// for data the grasp networks may learn from ([`trial_scene_in`]).
     pub objects: Split,
+    /// Clutter objects added to the place table of every trial
+    /// ([`trial_scene_with`]; 0, the default, is the benchmark).
+    pub extra_place_clutter: usize,
 }
 
 impl Bench {
@@ -390,6 +423,7 @@ impl Bench {
             thresholds: Thresholds::default(),
             options: PlannerOptions::default(),
             objects: Split::Test,
+            extra_place_clutter: 0,
         })
     }
 
@@ -418,7 +452,7 @@ impl Bench {
         kind: PlannerKind,
     ) -> Result<(TrialRecord, Vec<StepTrace>)> {
         let mut traces = Vec::new();
-        let (mut scene, steps) = trial_scene_in(suite, k, seed, self.objects)?;
+        let (mut scene, steps) = trial_scene_with(suite, k, seed, self.objects, self.extra_place_clutter)?;
         let place_clutter = scene.objects.iter().filter(|o| o.table == "place").count();
         let mut record = TrialRecord {
             suite: suite.name().into(),
@@ -460,6 +494,7 @@ impl Bench {
                 grasp_offset: None,
                 release_error: None,
                 com_in_palm: None,
+                object_clearance: plan.succeeded().then_some(plan.object_clearance),
                 plan_seconds: seconds(&plan),
             };
             if plan.status != PlanStatus::Success {

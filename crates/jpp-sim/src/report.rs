@@ -654,6 +654,7 @@ mod tests {
             grasp_offset: None,
             release_error: None,
             com_in_palm: None,
+            object_clearance: None,
             plan_seconds: [0.0; 5],
         };
         TrialRecord {

@@ -544,8 +544,8 @@ impl SceneModel {
         let object_sdf = scene_sdf(&solid, Fill::Support { table_z: support_z }, opts)?;
 
         let table = scene.table;
-        let mut clutter: Vec<Point3<f64>> =
-            scene.place.iter().filter(|p| p.z > table.z + opts.plane_band).copied().collect();
+        let above_table = |p: &Point3<f64>| p.z > table.z + opts.plane_band;
+        let mut clutter: Vec<Point3<f64>> = scene.place.iter().filter(|p| above_table(p)).copied().collect();
         let seen_clutter = clutter.len();
         if opts.fill_place_shadow
             && let Some(camera) = scene.camera
@@ -553,27 +553,22 @@ impl SceneModel {
         {
             let centre = clutter.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / clutter.len() as f64;
             let seen = SeenDepth::new(camera, &Point3::from(centre), [scene.place.as_slice()]);
+            let gaps = |o: &[Point3<f64>]| {
+                shadow_gaps(o, &camera, opts.object_voxel, 0.5 * opts.voxel_size, opts.place_shadow_max_gap)
+            };
             // Each labelled object's shadow on itself, or, without labels,
             // the clutter's as one.
-            let objects: Vec<Vec<Point3<f64>>> = match &scene.place_labels {
+            let hidden: Vec<Point3<f64>> = match &scene.place_labels {
                 Some(labels) => {
                     let mut by: std::collections::BTreeMap<u32, Vec<Point3<f64>>> = Default::default();
-                    for (p, l) in scene.place.iter().zip(labels) {
-                        if p.z > table.z + opts.plane_band {
-                            by.entry(*l).or_default().push(*p);
-                        }
+                    for (p, l) in scene.place.iter().zip(labels).filter(|(p, _)| above_table(p)) {
+                        by.entry(*l).or_default().push(*p);
                     }
-                    by.into_values().collect()
+                    by.values().flat_map(|o| gaps(o)).collect()
                 }
-                None => vec![clutter.clone()],
+                None => gaps(&clutter),
             };
-            let hidden: Vec<Point3<f64>> = objects
-                .iter()
-                .flat_map(|o| {
-                    shadow_gaps(o, &camera, opts.object_voxel, 0.5 * opts.voxel_size, opts.place_shadow_max_gap)
-                })
-                .filter(|p| !seen.saw_through(p, opts.carve_tolerance))
-                .collect();
+            let hidden = hidden.into_iter().filter(|p| !seen.saw_through(p, opts.carve_tolerance));
             clutter.extend(hidden);
         }
         let place_fill = fill_for(scene.camera, table.z, opts);
