@@ -108,28 +108,41 @@ fn trial_scenes_repeat_for_a_seed_and_follow_the_suites() {
 }
 
 #[test]
-fn denser_scenes_add_place_clutter_and_none_gives_the_benchmarks_own() {
+fn denser_scenes_add_the_asked_clutter_on_the_place_table() {
     use jpp_sim::bench::{trial_scene_in, trial_scene_with};
     use jpp_sim::object::Split;
-    for suite in Suite::ALL {
-        for k in 0..4 {
-            let (bench, _) = trial_scene_in(suite, k, 5, Split::Test).unwrap();
-            let (same, _) = trial_scene_with(suite, k, 5, Split::Test, 0).unwrap();
-            assert_eq!(bench.to_json(), same.to_json(), "{} trial {k}", suite.name());
-            let (dense, steps) = trial_scene_with(suite, k, 5, Split::Test, 3).unwrap();
-            let place = |s: &jpp_sim::scene::Scene| s.objects.iter().filter(|o| o.table == "place").count();
-            let own = match suite {
-                Suite::UnreachableTarget => 4 + k % 4,
-                Suite::ClutterPack => 3 + k % 2,
-                _ => 0,
-            };
-            assert_eq!(place(&bench), own, "{} trial {k}", suite.name());
-            let added = if own > 0 { 3 } else { 0 };
-            assert_eq!(place(&dense), own + added, "{} trial {k}", suite.name());
-            // The task is the same: the same object (by kind) to move first.
-            assert_eq!(steps[0].0, dense.target.clone().unwrap());
+    let place = |s: &jpp_sim::scene::Scene| s.objects.iter().filter(|o| o.table == "place").count();
+    let moved = |s: &jpp_sim::scene::Scene| {
+        let id = s.target.clone().unwrap();
+        s.objects.iter().find(|o| o.id == id).unwrap().object.name.clone()
+    };
+    for seed in [1, 2, 3, 7, 11, 2026] {
+        for k in 0..Suite::UnreachableTarget.default_trials() {
+            let what = format!("trial {k} seed {seed}");
+            let (bench, _) = trial_scene_in(Suite::UnreachableTarget, k, seed, Split::Test).unwrap();
+            let (dense, _) = trial_scene_with(Suite::UnreachableTarget, k, seed, Split::Test, 3).unwrap();
+            assert_eq!(place(&bench), 4 + k % 4, "{what}");
+            assert_eq!(place(&dense), 7 + k % 4, "{what}");
+            // The same object to move, and every object's footprint (the
+            // circle the scene generator keeps on the table) on its table.
+            assert_eq!(moved(&bench), moved(&dense), "{what}");
+            for o in &dense.objects {
+                let t = dense.table(&o.table).unwrap();
+                let (c, r) = (o.pose.iso().translation.vector, o.object.footprint_radius());
+                for axis in 0..2 {
+                    let reach = (c[axis] - t.centre[axis]).abs() + r;
+                    assert!(reach <= t.size[axis] / 2.0 + 1e-9, "{what}: {} off the {} table", o.id, o.table);
+                }
+            }
         }
     }
+    // The suites without place clutter ignore it; clutter-pack refuses it.
+    for suite in [Suite::Inline, Suite::Stack] {
+        let (a, _) = trial_scene_with(suite, 1, 5, Split::Test, 3).unwrap();
+        assert_eq!(a.to_json(), trial_scene_in(suite, 1, 5, Split::Test).unwrap().0.to_json(), "{}", suite.name());
+    }
+    let err = trial_scene_with(Suite::ClutterPack, 1, 5, Split::Test, 1).unwrap_err().to_string();
+    assert!(err.contains("clutter-pack takes no extra place clutter"), "{err}");
 }
 
 #[test]

@@ -244,12 +244,13 @@ pub fn trial_scene_in(suite: Suite, k: usize, seed: u64, split: Split) -> Result
 }
 
 /// [`trial_scene_in`] with `extra_place_clutter` more clutter objects on
-/// the place table than the suite's own (`unreachable-target`: 4–7 on the
-/// table; `clutter-pack`: 3–4 in the cluster, whose square grows as needed
-/// to fit them): the benchmark's scenes made denser, to measure how the
-/// planners' difference depends on the clutter (the paper's Fig. 12). The
-/// other suites have no place clutter and ignore it. 0 gives the
-/// benchmark's scenes exactly.
+/// the place table than `unreachable-target`'s own 4–7: the benchmark's
+/// scenes made denser, to measure how the planners' difference depends on
+/// the clutter (the paper's Fig. 12). 0 gives the benchmark's scenes
+/// exactly. `inline` and `stack` have no place clutter and ignore it.
+/// `clutter-pack` refuses more than 0: its cluster's square, redrawn 1 cm
+/// wider each time a draw does not fit, would reach past the table's edge
+/// with more objects in it.
 pub fn trial_scene_with(
     suite: Suite,
     k: usize,
@@ -257,6 +258,12 @@ pub fn trial_scene_with(
     split: Split,
     extra_place_clutter: usize,
 ) -> Result<(Scene, Vec<(String, Task)>)> {
+    if suite == Suite::ClutterPack && extra_place_clutter > 0 {
+        return Err(Error::Invalid(format!(
+            "clutter-pack takes no extra place clutter (asked for {extra_place_clutter}): its cluster would not \
+             stay on the table"
+        )));
+    }
     let mut last = None;
     for attempt in 0..20u64 {
         match try_scene(suite, k, seed ^ (attempt << 48), attempt as f64, split, extra_place_clutter) {
@@ -310,7 +317,7 @@ fn try_scene(
             let c = pick(&mut rng, 3);
             scatter(&mut scene, &mut rng, "pick", &c, "pick_clutter_", None, cfg.min_gap)?;
             // A cluster in one corner of the place table.
-            let n = 3 + k % 2 + extra;
+            let n = 3 + k % 2;
             let c = pick(&mut rng, n);
             // (A cluster that does not fit is redrawn in a slightly larger square.)
             let corner = [[0.4, 0.25], [0.4, 0.45], [0.6, 0.25], [0.6, 0.45]][k % 4];
@@ -320,7 +327,7 @@ fn try_scene(
                 "place",
                 &c,
                 "place_clutter_",
-                Some((corner, 0.26 + 0.02 * extra as f64 + 0.01 * attempt)),
+                Some((corner, 0.26 + 0.01 * attempt)),
                 cfg.min_gap,
             )?;
             vec![("target".to_string(), Task::Pack)]
