@@ -15,7 +15,8 @@
 //! as JSON (as `jpp bench` writes `trials.json`), to pair two runs trial
 //! by trial afterwards. `models=DIR` plans with the grasp networks in
 //! DIR instead of the shipped ones. `extra_place_clutter=N` puts N more
-//! clutter objects on every trial's place table (`trial_scene_with`).
+//! clutter objects on every unreachable-target trial's place table
+//! (`trial_scene_with`; clutter-pack refuses it).
 
 use jpp_core::planner::PlannerKind;
 use jpp_sim::bench::{Bench, Suite, TrialRecord};
