@@ -127,12 +127,9 @@ fn denser_scenes_add_the_asked_clutter_on_the_place_table() {
             // circle the scene generator keeps on the table) on its table.
             assert_eq!(moved(&bench), moved(&dense), "{what}");
             for o in &dense.objects {
-                let t = dense.table(&o.table).unwrap();
-                let (c, r) = (o.pose.iso().translation.vector, o.object.footprint_radius());
-                for axis in 0..2 {
-                    let reach = (c[axis] - t.centre[axis]).abs() + r;
-                    assert!(reach <= t.size[axis] / 2.0 + 1e-9, "{what}: {} off the {} table", o.id, o.table);
-                }
+                let c = o.pose.iso().translation.vector;
+                let on = dense.table(&o.table).unwrap().contains_xy(c.x, c.y, o.object.footprint_radius());
+                assert!(on, "{what}: {} off the {} table", o.id, o.table);
             }
         }
     }

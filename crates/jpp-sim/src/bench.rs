@@ -409,8 +409,8 @@ pub struct Bench {
     /// (`Split::Test`, the default: the benchmark), or the training one,
     /// for data the grasp networks may learn from ([`trial_scene_in`]).
     pub objects: Split,
-    /// Clutter objects added to the place table of every trial
-    /// ([`trial_scene_with`]; 0, the default, is the benchmark).
+    /// Clutter objects added to the place table of every unreachable-target
+    /// trial ([`trial_scene_with`]; 0, the default, is the benchmark).
     pub extra_place_clutter: usize,
 }
 
