@@ -111,26 +111,39 @@ fn trial_scenes_repeat_for_a_seed_and_follow_the_suites() {
 fn denser_scenes_add_the_asked_clutter_on_the_place_table() {
     use jpp_sim::bench::{trial_scene_in, trial_scene_with};
     use jpp_sim::object::Split;
-    let place = |s: &jpp_sim::scene::Scene| s.objects.iter().filter(|o| o.table == "place").count();
-    let moved = |s: &jpp_sim::scene::Scene| {
+    use jpp_sim::scene::{Scene, SceneConfig};
+    let place = |s: &Scene| s.objects.iter().filter(|o| o.table == "place").count();
+    let moved = |s: &Scene| {
         let id = s.target.clone().unwrap();
         s.objects.iter().find(|o| o.id == id).unwrap().object.name.clone()
     };
+    // Every object's footprint (the circle the scene generator draws) on
+    // its table, the generator's edge margin inside the edges: clutter-pack's
+    // cluster square, redrawn wider each time a draw does not fit, must
+    // not carry it past an edge.
+    let margin = SceneConfig::default().edge_margin - 1e-12;
+    let on_tables = |s: &Scene, what: &str| {
+        for o in &s.objects {
+            let c = o.pose.iso().translation.vector;
+            let on = s.table(&o.table).unwrap().contains_xy(c.x, c.y, o.object.footprint_radius() + margin);
+            assert!(on, "{what}: {} off the {} table or nearer its edge than the margin", o.id, o.table);
+        }
+    };
     for seed in [1, 2, 3, 7, 11, 2026] {
         for k in 0..Suite::UnreachableTarget.default_trials() {
-            let what = format!("trial {k} seed {seed}");
+            let what = format!("unreachable-target trial {k} seed {seed}");
             let (bench, _) = trial_scene_in(Suite::UnreachableTarget, k, seed, Split::Test).unwrap();
             let (dense, _) = trial_scene_with(Suite::UnreachableTarget, k, seed, Split::Test, 3).unwrap();
             assert_eq!(place(&bench), 4 + k % 4, "{what}");
             assert_eq!(place(&dense), 7 + k % 4, "{what}");
-            // The same object to move, and every object's footprint (the
-            // circle the scene generator keeps on the table) on its table.
             assert_eq!(moved(&bench), moved(&dense), "{what}");
-            for o in &dense.objects {
-                let c = o.pose.iso().translation.vector;
-                let on = dense.table(&o.table).unwrap().contains_xy(c.x, c.y, o.object.footprint_radius());
-                assert!(on, "{what}: {} off the {} table", o.id, o.table);
-            }
+            on_tables(&bench, &what);
+            on_tables(&dense, &format!("{what}, 3 more"));
+        }
+        for k in 0..Suite::ClutterPack.default_trials() {
+            let (scene, _) = trial_scene_in(Suite::ClutterPack, k, seed, Split::Test).unwrap();
+            assert_eq!(place(&scene), 3 + k % 2, "clutter-pack trial {k} seed {seed}");
+            on_tables(&scene, &format!("clutter-pack trial {k} seed {seed}"));
         }
     }
     // The suites without place clutter ignore it; clutter-pack refuses it.

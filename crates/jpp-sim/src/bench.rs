@@ -203,7 +203,8 @@ fn draw_objects(
 }
 
 /// Places `objects` on `table` at random, clutter ids `prefix_k`, restricted
-/// to a `size` square around `centre` when given.
+/// to a `size` square around `centre` when given (the square moved onto
+/// the table where it would reach past an edge).
 fn scatter(
     scene: &mut Scene,
     rng: &mut Xoshiro256PlusPlus,
@@ -218,8 +219,21 @@ fn scatter(
         scene.tables.iter().position(|t| t.name == table).ok_or_else(|| Error::Invalid(format!("no table {table}")))?;
     let real = scene.tables[i].clone();
     if let Some((centre, size)) = region {
-        scene.tables[i].centre = centre;
-        scene.tables[i].size = [size, size];
+        // The square, no larger than the table and moved onto it where it
+        // would reach past an edge (one that reaches no farther, to within
+        // rounding, stays exactly where it was).
+        for (a, c) in centre.into_iter().enumerate() {
+            let half = size.min(real.size[a]) / 2.0;
+            let (lo, hi) = (real.centre[a] - real.size[a] / 2.0, real.centre[a] + real.size[a] / 2.0);
+            scene.tables[i].centre[a] = if c - half < lo - 1e-12 {
+                lo + half
+            } else if c + half > hi + 1e-12 {
+                hi - half
+            } else {
+                c
+            };
+            scene.tables[i].size[a] = 2.0 * half;
+        }
     }
     let out = objects
         .iter()
@@ -248,9 +262,10 @@ pub fn trial_scene_in(suite: Suite, k: usize, seed: u64, split: Split) -> Result
 /// scenes made denser, to measure how the planners' difference depends on
 /// the clutter (the paper's Fig. 12). 0 gives the benchmark's scenes
 /// exactly. `inline` and `stack` have no place clutter and ignore it.
-/// `clutter-pack` refuses more than 0: its cluster's square, redrawn 1 cm
-/// wider each time a draw does not fit, would reach past the table's edge
-/// with more objects in it.
+/// `clutter-pack` refuses more than 0: its cluster of 3–4 already takes a
+/// square of up to 35 cm of the 50 cm table in some scenes, and a larger
+/// one would fill the table rather than a corner of it (with 3 more, 20
+/// redraws do not always find room).
 pub fn trial_scene_with(
     suite: Suite,
     k: usize,
@@ -260,8 +275,8 @@ pub fn trial_scene_with(
 ) -> Result<(Scene, Vec<(String, Task)>)> {
     if suite == Suite::ClutterPack && extra_place_clutter > 0 {
         return Err(Error::Invalid(format!(
-            "clutter-pack takes no extra place clutter (asked for {extra_place_clutter}): its cluster would not \
-             stay on the table"
+            "clutter-pack takes no extra place clutter (asked for {extra_place_clutter}): its cluster would fill \
+             the place table rather than a corner of it"
         )));
     }
     let mut last = None;
@@ -319,7 +334,9 @@ fn try_scene(
             // A cluster in one corner of the place table.
             let n = 3 + k % 2;
             let c = pick(&mut rng, n);
-            // (A cluster that does not fit is redrawn in a slightly larger square.)
+            // (A cluster that does not fit is redrawn in a slightly larger
+            // square, moved towards the table's middle once it would reach
+            // past an edge.)
             let corner = [[0.4, 0.25], [0.4, 0.45], [0.6, 0.25], [0.6, 0.45]][k % 4];
             scatter(
                 &mut scene,
