@@ -50,9 +50,19 @@ pub fn run(args: &BenchArgs) -> Result<String> {
     if args.trials == Some(0) {
         bail!("--trials must be at least 1");
     }
-    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
     if args.planner_seeds.is_empty() {
         bail!("--planner-seeds needs at least one seed");
+    }
+    // Both places are made ready before the trials run (a full run takes
+    // a quarter of an hour), so that a bad path fails at once.
+    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    let report_path = args.report.clone().unwrap_or_else(|| args.out.join("results.md"));
+    if report_path.is_dir() {
+        bail!("--report {} is a directory; give the report's file name", report_path.display());
+    }
+    let report_dir = report_path.parent().map(Path::to_path_buf).unwrap_or_default();
+    if !report_dir.as_os_str().is_empty() {
+        std::fs::create_dir_all(&report_dir).with_context(|| format!("cannot create {}", report_dir.display()))?;
     }
     let mut bench = Bench::bundled()?;
     let start = Instant::now();
@@ -68,8 +78,6 @@ pub fn run(args: &BenchArgs) -> Result<String> {
         }
     }
     write(&args.out.join("trials.json"), serde_json::to_string_pretty(&records)?.as_bytes())?;
-    let report_path = args.report.clone().unwrap_or_else(|| args.out.join("results.md"));
-    let report_dir = report_path.parent().map(Path::to_path_buf).unwrap_or_default();
     let mut plots = Vec::new();
     for &suite in &suites {
         let rs: Vec<TrialRecord> = records.iter().filter(|r| r.suite == suite.name()).cloned().collect();

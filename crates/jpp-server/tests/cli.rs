@@ -144,6 +144,24 @@ fn usage_errors_come_from_clap_with_status_2() {
     }
 }
 
+#[test]
+fn a_bench_report_that_cannot_be_written_fails_before_any_trial_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let file = dir.path().join("file");
+    std::fs::write(&file, "not a directory").unwrap();
+    let below_a_file = file.join("results.md");
+    for (report, says) in [(dir.path().to_path_buf(), "is a directory"), (below_a_file, "cannot create")] {
+        let args = ["bench", "--suite", "stack", "--trials", "1", "--out", out.to_str().unwrap(), "--report"];
+        let run = jpp(&[&args[..], &[report.to_str().unwrap()]].concat());
+        let stderr = String::from_utf8_lossy(&run.stderr);
+        assert_eq!(run.status.code(), Some(1), "{stderr}");
+        assert!(stderr.contains(says), "{stderr}");
+        // Refused up front: no trial ran, so none was written.
+        assert!(!out.join("trials.json").exists());
+    }
+}
+
 fn json(out: &Output) -> serde_json::Value {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     serde_json::from_slice(&out.stdout).unwrap()
