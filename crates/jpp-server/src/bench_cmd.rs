@@ -44,6 +44,19 @@ fn write(path: &Path, bytes: &[u8]) -> Result<()> {
     std::fs::write(path, bytes).with_context(|| format!("cannot write {}", path.display()))
 }
 
+/// The error of a trial that failed mid-run (`what`), once the records of
+/// the trials finished before it are written to `path`: a long run's work
+/// is kept.
+fn keep_finished(path: &Path, records: &[TrialRecord], what: &str, err: anyhow::Error) -> anyhow::Error {
+    let saved =
+        serde_json::to_string_pretty(records).map_err(anyhow::Error::from).and_then(|j| write(path, j.as_bytes()));
+    let kept = match saved {
+        Ok(()) => format!("the {} trials finished before it are in {}", records.len(), path.display()),
+        Err(e) => format!("the trials finished before it could not be saved either ({e:#})"),
+    };
+    err.context(format!("{what} failed; {kept}"))
+}
+
 /// Runs `jpp bench`; returns a one-line summary per suite and planner.
 pub fn run(args: &BenchArgs) -> Result<String> {
     let suites = if args.suite == "all" { Suite::ALL.to_vec() } else { vec![Suite::parse(&args.suite)?] };
@@ -72,7 +85,17 @@ pub fn run(args: &BenchArgs) -> Result<String> {
         for &suite in &suites {
             for k in 0..args.trials.unwrap_or(suite.default_trials()) {
                 for &kind in suite.planners() {
-                    records.push(bench.run_trial(suite, k, args.seed, kind)?);
+                    match bench.run_trial(suite, k, args.seed, kind) {
+                        Ok(record) => records.push(record),
+                        Err(e) => {
+                            let what = format!(
+                                "{} trial {k}, {} planner, planner seed {planner_seed}",
+                                suite.name(),
+                                kind.name()
+                            );
+                            return Err(keep_finished(&args.out.join("trials.json"), &records, &what, e.into()));
+                        }
+                    }
                 }
             }
         }
@@ -146,8 +169,34 @@ fn pathdiff(path: &Path, dir: &Path) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::pathdiff;
+    use super::{keep_finished, pathdiff};
+    use jpp_sim::bench::TrialRecord;
     use std::path::Path;
+
+    #[test]
+    fn a_failed_trial_keeps_the_ones_before_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let record = |trial| TrialRecord {
+            suite: "stack".into(),
+            trial,
+            seed: 7,
+            planner: "joint".into(),
+            planner_seed: 0,
+            place_clutter: 0,
+            steps: vec![],
+        };
+        let path = dir.path().join("trials.json");
+        let err = keep_finished(&path, &[record(0), record(1)], "stack trial 2", anyhow::anyhow!("no scene"));
+        let text = format!("{err:#}");
+        assert!(text.starts_with("stack trial 2 failed; the 2 trials finished before it are in"), "{text}");
+        assert!(text.ends_with("no scene"), "{text}");
+        let kept: Vec<TrialRecord> = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+        assert_eq!(kept.iter().map(|r| r.trial).collect::<Vec<_>>(), [0, 1]);
+        // Where they cannot be written either, the error says so.
+        let nowhere = dir.path().join("missing/trials.json");
+        let text = format!("{:#}", keep_finished(&nowhere, &[record(0)], "stack trial 1", anyhow::anyhow!("x")));
+        assert!(text.contains("could not be saved either"), "{text}");
+    }
 
     #[test]
     fn report_links_are_relative_to_the_report() {
