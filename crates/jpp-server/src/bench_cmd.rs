@@ -44,13 +44,15 @@ fn write(path: &Path, bytes: &[u8]) -> Result<()> {
     std::fs::write(path, bytes).with_context(|| format!("cannot write {}", path.display()))
 }
 
+fn save_trials(path: &Path, records: &[TrialRecord]) -> Result<()> {
+    write(path, serde_json::to_string_pretty(records)?.as_bytes())
+}
+
 /// The error of a trial that failed mid-run (`what`), once the records of
 /// the trials finished before it are written to `path`: a long run's work
 /// is kept.
 fn keep_finished(path: &Path, records: &[TrialRecord], what: &str, err: anyhow::Error) -> anyhow::Error {
-    let saved =
-        serde_json::to_string_pretty(records).map_err(anyhow::Error::from).and_then(|j| write(path, j.as_bytes()));
-    let kept = match saved {
+    let kept = match save_trials(path, records) {
         Ok(()) => format!("the {} trials finished before it are in {}", records.len(), path.display()),
         Err(e) => format!("the trials finished before it could not be saved either ({e:#})"),
     };
@@ -69,6 +71,7 @@ pub fn run(args: &BenchArgs) -> Result<String> {
     // Both places are made ready before the trials run (a full run takes
     // a quarter of an hour), so that a bad path fails at once.
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    let trials_path = args.out.join("trials.json");
     let report_path = args.report.clone().unwrap_or_else(|| args.out.join("results.md"));
     if report_path.is_dir() {
         bail!("--report {} is a directory; give the report's file name", report_path.display());
@@ -93,14 +96,14 @@ pub fn run(args: &BenchArgs) -> Result<String> {
                                 suite.name(),
                                 kind.name()
                             );
-                            return Err(keep_finished(&args.out.join("trials.json"), &records, &what, e.into()));
+                            return Err(keep_finished(&trials_path, &records, &what, e.into()));
                         }
                     }
                 }
             }
         }
     }
-    write(&args.out.join("trials.json"), serde_json::to_string_pretty(&records)?.as_bytes())?;
+    save_trials(&trials_path, &records)?;
     let mut plots = Vec::new();
     for &suite in &suites {
         let rs: Vec<TrialRecord> = records.iter().filter(|r| r.suite == suite.name()).cloned().collect();
