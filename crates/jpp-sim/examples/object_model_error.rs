@@ -19,7 +19,10 @@
 //! Arguments: SUITE TRIALS SEEDS (comma-separated), then `mirror=0` to
 //! measure the model without the mirrored back, `carve=0` to keep the
 //! mirrored points the pick camera saw through (no `object_camera`),
-//! `shadow=1` to fill the object's self-shadow (`SceneOptions::fill_shadow`).
+//! `shadow=1` to fill the object's self-shadow (`SceneOptions::fill_shadow`),
+//! `place=1` to measure every place clutter object against the place SDF
+//! instead (its model volume then counts the neighbours' solid and the
+//! fills within 3 cm of the object too).
 
 use std::collections::BTreeMap;
 
@@ -49,26 +52,10 @@ fn inside(object: &ObjectSpec, p: &Point3<f64>) -> bool {
     })
 }
 
-/// One trial's figures: (object, volume left out, deepest left out, model volume / true).
-fn measure(
-    suite: Suite,
-    k: usize,
-    seed: u64,
-    opts: &SceneOptions,
-    carve: bool,
-) -> anyhow::Result<(String, f64, f64, f64)> {
-    let (scene, steps) = trial_scene(suite, k, seed)?;
-    let (id, _) = steps.first().ok_or_else(|| anyhow::anyhow!("trial {k} has no steps"))?;
-    let i = scene.object_index(id).ok_or_else(|| anyhow::anyhow!("no object {id}"))?;
-    let mut clouds = observe(&scene, id, "place", observe_seed(seed, k, 0))?;
-    if !carve {
-        clouds.object_camera = None;
-    }
-    let model = SceneModel::build(&clouds, opts)?;
-    let sdf = model.object_sdf.as_ref().ok_or_else(|| anyhow::anyhow!("trial {k}: no object SDF"))?;
-    let obj = &scene.objects[i];
-    let pose: Isometry3<f64> = obj.pose.iso();
-    let (lo, hi) = obj.object.local_aabb();
+/// One object's figures against an SDF over its grid: (volume left out,
+/// deepest left out, the SDF's solid volume over the grid / the true volume).
+fn grid_error(object: &ObjectSpec, pose: &Isometry3<f64>, sdf: &jpp_core::sdf::Sdf) -> (f64, f64, f64) {
+    let (lo, hi) = object.local_aabb();
     let pad = 0.03;
     let n = |a: usize| ((hi[a] - lo[a] + 2.0 * pad) / STEP).ceil() as usize;
     let (mut true_n, mut left_out, mut deepest, mut model_n) = (0usize, 0usize, 0f64, 0usize);
@@ -84,7 +71,7 @@ fn measure(
                 if d < 0.0 {
                     model_n += 1;
                 }
-                if inside(&obj.object, &local) {
+                if inside(object, &local) {
                     true_n += 1;
                     if d > STEP {
                         left_out += 1;
@@ -95,30 +82,67 @@ fn measure(
         }
     }
     let t = true_n.max(1) as f64;
-    Ok((obj.object.name.clone(), left_out as f64 / t, deepest, model_n as f64 / t))
+    (left_out as f64 / t, deepest, model_n as f64 / t)
+}
+
+/// One trial's rows (object, volume left out, deepest left out, model
+/// volume / true): the object to move against its model, or with `place`
+/// every place clutter object against the place SDF.
+fn measure(
+    suite: Suite,
+    k: usize,
+    seed: u64,
+    opts: &SceneOptions,
+    carve: bool,
+    place: bool,
+) -> anyhow::Result<Vec<(String, f64, f64, f64)>> {
+    let (scene, steps) = trial_scene(suite, k, seed)?;
+    let (id, _) = steps.first().ok_or_else(|| anyhow::anyhow!("trial {k} has no steps"))?;
+    let i = scene.object_index(id).ok_or_else(|| anyhow::anyhow!("no object {id}"))?;
+    let mut clouds = observe(&scene, id, "place", observe_seed(seed, k, 0))?;
+    if !carve {
+        clouds.object_camera = None;
+    }
+    let model = SceneModel::build(&clouds, opts)?;
+    let (sdf, which): (_, Vec<usize>) = if place {
+        let sdf = model.place_sdf.as_ref().ok_or_else(|| anyhow::anyhow!("trial {k}: no place SDF"))?;
+        (sdf, (0..scene.objects.len()).filter(|&j| scene.objects[j].table == "place").collect())
+    } else {
+        (model.object_sdf.as_ref().ok_or_else(|| anyhow::anyhow!("trial {k}: no object SDF"))?, vec![i])
+    };
+    Ok(which
+        .into_iter()
+        .map(|j| {
+            let o = &scene.objects[j];
+            let (out, deep, volume) = grid_error(&o.object, &o.pose.iso(), sdf);
+            (o.object.name.clone(), out, deep, volume)
+        })
+        .collect())
 }
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let [suite, trials, seeds, rest @ ..] = args.as_slice() else {
-        anyhow::bail!("usage: object_model_error SUITE TRIALS SEEDS [mirror=0|1] [carve=0|1] [shadow=0|1]");
+        anyhow::bail!("usage: object_model_error SUITE TRIALS SEEDS [mirror=0|1] [carve=0|1] [shadow=0|1] [place=0|1]");
     };
     let suite = Suite::parse(suite)?;
     let trials: usize = trials.parse()?;
     let seeds: Vec<u64> = seeds.split(',').map(str::parse).collect::<Result<_, _>>()?;
     let mut opts = SceneOptions::default();
-    let mut carve = true;
+    let (mut carve, mut place) = (true, false);
     for kv in rest {
         match kv.split_once('=') {
             Some(("mirror", v)) => opts.mirror_object = v != "0",
             Some(("carve", v)) => carve = v != "0",
             Some(("shadow", v)) => opts.fill_shadow = v != "0",
+            Some(("place", v)) => place = v != "0",
             _ => anyhow::bail!("unknown setting {kv}"),
         }
     }
     let runs: Vec<(u64, usize)> = seeds.iter().flat_map(|&s| (0..trials).map(move |k| (s, k))).collect();
-    let rows: Vec<(String, f64, f64, f64)> =
-        runs.par_iter().map(|&(s, k)| measure(suite, k, s, &opts, carve)).collect::<anyhow::Result<_>>()?;
+    let per_trial: Vec<Vec<(String, f64, f64, f64)>> =
+        runs.par_iter().map(|&(s, k)| measure(suite, k, s, &opts, carve, place)).collect::<anyhow::Result<_>>()?;
+    let rows: Vec<(String, f64, f64, f64)> = per_trial.into_iter().flatten().collect();
     let mut by: BTreeMap<&str, Vec<&(String, f64, f64, f64)>> = BTreeMap::new();
     for r in &rows {
         by.entry(r.0.as_str()).or_default().push(r);
