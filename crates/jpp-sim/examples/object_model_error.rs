@@ -22,7 +22,10 @@
 //! `shadow=1` to fill the object's self-shadow (`SceneOptions::fill_shadow`),
 //! `place=1` to measure every place clutter object against the place SDF
 //! instead (its model volume then counts the neighbours' solid and the
-//! fills within 3 cm of the object too).
+//! fills within 3 cm of the object too). With `place=1` it also prints
+//! the place model's phantom: the solid it holds over the place table, up
+//! to 30 cm above it, where no true object is within 4 mm (millilitres per
+//! scene): the room a placement loses to the fills.
 
 use std::collections::BTreeMap;
 
@@ -36,20 +39,58 @@ use rayon::prelude::*;
 /// Grid step of the measurement (metres).
 const STEP: f64 = 0.004;
 
+/// One object's figures: its name, the share of its volume left out, the
+/// deepest point left out (metres), the model's volume over the true one.
+type Row = (String, f64, f64, f64);
+
 /// Whether `p` (object frame) lies inside the object's true shapes.
 fn inside(object: &ObjectSpec, p: &Point3<f64>) -> bool {
+    within(object, p, 0.0)
+}
+
+/// Whether `p` (object frame) lies inside the object's true shapes grown
+/// by `r` (a box's faces, a cylinder's side and ends each moved out by `r`).
+fn within(object: &ObjectSpec, p: &Point3<f64>, r: f64) -> bool {
     object.parts.iter().any(|part| {
         let q = part.pose.iso().inverse_transform_point(p);
         match part.shape {
-            Primitive::Box { size } => (0..3).all(|a| q[a].abs() <= size[a] / 2.0),
-            Primitive::Cylinder { radius, length } => q.x.hypot(q.y) <= radius && q.z.abs() <= length / 2.0,
-            Primitive::Sphere { radius } => q.coords.norm() <= radius,
+            Primitive::Box { size } => (0..3).all(|a| q[a].abs() <= size[a] / 2.0 + r),
+            Primitive::Cylinder { radius, length } => q.x.hypot(q.y) <= radius + r && q.z.abs() <= length / 2.0 + r,
+            Primitive::Sphere { radius } => q.coords.norm() <= radius + r,
             Primitive::Capsule { radius, length } => {
                 let z = q.z.clamp(-length / 2.0, length / 2.0);
-                (q.coords - nalgebra::Vector3::new(0.0, 0.0, z)).norm() <= radius
+                (q.coords - nalgebra::Vector3::new(0.0, 0.0, z)).norm() <= radius + r
             }
         }
     })
+}
+
+/// The place model's phantom (millilitres): the solid the SDF holds over
+/// the place table's footprint, from one step above its top to 30 cm,
+/// where no true place object is within one step, on a grid of two steps.
+fn phantom(scene: &jpp_sim::scene::Scene, table: &jpp_core::planner::Table, sdf: &jpp_core::sdf::Sdf) -> f64 {
+    let step = 2.0 * STEP;
+    let objects: Vec<_> =
+        scene.objects.iter().filter(|o| o.table == "place").map(|o| (&o.object, o.pose.iso())).collect();
+    let n = |lo: f64, hi: f64| ((hi - lo) / step).floor() as usize;
+    let mut count = 0usize;
+    for ix in 0..=n(table.min[0], table.max[0]) {
+        for iy in 0..=n(table.min[1], table.max[1]) {
+            for iz in 0..=n(0.0, 0.3 - STEP) {
+                let p = Point3::new(
+                    table.min[0] + step * ix as f64,
+                    table.min[1] + step * iy as f64,
+                    table.z + STEP + step * iz as f64,
+                );
+                if sdf.field().sample(&p).distance < 0.0
+                    && !objects.iter().any(|(o, pose)| within(o, &pose.inverse_transform_point(&p), STEP))
+                {
+                    count += 1;
+                }
+            }
+        }
+    }
+    count as f64 * step.powi(3) * 1e6
 }
 
 /// One object's figures against an SDF over its grid: (volume left out,
@@ -85,9 +126,9 @@ fn grid_error(object: &ObjectSpec, pose: &Isometry3<f64>, sdf: &jpp_core::sdf::S
     (left_out as f64 / t, deepest, model_n as f64 / t)
 }
 
-/// One trial's rows (object, volume left out, deepest left out, model
-/// volume / true): the object to move against its model, or with `place`
-/// every place clutter object against the place SDF.
+/// One trial's rows: the object to move against its model, or with
+/// `place` every place clutter object against the place SDF, and then
+/// the place SDF's phantom (0 without `place`).
 fn measure(
     suite: Suite,
     k: usize,
@@ -95,7 +136,7 @@ fn measure(
     opts: &SceneOptions,
     carve: bool,
     place: bool,
-) -> anyhow::Result<Vec<(String, f64, f64, f64)>> {
+) -> anyhow::Result<(Vec<Row>, f64)> {
     let (scene, steps) = trial_scene(suite, k, seed)?;
     let (id, _) = steps.first().ok_or_else(|| anyhow::anyhow!("trial {k} has no steps"))?;
     let i = scene.object_index(id).ok_or_else(|| anyhow::anyhow!("no object {id}"))?;
@@ -110,14 +151,15 @@ fn measure(
     } else {
         (model.object_sdf.as_ref().ok_or_else(|| anyhow::anyhow!("trial {k}: no object SDF"))?, vec![i])
     };
-    Ok(which
+    let rows = which
         .into_iter()
         .map(|j| {
             let o = &scene.objects[j];
             let (out, deep, volume) = grid_error(&o.object, &o.pose.iso(), sdf);
             (o.object.name.clone(), out, deep, volume)
         })
-        .collect())
+        .collect();
+    Ok((rows, if place { phantom(&scene, &model.table, sdf) } else { 0.0 }))
 }
 
 fn main() -> anyhow::Result<()> {
@@ -140,10 +182,11 @@ fn main() -> anyhow::Result<()> {
         }
     }
     let runs: Vec<(u64, usize)> = seeds.iter().flat_map(|&s| (0..trials).map(move |k| (s, k))).collect();
-    let per_trial: Vec<Vec<(String, f64, f64, f64)>> =
+    let per_trial: Vec<(Vec<Row>, f64)> =
         runs.par_iter().map(|&(s, k)| measure(suite, k, s, &opts, carve, place)).collect::<anyhow::Result<_>>()?;
-    let rows: Vec<(String, f64, f64, f64)> = per_trial.into_iter().flatten().collect();
-    let mut by: BTreeMap<&str, Vec<&(String, f64, f64, f64)>> = BTreeMap::new();
+    let phantoms: Vec<f64> = per_trial.iter().map(|t| t.1).collect();
+    let rows: Vec<Row> = per_trial.into_iter().flat_map(|t| t.0).collect();
+    let mut by: BTreeMap<&str, Vec<&Row>> = BTreeMap::new();
     for r in &rows {
         by.entry(r.0.as_str()).or_default().push(r);
     }
@@ -151,7 +194,7 @@ fn main() -> anyhow::Result<()> {
         "| object | trials | volume left out (mean) | deepest left out (median, max) | model volume / true (mean) |"
     );
     println!("|---|---|---|---|---|");
-    let line = |name: &str, v: &[&(String, f64, f64, f64)]| {
+    let line = |name: &str, v: &[&Row]| {
         let m = v.len() as f64;
         let mut deep: Vec<f64> = v.iter().map(|r| r.2).collect();
         deep.sort_by(f64::total_cmp);
@@ -168,5 +211,16 @@ fn main() -> anyhow::Result<()> {
         line(name, v);
     }
     line("all", &rows.iter().collect::<Vec<_>>());
+    if place {
+        let mut sorted = phantoms.clone();
+        sorted.sort_by(f64::total_cmp);
+        println!(
+            "\nplace model's phantom (solid where no true object is, over the place table): mean {:.0} ml per scene, median {:.0}, max {:.0}, over {} scenes",
+            phantoms.iter().sum::<f64>() / phantoms.len().max(1) as f64,
+            sorted[sorted.len() / 2],
+            sorted[sorted.len() - 1],
+            sorted.len()
+        );
+    }
     Ok(())
 }
