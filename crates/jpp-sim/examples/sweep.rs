@@ -13,7 +13,7 @@
 //! difference smaller than their spread is noise
 //! (docs/results_analysis.md). `out=FILE` also writes every trial's record
 //! as JSON (as `jpp bench` writes `trials.json`), to pair two runs trial
-//! by trial afterwards. `models=DIR` plans with the grasp networks in
+//! by trial afterwards (the `compare` example). `models=DIR` plans with the grasp networks in
 //! DIR instead of the shipped ones. `extra_place_clutter=N` puts N more
 //! clutter objects on every unreachable-target trial's place table
 //! (`trial_scene_with`; clutter-pack refuses it).

@@ -107,7 +107,9 @@ pub struct StepRecord {
     pub likelihood: f64,
     /// The same likelihood at the planned pose (0 without a plan).
     pub planned_likelihood: f64,
-    /// The planner's predicted grasp probability.
+    /// The planner's predicted grasp probability (NaN where it rated no
+    /// grasp; JSON writes that as null, and null reads back as NaN).
+    #[serde(deserialize_with = "nan_if_null")]
     pub grasp_probability: f64,
     /// Why the step failed (empty on success).
     pub failure: String,
@@ -136,6 +138,11 @@ pub struct StepRecord {
     pub object_clearance: Option<f64>,
     /// Plan time per stage (seconds): sdf, priors, solve, motion, total.
     pub plan_seconds: [f64; 5],
+}
+
+/// A number, or NaN for null: what serde_json writes for a NaN, read back.
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 /// A trial: one scene, one planner, one or more steps.

@@ -194,6 +194,85 @@ pub fn sign_test(a: usize, b: usize) -> f64 {
     (2.0 * sign_test_p(a.max(b), a.min(b))).min(1.0)
 }
 
+/// Two runs of the same trials compared trial by trial: two settings of
+/// one planner (a `sweep … out=` of each), or two planners. Trials are
+/// matched by suite, scene seed, trial and planner seed; each side holds
+/// at most one record of each.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Comparison {
+    /// Trials in both runs.
+    pub pairs: usize,
+    /// Trials in only one of the runs (first, second): not compared.
+    pub unmatched: [usize; 2],
+    /// Steps placed over the paired trials (first, second).
+    pub placed: [usize; 2],
+    /// Steps over the paired trials (first, second).
+    pub steps: [usize; 2],
+    /// Paired trials where the first placed more steps, and where the second did.
+    pub more: [usize; 2],
+    /// Steps placed per scene seed (first, second), over the paired trials.
+    pub by_seed: BTreeMap<u64, [usize; 2]>,
+    /// Every step of the paired trials by how it ended (first, second):
+    /// `placed`, or the failure's class, its text before the first colon
+    /// (`no plan (infeasible)`, `grasp`, `place`, `arm`, …).
+    pub outcomes: BTreeMap<String, [usize; 2]>,
+}
+
+impl Comparison {
+    /// The exact two-sided sign test on [`Comparison::more`].
+    pub fn p_value(&self) -> f64 {
+        sign_test(self.more[0], self.more[1])
+    }
+}
+
+/// `first` against `second`, trial by trial. Errors where one side holds
+/// two records of one trial (say both planners of a `jpp bench` run: give
+/// each side one planner's records).
+pub fn compare(first: &[TrialRecord], second: &[TrialRecord]) -> Result<Comparison> {
+    type Key<'a> = (&'a str, u64, usize, u64);
+    fn index<'a>(records: &'a [TrialRecord], side: &str) -> Result<BTreeMap<Key<'a>, &'a TrialRecord>> {
+        let mut by = BTreeMap::new();
+        for r in records {
+            if by.insert((r.suite.as_str(), r.seed, r.trial, r.planner_seed), r).is_some() {
+                return Err(Error::Invalid(format!(
+                    "the {side} run holds two records of {} trial {} (scene seed {}, planner seed {}): give each \
+                     side the records of one planner",
+                    r.suite, r.trial, r.seed, r.planner_seed
+                )));
+            }
+        }
+        Ok(by)
+    }
+    let (a, b) = (index(first, "first")?, index(second, "second")?);
+    let only = |x: &BTreeMap<Key, _>, y: &BTreeMap<Key, _>| x.keys().filter(|k| !y.contains_key(*k)).count();
+    let mut c = Comparison { unmatched: [only(&a, &b), only(&b, &a)], ..Comparison::default() };
+    for (key, ra) in &a {
+        let Some(rb) = b.get(key) else { continue };
+        c.pairs += 1;
+        let mut placed = [0usize; 2];
+        for (side, r) in [*ra, *rb].into_iter().enumerate() {
+            for step in &r.steps {
+                let outcome = if step.place_success {
+                    "placed".to_string()
+                } else {
+                    step.failure.split(':').next().unwrap_or_default().trim().to_string()
+                };
+                c.outcomes.entry(outcome).or_default()[side] += 1;
+                placed[side] += usize::from(step.place_success);
+            }
+            c.steps[side] += r.steps.len();
+            c.placed[side] += placed[side];
+            c.by_seed.entry(key.1).or_default()[side] += placed[side];
+        }
+        match placed[0].cmp(&placed[1]) {
+            std::cmp::Ordering::Greater => c.more[0] += 1,
+            std::cmp::Ordering::Less => c.more[1] += 1,
+            std::cmp::Ordering::Equal => {}
+        }
+    }
+    Ok(c)
+}
+
 /// Edges of the grasp-probability bins of [`calibration`]: the low end is
 /// where the planner's trade of grasp against placement lives.
 pub const CALIBRATION_EDGES: [f64; 7] = [0.0, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0];
@@ -666,6 +745,66 @@ mod tests {
             place_clutter: 4,
             steps: placed.iter().map(step).collect(),
         }
+    }
+
+    /// A `trials.json` reads back as written, a step that rated no grasp
+    /// (NaN, written as null) included: `compare` and any later report
+    /// read these files.
+    #[test]
+    fn trial_records_read_back_what_they_write() {
+        let mut records = vec![record("u", "sequential", 3, 2, &[false, true])];
+        records[0].steps[0].grasp_probability = f64::NAN;
+        records[0].steps[0].in_hand_shift = Some(0.004);
+        let text = serde_json::to_string_pretty(&records).unwrap();
+        assert!(text.contains("\"grasp_probability\": null"), "{text}");
+        let back: Vec<TrialRecord> = serde_json::from_str(&text).unwrap();
+        assert!(back[0].steps[0].grasp_probability.is_nan());
+        assert_eq!(back[0].steps[1].grasp_probability, 0.5);
+        assert_eq!(serde_json::to_string_pretty(&back).unwrap(), text);
+        let e = serde_json::from_str::<Vec<TrialRecord>>(&text.replace("0.5", "\"half\"")).unwrap_err();
+        assert!(e.to_string().contains("invalid type"), "{e}");
+    }
+
+    /// Two runs of the same trials: matched by suite, scene seed, trial
+    /// and planner seed, counted by hand; a side with two records of one
+    /// trial is an error.
+    #[test]
+    fn two_runs_compare_trial_by_trial() {
+        let with_seed = |mut r: TrialRecord, seed: u64| {
+            r.seed = seed;
+            r
+        };
+        let mut first = vec![
+            record("u", "joint", 0, 0, &[true]),
+            record("u", "joint", 1, 0, &[false]),
+            record("u", "joint", 1, 1, &[true]),
+            with_seed(record("u", "joint", 0, 0, &[true]), 8),
+            record("u", "joint", 5, 0, &[true]),
+        ];
+        first[1].steps[0].failure = "grasp: the fingers closed without touching the object".into();
+        let mut second = vec![
+            record("u", "joint", 0, 0, &[false]),
+            record("u", "joint", 1, 0, &[true]),
+            record("u", "joint", 1, 1, &[true]),
+            with_seed(record("u", "joint", 0, 0, &[false]), 8),
+            record("s", "joint", 0, 0, &[true]),
+            record("s", "joint", 1, 0, &[true]),
+        ];
+        second[3].steps[0].failure = "no plan (infeasible): no start met every constraint".into();
+        let c = compare(&first, &second).unwrap();
+        assert_eq!((c.pairs, c.unmatched, c.placed, c.steps, c.more), (4, [1, 2], [3, 2], [4, 4], [2, 1]));
+        assert_eq!(c.by_seed.get(&7), Some(&[2, 2]));
+        assert_eq!(c.by_seed.get(&8), Some(&[1, 0]));
+        let outcome = |k: &str| c.outcomes.get(k).copied();
+        assert_eq!(outcome("placed"), Some([3, 2]));
+        assert_eq!(outcome("grasp"), Some([1, 0]));
+        assert_eq!(outcome("place"), Some([0, 1]));
+        assert_eq!(outcome("no plan (infeasible)"), Some([0, 1]));
+        assert_eq!(c.p_value(), sign_test(2, 1));
+        // Both planners of one run on one side: which joint run is meant is unknown.
+        second.push(record("u", "sequential", 0, 0, &[true]));
+        let e = compare(&first, &second).unwrap_err().to_string();
+        assert!(e.contains("the second run holds two records of u trial 0"), "{e}");
     }
 
     #[test]
