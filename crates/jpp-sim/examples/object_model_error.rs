@@ -25,7 +25,9 @@
 //! fills within 3 cm of the object too). With `place=1` it also prints
 //! the place model's phantom: the solid it holds over the place table, up
 //! to 30 cm above it, where no true object is within 4 mm (millilitres per
-//! scene): the room a placement loses to the fills.
+//! scene): the room a placement loses to the fills. `occlusion=T` sets
+//! the depth of the solid behind seen surfaces
+//! (`SceneOptions::occlusion_thickness`, metres).
 
 use std::collections::BTreeMap;
 
@@ -165,7 +167,9 @@ fn measure(
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let [suite, trials, seeds, rest @ ..] = args.as_slice() else {
-        anyhow::bail!("usage: object_model_error SUITE TRIALS SEEDS [mirror=0|1] [carve=0|1] [shadow=0|1] [place=0|1]");
+        anyhow::bail!(
+            "usage: object_model_error SUITE TRIALS SEEDS [mirror=0|1] [carve=0|1] [shadow=0|1] [place=0|1] [occlusion=T]"
+        );
     };
     let suite = Suite::parse(suite)?;
     let trials: usize = trials.parse()?;
@@ -178,6 +182,7 @@ fn main() -> anyhow::Result<()> {
             Some(("carve", v)) => carve = v != "0",
             Some(("shadow", v)) => opts.fill_shadow = v != "0",
             Some(("place", v)) => place = v != "0",
+            Some(("occlusion", v)) => opts.occlusion_thickness = v.parse()?,
             _ => anyhow::bail!("unknown setting {kv}"),
         }
     }
