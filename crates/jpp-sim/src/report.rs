@@ -153,38 +153,27 @@ impl Paired {
     }
 }
 
-/// `planner` against every other planner of each suite, trial by trial.
-pub fn paired(records: &[TrialRecord], planner: &str) -> Vec<Paired> {
-    let placed = |r: &TrialRecord| r.steps.iter().filter(|s| s.place_success).count();
-    let mut out: Vec<Paired> = Vec::new();
-    for r in records.iter().filter(|r| r.planner != planner) {
-        let Some(mine) = records.iter().find(|m| {
-            m.planner == planner
-                && (m.suite.as_str(), m.seed, m.trial, m.planner_seed)
-                    == (r.suite.as_str(), r.seed, r.trial, r.planner_seed)
-        }) else {
-            continue;
-        };
-        let p = row_for(
-            &mut out,
-            |p| p.suite == r.suite && p.baseline == r.planner,
-            || Paired {
-                suite: r.suite.clone(),
+/// `planner` against every other planner of each suite, trial by trial
+/// ([`compare`] per suite and baseline, in the order they first appear;
+/// a baseline with no trial in common is left out).
+pub fn paired<'a>(records: &'a [TrialRecord], planner: &'a str) -> Vec<Paired> {
+    let others = records.iter().filter(|r| r.planner != planner).map(|r| (r.suite.as_str(), r.planner.as_str()));
+    in_order_of_appearance(others)
+        .into_iter()
+        .filter_map(|(suite, baseline)| {
+            let of = |p: &'a str| records.iter().filter(move |r| r.suite == suite && r.planner == p);
+            // `jpp bench` writes each trial once per planner and planner seed.
+            let c = compare(of(planner), of(baseline)).ok().filter(|c| c.pairs > 0)?;
+            Some(Paired {
+                suite: suite.to_string(),
                 planner: planner.to_string(),
-                baseline: r.planner.clone(),
-                pairs: 0,
-                wins: 0,
-                losses: 0,
-            },
-        );
-        p.pairs += 1;
-        match placed(mine).cmp(&placed(r)) {
-            std::cmp::Ordering::Greater => p.wins += 1,
-            std::cmp::Ordering::Less => p.losses += 1,
-            std::cmp::Ordering::Equal => {}
-        }
-    }
-    out
+                baseline: baseline.to_string(),
+                pairs: c.pairs,
+                wins: c.more[0],
+                losses: c.more[1],
+            })
+        })
+        .collect()
 }
 
 /// Exact two-sided sign test: the probability of a split of `a + b` fair
@@ -228,9 +217,15 @@ impl Comparison {
 /// `first` against `second`, trial by trial. Errors where one side holds
 /// two records of one trial (say both planners of a `jpp bench` run: give
 /// each side one planner's records).
-pub fn compare(first: &[TrialRecord], second: &[TrialRecord]) -> Result<Comparison> {
+pub fn compare<'a>(
+    first: impl IntoIterator<Item = &'a TrialRecord>,
+    second: impl IntoIterator<Item = &'a TrialRecord>,
+) -> Result<Comparison> {
     type Key<'a> = (&'a str, u64, usize, u64);
-    fn index<'a>(records: &'a [TrialRecord], side: &str) -> Result<BTreeMap<Key<'a>, &'a TrialRecord>> {
+    fn index<'a>(
+        records: impl IntoIterator<Item = &'a TrialRecord>,
+        side: &str,
+    ) -> Result<BTreeMap<Key<'a>, &'a TrialRecord>> {
         let mut by = BTreeMap::new();
         for r in records {
             if by.insert((r.suite.as_str(), r.seed, r.trial, r.planner_seed), r).is_some() {
