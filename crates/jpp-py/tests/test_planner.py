@@ -339,13 +339,25 @@ def test_ctrl_c_interrupts_a_plan(planner: jpp.Planner, scene: BundledScene) -> 
     # A cost that blocks until released: the plan cannot end by itself, so a
     # KeyboardInterrupt that comes out while it is still blocked came from
     # the interrupted plan, not after it.
+    # The Ctrl-C comes once the plan is blocked in that cost. On a 50 ms
+    # timer, as before, one CI run's plan ran on to the 30 s release
+    # without raising (where that signal went was not traced).
     gate = threading.Event()
+    entered = threading.Event()
+    done = threading.Event()
 
     def blocking(pose: np.ndarray, points: np.ndarray) -> tuple[float, np.ndarray]:
+        entered.set()
         gate.wait()
         return 0.0, np.zeros(6)
 
-    kill = threading.Timer(0.05, lambda: os.kill(os.getpid(), signal.SIGINT))
+    def interrupt() -> None:
+        while not done.is_set():
+            if entered.wait(0.05):
+                os.kill(os.getpid(), signal.SIGINT)
+                return
+
+    kill = threading.Thread(target=interrupt, daemon=True)
     safety = threading.Timer(30, gate.set)  # never hang the suite
     kill.start()
     safety.start()
@@ -354,6 +366,7 @@ def test_ctrl_c_interrupts_a_plan(planner: jpp.Planner, scene: BundledScene) -> 
             planner.plan(scene.object, scene.place, table=scene.table, task=jpp.CustomCost(blocking), plan_motion=False)
         assert not gate.is_set(), "plan() returned only once its cost was released"
     finally:
+        done.set()
         gate.set()
         safety.cancel()
         kill.join()
