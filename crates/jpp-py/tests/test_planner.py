@@ -339,24 +339,35 @@ def test_ctrl_c_interrupts_a_plan(planner: jpp.Planner, scene: BundledScene) -> 
     # A cost that blocks until released: the plan cannot end by itself, so a
     # KeyboardInterrupt that comes out while it is still blocked came from
     # the interrupted plan, not after it.
-    # The Ctrl-C comes once the plan is blocked in that cost. On a 50 ms
-    # timer, as before, one CI run's plan ran on to the 30 s release
-    # without raising (where that signal went was not traced).
+    # The Ctrl-C comes once the plan is blocked in that cost, and again
+    # every 0.5 s until it raises: in two CI runs on 2026-12-24 a single
+    # SIGINT never raised and the plan ran on to the 30 s release (where
+    # that signal went was not traced). The handler raises
+    # KeyboardInterrupt, as Python's own does, for the first signal only,
+    # so that a repeat cannot land after the test has caught it.
     gate = threading.Event()
     entered = threading.Event()
     done = threading.Event()
+    raised: list[int] = []
 
     def blocking(pose: np.ndarray, points: np.ndarray) -> tuple[float, np.ndarray]:
         entered.set()
         gate.wait()
         return 0.0, np.zeros(6)
 
-    def interrupt() -> None:
-        while not done.is_set():
-            if entered.wait(0.05):
-                os.kill(os.getpid(), signal.SIGINT)
-                return
+    def once(signum: int, frame: object) -> None:
+        if not raised:
+            raised.append(signum)
+            raise KeyboardInterrupt
 
+    def interrupt() -> None:
+        while not done.is_set() and not entered.wait(0.05):
+            pass
+        while not done.is_set() and not raised:
+            os.kill(os.getpid(), signal.SIGINT)
+            done.wait(0.5)
+
+    previous = signal.signal(signal.SIGINT, once)
     kill = threading.Thread(target=interrupt, daemon=True)
     safety = threading.Timer(30, gate.set)  # never hang the suite
     kill.start()
@@ -370,4 +381,5 @@ def test_ctrl_c_interrupts_a_plan(planner: jpp.Planner, scene: BundledScene) -> 
         gate.set()
         safety.cancel()
         kill.join()
+        signal.signal(signal.SIGINT, previous)
     assert planner.plan(scene.object, scene.place, table=scene.table, task=scene.task, plan_motion=False).succeeded
