@@ -508,7 +508,10 @@ pub struct Planner {
 /// checks for signals every 100 ms: Ctrl-C raises `KeyboardInterrupt` at
 /// once. The abandoned work then finishes in the background and its result
 /// is dropped (a plan has no side effects, but for a `Scene`'s first plan,
-/// which still caches the SDF it built).
+/// which still caches the SDF it built). Python raises for Ctrl-C only where
+/// it installed its SIGINT handler: a process that a non-interactive shell
+/// starts in the background (`python3 x.py &`) inherits SIGINT ignored, and
+/// there no signal reaches this loop.
 fn interruptible<T: Send + 'static>(py: Python<'_>, work: impl FnOnce() -> T + Send + 'static) -> PyResult<T> {
     // flume's receiver can be waited on from the detached closure (std's is not Sync).
     let (tx, rx) = flume::bounded(1);

@@ -338,36 +338,29 @@ def test_a_persistent_scene_takes_placements_without_rebuilding(planner: jpp.Pla
 def test_ctrl_c_interrupts_a_plan(planner: jpp.Planner, scene: BundledScene) -> None:
     # A cost that blocks until released: the plan cannot end by itself, so a
     # KeyboardInterrupt that comes out while it is still blocked came from
-    # the interrupted plan, not after it.
-    # The Ctrl-C comes once the plan is blocked in that cost, and again
-    # every 0.5 s until it raises: in two CI runs on 2026-12-24 a single
-    # SIGINT never raised and the plan ran on to the 30 s release (where
-    # that signal went was not traced). The handler raises
-    # KeyboardInterrupt, as Python's own does, for the first signal only,
-    # so that a repeat cannot land after the test has caught it.
+    # the interrupted plan, not after it. One Ctrl-C, sent once the plan is
+    # blocked in that cost, must do.
+    # Python's own handler is installed here, as an interactive Python has
+    # it: a process started in the background by a non-interactive shell
+    # (`cmd &`) inherits SIGINT ignored, and Python then installs no handler,
+    # so the signal would be dropped before jpp could see it. That is what
+    # failed this test in two CI runs on 2026-12-24 (CI started with `&`).
     gate = threading.Event()
     entered = threading.Event()
     done = threading.Event()
-    raised: list[int] = []
 
     def blocking(pose: np.ndarray, points: np.ndarray) -> tuple[float, np.ndarray]:
         entered.set()
         gate.wait()
         return 0.0, np.zeros(6)
 
-    def once(signum: int, frame: object) -> None:
-        if not raised:
-            raised.append(signum)
-            raise KeyboardInterrupt
-
     def interrupt() -> None:
-        while not done.is_set() and not entered.wait(0.05):
-            pass
-        while not done.is_set() and not raised:
-            os.kill(os.getpid(), signal.SIGINT)
-            done.wait(0.5)
+        while not done.is_set():
+            if entered.wait(0.05):
+                os.kill(os.getpid(), signal.SIGINT)
+                return
 
-    previous = signal.signal(signal.SIGINT, once)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     kill = threading.Thread(target=interrupt, daemon=True)
     safety = threading.Timer(30, gate.set)  # never hang the suite
     kill.start()
