@@ -64,12 +64,8 @@ fn a_short_run_records_every_step_and_writes_a_report() {
     assert_eq!((by_seed[&0].1, by_seed[&5].1), (2, 1));
     assert_eq!(by_seed.values().map(|v| v.0).sum::<usize>(), summaries[0].places);
     assert_eq!(summaries[1].places_by_seed.len(), 1);
-    let md = markdown(
-        &summaries,
-        &paired(&records, PlannerKind::Joint.name()),
-        "# test\n",
-        &[("inline".into(), "x.png".into())],
-    );
+    let pairs = paired(&records, PlannerKind::Joint.name()).expect("one record per trial and planner");
+    let md = markdown(&summaries, &pairs, "# test\n", &[("inline".into(), "x.png".into())]);
     assert!(md.contains("## unreachable-target") && md.contains("## inline") && md.contains("x.png"));
     // Only the suite run with several planner seeds lists them.
     assert_eq!(md.matches("Place successes per planner seed").count(), 1, "{md}");

@@ -134,7 +134,8 @@ pub fn run(args: &BenchArgs) -> Result<String> {
         start.elapsed().as_secs_f64(),
         rayon::current_num_threads()
     );
-    let mut report = markdown(&summaries, &paired(&records, PlannerKind::Joint.name()), &header, &plots);
+    let pairs = paired(&records, PlannerKind::Joint.name()).context("pairing the planners' trials for the report")?;
+    let mut report = markdown(&summaries, &pairs, &header, &plots);
     report += &by_object_markdown(&by_object(&records));
     report += &calibration_markdown(&calibration(&records));
     write(&report_path, report.as_bytes())?;

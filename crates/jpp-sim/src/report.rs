@@ -155,25 +155,28 @@ impl Paired {
 
 /// `planner` against every other planner of each suite, trial by trial
 /// ([`compare`] per suite and baseline, in the order they first appear;
-/// a baseline with no trial in common is left out).
-pub fn paired<'a>(records: &'a [TrialRecord], planner: &'a str) -> Vec<Paired> {
+/// a baseline with no trial in common is left out). Errors where a
+/// planner holds two records of one trial (records merged from two runs
+/// of the same trials): which of them to pair is not defined.
+pub fn paired<'a>(records: &'a [TrialRecord], planner: &'a str) -> Result<Vec<Paired>> {
     let others = records.iter().filter(|r| r.planner != planner).map(|r| (r.suite.as_str(), r.planner.as_str()));
-    in_order_of_appearance(others)
-        .into_iter()
-        .filter_map(|(suite, baseline)| {
-            let of = |p: &'a str| records.iter().filter(move |r| r.suite == suite && r.planner == p);
-            // `jpp bench` writes each trial once per planner and planner seed.
-            let c = compare(of(planner), of(baseline)).ok().filter(|c| c.pairs > 0)?;
-            Some(Paired {
+    let mut out = Vec::new();
+    for (suite, baseline) in in_order_of_appearance(others) {
+        let of = |p: &'a str| records.iter().filter(move |r| r.suite == suite && r.planner == p);
+        let c = compare(of(planner), of(baseline))
+            .map_err(|e| Error::Invalid(format!("{suite}: {planner} against {baseline}: {e}")))?;
+        if c.pairs > 0 {
+            out.push(Paired {
                 suite: suite.to_string(),
                 planner: planner.to_string(),
                 baseline: baseline.to_string(),
                 pairs: c.pairs,
                 wins: c.more[0],
                 losses: c.more[1],
-            })
-        })
-        .collect()
+            });
+        }
+    }
+    Ok(out)
 }
 
 /// Exact two-sided sign test: the probability of a split of `a + b` fair
@@ -899,7 +902,7 @@ mod tests {
             record("s", "joint", 0, 0, &[t, t, f]),
             record("s", "sequential", 0, 0, &[t, f]),
         ];
-        let p = paired(&records, "joint");
+        let p = paired(&records, "joint").expect("one record per trial and planner");
         let view: Vec<(&str, &str, usize, usize, usize)> =
             p.iter().map(|p| (p.suite.as_str(), p.baseline.as_str(), p.pairs, p.wins, p.losses)).collect();
         assert_eq!(view, [("u", "sequential", 3, 1, 1), ("u", "sampling", 1, 1, 0), ("s", "sequential", 1, 1, 0)]);
@@ -907,5 +910,16 @@ mod tests {
         assert_eq!(p[1].p_value(), sign_test(1, 0));
         let md = markdown(&summarise(&records), &p, "# t\n", &[]);
         assert!(md.contains("joint against sequential: more in 1, fewer in 1, as many in 1 of 3 trials"), "{md}");
+    }
+
+    #[test]
+    fn records_merged_from_two_runs_are_refused_not_paired_by_the_first() {
+        let (t, f) = (true, false);
+        let mut records = vec![record("u", "joint", 0, 0, &[t]), record("u", "sequential", 0, 0, &[f])];
+        assert_eq!(paired(&records, "joint").map(|p| p.len()).ok(), Some(1));
+        // The same trial of sequential once more, from another run.
+        records.push(record("u", "sequential", 0, 0, &[t]));
+        let err = paired(&records, "joint").expect_err("two records of one trial").to_string();
+        assert!(err.contains("u: joint against sequential") && err.contains("two records of u trial 0"), "{err}");
     }
 }
