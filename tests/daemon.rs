@@ -316,6 +316,15 @@ fn bad_requests_are_answered_with_errors_and_the_daemon_keeps_serving() {
     assert_eq!(code(&r.status), pb::Code::DeadlineExceeded, "{:?}", r.status);
     req.deadline_s = -1.0;
     assert_eq!(code(&c.plan(&req).unwrap().status), pb::Code::InvalidArgument);
+    // Too large for a duration: refused, and the worker lives on. Large
+    // but a duration (past what an `Instant` holds): planned, unbounded.
+    req.deadline_s = 1e20;
+    let r = c.plan(&req).unwrap();
+    assert_eq!(code(&r.status), pb::Code::InvalidArgument, "{:?}", r.status);
+    assert!(r.status.unwrap().message.contains("too large"));
+    req.deadline_s = 1e19;
+    let r = c.plan(&req).unwrap();
+    assert_eq!(code(&r.status), pb::Code::Ok, "{:?}", r.status);
 
     // Still serving.
     let r = c.plan(&plan_request("ok", pb::plan_request::Scene::SceneId("s".into()), true)).unwrap();
@@ -324,8 +333,8 @@ fn bad_requests_are_answered_with_errors_and_the_daemon_keeps_serving() {
     let s = c.status().unwrap();
     assert_eq!(
         (s.requests_served, s.requests_rejected),
-        (8, 3),
-        "8 carried out (or refused by the service), 2 undecodable, 1 past its deadline in the queue"
+        (10, 3),
+        "10 carried out (or refused by the service), 2 undecodable, 1 past its deadline in the queue"
     );
     c.close().unwrap();
     d.shutdown().unwrap();

@@ -520,13 +520,15 @@ fn interruptible<T: Send + 'static>(py: Python<'_>, work: impl FnOnce() -> T + S
         .spawn(move || {
             let _ = tx.send(work());
         })
-        .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(format!("cannot start the planning thread: {e}")))?;
+        .map_err(|e| crate::errors::JppError::new_err(format!("cannot start the planning thread: {e}")))?;
     loop {
         match py.detach(|| rx.recv_timeout(Duration::from_millis(100))) {
             Ok(v) => return Ok(v),
             Err(flume::RecvTimeoutError::Timeout) => py.check_signals()?,
             Err(flume::RecvTimeoutError::Disconnected) => {
-                return Err(pyo3::exceptions::PyRuntimeError::new_err("the planning thread panicked"));
+                return Err(crate::errors::JppError::new_err(
+                    "the planning thread panicked (a bug in jpp: please report it with the inputs)",
+                ));
             }
         }
     }
@@ -558,7 +560,9 @@ impl Planner {
         let kind: PlannerKind = planner.parse().map_err(invalid)?;
         let (task, py_cost) = task_of(task)?;
         let deadline = match deadline {
-            Some(d) if d.is_finite() && d > 0.0 => Some(Duration::from_secs_f64(d)),
+            Some(d) if d.is_finite() && d > 0.0 => Some(
+                Duration::try_from_secs_f64(d).map_err(|_| invalid(format!("deadline is too large: {d} seconds")))?,
+            ),
             Some(d) => return Err(invalid(format!("deadline must be > 0 seconds, got {d}"))),
             None => None,
         };

@@ -134,6 +134,16 @@ def test_pose_message_round_trips() -> None:
         assert min(np.abs(got - q).max(), np.abs(got + q).max()) < 1e-12
 
 
+def test_a_daemon_shutting_down_does_not_fail_a_scene_update_the_others_applied() -> None:
+    from jpp.client import _update_reply
+
+    ok, bad, leaving = (proto.Code.Value(c) for c in ("CODE_OK", "CODE_INVALID_ARGUMENT", "CODE_UNAVAILABLE"))
+    assert _update_reply([leaving, ok]) == 1
+    assert _update_reply([ok, leaving, bad]) == 2
+    assert _update_reply([ok, ok]) == 0
+    assert _update_reply([leaving, leaving]) == 0
+
+
 def test_errors(client: PlannerClient, daemon: Daemon, scene: BundledScene) -> None:
     (before,) = client.status()
     nan = scene.object.copy()
@@ -150,9 +160,23 @@ def test_errors(client: PlannerClient, daemon: Daemon, scene: BundledScene) -> N
         client.plan(scene.object, scene.task, scene_id="x", table=scene.table)
     with pytest.raises(InvalidRequestError, match="point 0"):
         client.update_scene("bad", place_cloud=np.full((2, 3), np.inf))
-    # The daemon is still serving, and answered each of the three it was sent.
+    # Refused before sending, as a JppError, not a protobuf or IndexError.
+    with pytest.raises(jpp.InvalidInputError, match="seed"):
+        client.plan(scene.object, scene.task, place_cloud=scene.place, table=scene.table, seed=-1)
+    for deadline in (-1.0, float("nan")):
+        with pytest.raises(jpp.InvalidInputError, match="deadline"):
+            client.plan(scene.object, scene.task, place_cloud=scene.place, table=scene.table, deadline=deadline)
+    with pytest.raises(jpp.InvalidInputError, match="table"):
+        client.plan(scene.object, scene.task, place_cloud=scene.place, table=(0.2, 0.1, 0.8, 0.6))
+    # The daemon refuses a deadline too large for a duration, and a
+    # picked radius that is not a number.
+    with pytest.raises(InvalidRequestError, match="too large"):
+        client.plan(scene.object, scene.task, place_cloud=scene.place, table=scene.table, deadline=1e20)
+    with pytest.raises(InvalidRequestError, match="radius"):
+        client.update_scene("bad", picked=(scene.object, float("nan")))
+    # The daemon is still serving, and answered each of the five it was sent.
     (after,) = client.status()
-    assert after.requests_served == before.requests_served + 3
+    assert after.requests_served == before.requests_served + 5
 
 
 def test_no_daemon(daemon: Daemon, scene: BundledScene) -> None:

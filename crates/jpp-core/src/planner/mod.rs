@@ -523,8 +523,11 @@ impl Planner {
     ) -> Result<(Plan, Option<Arc<Shared>>)> {
         opts.validate(&scene.table)?;
         // The deadline also bounds each solve, not only the stages between them.
-        let solver =
-            SolverOptions { deadline: opts.deadline.map(|d| start + d).or(opts.solver.deadline), ..opts.solver };
+        // One too far off for an `Instant` (centuries) bounds nothing.
+        let solver = SolverOptions {
+            deadline: opts.deadline.and_then(|d| start.checked_add(d)).or(opts.solver.deadline),
+            ..opts.solver
+        };
         let opts = &PlannerOptions { solver, ..opts.clone() };
         let sdf_seconds = scene.build_seconds;
         let t_prior = Instant::now();

@@ -20,6 +20,7 @@ scouting; pass ``connect=[...]`` or a full ``zenoh.Config`` for other setups.
 from __future__ import annotations
 
 import json
+import math
 import os
 import time
 from collections.abc import Sequence
@@ -78,6 +79,16 @@ def _raise_for(status: Any, daemon_id: str) -> None:
         "CODE_RESOURCE_EXHAUSTED": DaemonBusyError,
     }.get(code, DaemonError)
     raise cls(code, status.message, daemon_id)
+
+
+def _update_reply(codes: Sequence[int]) -> int:
+    """Which of the daemons' answers to a scene update counts: the first
+    error, else the first answer. A daemon shutting down (UNAVAILABLE) is
+    passed over where another one answered: the update is theirs to apply."""
+    ok, leaving = proto.Code.Value("CODE_OK"), proto.Code.Value("CODE_UNAVAILABLE")
+    errors = [i for i, c in enumerate(codes) if c not in (ok, leaving)]
+    staying = [i for i, c in enumerate(codes) if c != leaving]
+    return (errors or staying or [0])[0]
 
 
 def _points(points: npt.ArrayLike, what: str) -> np.ndarray:
@@ -148,6 +159,8 @@ def pose_message(pose: npt.ArrayLike) -> Any:
 
 
 def _table_message(table: Table | Sequence[float]) -> Any:
+    if not isinstance(table, Table) and len(table) != 5:
+        raise InvalidInputError(f"table must be a jpp.Table or (min_x, min_y, max_x, max_y, z), got {len(table)} numbers")
     t = table if isinstance(table, Table) else Table(tuple(table[:2]), tuple(table[2:4]), table[4])
     return proto.Table(min_x=t.min[0], min_y=t.min[1], max_x=t.max[0], max_y=t.max[1], z=t.z)
 
@@ -284,7 +297,8 @@ class PlannerClient:
         Each daemon gets ``timeout`` seconds to answer, or the request's
         deadline and 5 s more if that is longer."""
         payload = request.SerializeToString()
-        wait = max(self.timeout, request.deadline_s + 5.0)
+        # (Zenoh takes no timeout past what its clock holds: at most 1e9 s.)
+        wait = max(self.timeout, min(request.deadline_s, 1e9) + 5.0)
         start = time.monotonic()
         silent: list[str] = []
         while True:
@@ -338,9 +352,15 @@ class PlannerClient:
         """Plans on a daemon, in a scene it holds (``scene_id``) or one sent
         with the request (``place_cloud``, ``table``, optional ``grasp_cloud``
         and ``place_labels``, an instance label per place point).
+        ``deadline`` is in seconds from the request's arrival; ``None`` or 0
+        leaves the daemon's default (its ``default_deadline_s``).
         Returns the :class:`jpp.Plan`; an error answer raises a :class:`DaemonError`."""
         if planner not in _PLANNERS:
             raise InvalidInputError(f"unknown planner '{planner}': expected joint, sequential or sampling")
+        if not 0 <= seed < 2**64:
+            raise InvalidInputError(f"seed must be in [0, 2**64), got {seed}")
+        if deadline is not None and not (math.isfinite(deadline) and deadline >= 0):
+            raise InvalidInputError(f"deadline must be ≥ 0 seconds (0: the daemon's default), got {deadline}")
         req = proto.PlanRequest(request_id=request_id, planner=_PLANNERS[planner], seed=seed)
         req.object.CopyFrom(cloud_message(object_cloud, camera, "object_cloud"))
         req.task.CopyFrom(_task_message(task))
@@ -413,9 +433,9 @@ class PlannerClient:
         if not replies:
             raise self._no_daemon(key, 5 * self.status_timeout)
         answers = [self._decode(proto.SceneUpdateResponse, b, key) for b in replies]
-        for a in answers:
-            _raise_for(a.status, a.daemon_id)
-        return answers[0].scene
+        a = answers[_update_reply([a.status.code for a in answers])]
+        _raise_for(a.status, a.daemon_id)
+        return a.scene
 
     def stream_cloud(
         self,

@@ -151,7 +151,8 @@ impl Client {
         let payload = req.encode_to_vec();
         // A daemon may plan until the request's deadline: wait that long (and
         // a margin) before taking its silence for absence.
-        let deadline = Duration::try_from_secs_f64(req.deadline_s + 5.0).unwrap_or_default();
+        // (Zenoh takes no timeout past what its clock holds: at most 1e9 s.)
+        let deadline = Duration::try_from_secs_f64(req.deadline_s.min(1e9) + 5.0).unwrap_or_default();
         let wait = self.timeout.max(deadline);
         let start = Instant::now();
         loop {
@@ -192,8 +193,7 @@ impl Client {
         if decoded.is_empty() {
             return Err(ClientError::NoDaemon { key: key.clone(), timeout: self.timeout });
         }
-        let bad = decoded.iter().position(|r| r.status.as_ref().is_some_and(|s| s.code != pb::Code::Ok as i32));
-        Ok(decoded.swap_remove(bad.unwrap_or(0)))
+        Ok(decoded.swap_remove(update_reply(&decoded)))
     }
 
     /// `GetStatus` of one daemon.
@@ -219,5 +219,40 @@ impl Client {
     /// Closes the session.
     pub fn close(self) -> Result<(), ClientError> {
         self.session.close().wait().map_err(|e| ClientError::Zenoh(e.to_string()))
+    }
+}
+
+/// Which of the daemons' answers to a scene update the caller gets: the
+/// first error, else the first answer. A daemon that is shutting down
+/// (UNAVAILABLE) is passed over where another one answered: the update is
+/// the others' to apply.
+fn update_reply(replies: &[pb::SceneUpdateResponse]) -> usize {
+    let code = |r: &pb::SceneUpdateResponse| r.status.as_ref().map_or(pb::Code::Ok as i32, |s| s.code);
+    let leaving = |r: &pb::SceneUpdateResponse| code(r) == pb::Code::Unavailable as i32;
+    let first_error = replies.iter().position(|r| code(r) != pb::Code::Ok as i32 && !leaving(r));
+    let first_staying = replies.iter().position(|r| !leaving(r));
+    first_error.or(first_staying).unwrap_or(0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn answer(code: pb::Code) -> pb::SceneUpdateResponse {
+        pb::SceneUpdateResponse {
+            status: Some(pb::RpcStatus { code: code as i32, message: String::new() }),
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn a_daemon_shutting_down_does_not_fail_a_scene_update_the_others_applied() {
+        use pb::Code::{InvalidArgument, Ok, Unavailable};
+        let pick = |codes: &[pb::Code]| update_reply(&codes.iter().map(|c| answer(*c)).collect::<Vec<_>>());
+        assert_eq!(pick(&[Unavailable, Ok]), 1);
+        assert_eq!(pick(&[Ok, Unavailable, InvalidArgument]), 2);
+        assert_eq!(pick(&[Ok, Ok]), 0);
+        // Only daemons that are leaving: that is the answer.
+        assert_eq!(pick(&[Unavailable, Unavailable]), 0);
     }
 }

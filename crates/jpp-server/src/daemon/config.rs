@@ -117,6 +117,18 @@ impl Config {
         Ok(c)
     }
 
+    /// The service's options of this configuration: the daemon's, and
+    /// `jpp replay`'s, so that a replay plans as the daemon did.
+    pub fn service_options(&self) -> Result<super::service::ServiceOptions> {
+        self.validate()?;
+        Ok(super::service::ServiceOptions {
+            default_deadline: std::time::Duration::from_secs_f64(self.default_deadline_s),
+            default_planner: self.default_planner.parse().map_err(anyhow::Error::msg)?,
+            scene_memory_limit: (self.scene_memory_mb * 1024.0 * 1024.0) as u64,
+            ..super::service::ServiceOptions::default()
+        })
+    }
+
     /// Checks ranges and names.
     pub fn validate(&self) -> Result<()> {
         if self.namespace.is_empty() || self.namespace.contains(['/', '*', '$', '#', '?', '@']) {
@@ -125,8 +137,11 @@ impl Config {
         if self.workers == 0 {
             bail!("workers must be ≥ 1");
         }
-        if !(self.default_deadline_s.is_finite() && self.default_deadline_s > 0.0) {
-            bail!("default_deadline_s must be > 0, got {}", self.default_deadline_s);
+        if !(self.default_deadline_s.is_finite()
+            && self.default_deadline_s > 0.0
+            && std::time::Duration::try_from_secs_f64(self.default_deadline_s).is_ok())
+        {
+            bail!("default_deadline_s must be > 0 and finite (at most about 1.8e19), got {}", self.default_deadline_s);
         }
         if !(self.scene_memory_mb.is_finite() && self.scene_memory_mb > 0.0) {
             bail!("scene_memory_mb must be > 0, got {}", self.scene_memory_mb);
@@ -187,5 +202,16 @@ mod tests {
         assert!(c.validate().unwrap_err().to_string().contains("namespace"));
         let c = Config { default_planner: "greedy".into(), ..Config::default() };
         assert!(c.validate().unwrap_err().to_string().contains("greedy"));
+        // Too large for a duration: refused here, not a panic at start.
+        let c = Config { default_deadline_s: 1e20, ..Config::default() };
+        assert!(c.validate().unwrap_err().to_string().contains("default_deadline_s"));
+    }
+
+    #[test]
+    fn the_service_options_carry_the_scene_memory_limit() {
+        // The daemon's and `jpp replay`'s (replay used the 1 GiB default).
+        let c = Config { scene_memory_mb: 2.0, default_deadline_s: 7.5, ..Config::default() };
+        let o = c.service_options().unwrap();
+        assert_eq!((o.scene_memory_limit, o.default_deadline.as_secs_f64()), (2 << 20, 7.5));
     }
 }

@@ -16,7 +16,6 @@ pub mod service;
 
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::time::Duration;
 
 use anyhow::{Context, Result};
 use clap::Args;
@@ -127,11 +126,7 @@ pub fn replay(args: &ReplayArgs) -> Result<String> {
         (None, Some(text)) => (Config::from_toml(&text).context("the configuration in the log")?, "the log's".into()),
         (None, None) => (Config::default(), "the default".into()),
     };
-    let opts = service::ServiceOptions {
-        default_deadline: Duration::from_secs_f64(cfg.default_deadline_s),
-        default_planner: cfg.default_planner.parse().map_err(anyhow::Error::msg)?,
-        ..Default::default()
-    };
+    let opts = cfg.service_options()?;
     let planner = Arc::new(jpp_core::planner::Planner::bundled().context("loading the bundled planner")?);
     let r = replay::replay(&files, planner, opts, args.tolerance)?;
     let mut text = format!(

@@ -23,7 +23,7 @@ use zenoh::sample::Sample;
 
 use super::config::Config;
 use super::log::{McapLog, plan_scene, topic};
-use super::service::{Service, ServiceOptions};
+use super::service::Service;
 use crate::api::{self, ApiError, pb};
 
 /// The key expressions of a namespace.
@@ -203,13 +203,22 @@ impl Shared {
                 reply_err(ApiError::invalid(format!("the payload is not a jpp.v1.SceneUpdate: {e}")));
             }
             Ok(req) => {
-                if let Err(flume::TrySendError::Full(_) | flume::TrySendError::Disconnected(_)) =
-                    tx.try_send(Job::Update { query: Some(query.clone()), req, seq })
-                {
-                    reply_err(ApiError {
+                // A stopping daemon's scene thread has left (or is about to):
+                // that is not "busy", and a client need not fail for it.
+                let stopping = || ApiError {
+                    code: pb::Code::Unavailable,
+                    message: "the daemon is shutting down: the update was not applied here".into(),
+                };
+                if self.stopping.load(Ordering::Relaxed) {
+                    return reply_err(stopping());
+                }
+                match tx.try_send(Job::Update { query: Some(query.clone()), req, seq }) {
+                    Ok(()) => {}
+                    Err(flume::TrySendError::Full(_)) => reply_err(ApiError {
                         code: pb::Code::ResourceExhausted,
                         message: "busy: too many scene updates queued".into(),
-                    });
+                    }),
+                    Err(flume::TrySendError::Disconnected(_)) => reply_err(stopping()),
                 }
             }
         }
@@ -372,12 +381,7 @@ impl Daemon {
         cfg.validate()?;
         let session = zenoh::open(cfg.zenoh_config()?).wait().map_err(|e| anyhow::anyhow!("opening Zenoh: {e}"))?;
         let daemon_id = session.zid().to_string();
-        let opts = ServiceOptions {
-            default_deadline: Duration::from_secs_f64(cfg.default_deadline_s),
-            default_planner: cfg.default_planner.parse().map_err(anyhow::Error::msg)?,
-            scene_memory_limit: (cfg.scene_memory_mb * 1024.0 * 1024.0) as u64,
-            ..ServiceOptions::default()
-        };
+        let opts = cfg.service_options()?;
         let metadata = BTreeMap::from([
             ("daemon_id".to_string(), daemon_id.clone()),
             ("version".to_string(), env!("CARGO_PKG_VERSION").to_string()),

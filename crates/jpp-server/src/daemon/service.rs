@@ -198,12 +198,12 @@ impl Service {
                         Ok(pb::CloudRole::Place) => {
                             s.place = api::cloud_points(cloud, "place").map_err(at)?;
                             s.place_labels = api::cloud_labels(cloud, "place").map_err(at)?;
-                            s.camera = api::camera_origin(cloud).map_err(at)?.or(s.camera);
+                            s.camera = api::camera_origin(cloud).map_err(at)?;
                             s.placed.clear();
                         }
                         Ok(pb::CloudRole::Grasp) => {
                             s.grasp = Some(api::cloud_points(cloud, "grasp").map_err(at)?);
-                            s.grasp_camera = api::camera_origin(cloud).map_err(at)?.or(s.grasp_camera);
+                            s.grasp_camera = api::camera_origin(cloud).map_err(at)?;
                         }
                         _ => {
                             return Err(at(ApiError::invalid(format!(
@@ -231,16 +231,23 @@ impl Service {
                 Op::Picked(p) => {
                     let cloud = p.object.as_ref().ok_or_else(|| at(ApiError::invalid("picked without an object")))?;
                     let object = api::cloud_points(cloud, "picked object").map_err(at)?;
-                    let r = if p.radius > 0.0 { p.radius } else { 0.01 };
-                    if !r.is_finite() {
-                        return Err(at(ApiError::invalid("picked: radius is not finite")));
+                    let r = if p.radius == 0.0 { 0.01 } else { p.radius };
+                    if !(r.is_finite() && r > 0.0) {
+                        return Err(at(ApiError::invalid(format!("picked: radius must be ≥ 0 and finite, got {r}"))));
                     }
                     if let Some(g) = &mut s.grasp {
                         g.retain(|q| object.iter().all(|o| (o - q).norm_squared() > r * r));
                     }
                 }
-                Op::Delete(true) => deleted = true,
+                // What follows a delete in the same update starts a new scene.
+                Op::Delete(true) => {
+                    s = StoredScene::default();
+                    deleted = true;
+                }
                 Op::Delete(false) => {}
+            }
+            if !matches!(op.op, Some(Op::Delete(_))) {
+                deleted = false;
             }
         }
         if deleted {
@@ -292,7 +299,9 @@ impl Service {
     pub fn deadline(&self, req: &pb::PlanRequest) -> Result<Duration, ApiError> {
         match req.deadline_s {
             0.0 => Ok(self.opts.default_deadline),
-            d if d.is_finite() && d > 0.0 => Ok(Duration::from_secs_f64(d)),
+            d if d.is_finite() && d > 0.0 => {
+                Duration::try_from_secs_f64(d).map_err(|_| ApiError::invalid(format!("deadline_s is too large: {d} s")))
+            }
             d => Err(ApiError::invalid(format!("deadline_s must be ≥ 0, got {d}"))),
         }
     }
@@ -481,6 +490,74 @@ mod tests {
         };
         // Points within 1.5 cm of the three picked ones (z = 0, 0.01, 0.02): z = 0 … 0.03.
         assert_eq!(s.update_scene(&picked).scene.unwrap().grasp_points, 15 - 4);
+        // A radius that is NaN or negative is refused, not taken as 1 cm.
+        for radius in [f64::NAN, -0.05, f64::INFINITY] {
+            let bad = pb::SceneUpdate {
+                scene_id: "g".into(),
+                ops: vec![op(pb::scene_op::Op::Picked(pb::Picked {
+                    object: Some(api::cloud_message(&far[..1], None)),
+                    radius,
+                }))],
+            };
+            let r = s.update_scene(&bad);
+            assert_eq!(r.status.as_ref().unwrap().code, pb::Code::InvalidArgument as i32, "{radius}");
+            assert!(r.status.unwrap().message.contains("radius"));
+        }
+        assert_eq!(s.status().scenes[0].grasp_points, 15 - 4, "a refused update changes nothing");
+    }
+
+    #[test]
+    fn the_ops_after_a_delete_start_a_new_scene() {
+        let planner = Arc::new(Planner::bundled().unwrap());
+        let s = Service::new(planner, ServiceOptions::default(), "t");
+        assert_eq!(s.update_scene(&update("a", 100)).scene.unwrap().place_points, 100);
+        let op = |op| pb::SceneOp { op: Some(op) };
+        let table = pb::Table { min_x: 0.3, min_y: 0.2, max_x: 0.7, max_y: 0.5, z: 0.1 };
+        // Reset and recreate in one update: the table only, none of the old points.
+        let reset = pb::SceneUpdate {
+            scene_id: "a".into(),
+            ops: vec![op(pb::scene_op::Op::Delete(true)), op(pb::scene_op::Op::SetTable(table))],
+        };
+        let info = s.update_scene(&reset).scene.unwrap();
+        assert!(!info.deleted);
+        assert_eq!((info.place_points, info.table), (0, Some(table)));
+        assert_eq!(s.status().scenes.len(), 1);
+        // A delete last drops it.
+        let drop = pb::SceneUpdate {
+            scene_id: "a".into(),
+            ops: vec![op(pb::scene_op::Op::SetTable(table)), op(pb::scene_op::Op::Delete(true))],
+        };
+        assert!(s.update_scene(&drop).scene.unwrap().deleted);
+        assert!(s.status().scenes.is_empty());
+    }
+
+    #[test]
+    fn a_cloud_sent_without_a_camera_drops_the_previous_clouds_camera() {
+        let planner = Arc::new(Planner::bundled().unwrap());
+        let s = Service::new(planner, ServiceOptions::default(), "t");
+        let points: Vec<Point3<f64>> = (0..10).map(|i| Point3::new(0.5, 0.3, 0.01 * i as f64)).collect();
+        let eye = Point3::new(-0.5, 0.0, 0.6);
+        let set = |camera: Option<Point3<f64>>| pb::SceneUpdate {
+            scene_id: "c".into(),
+            ops: [pb::CloudRole::Place, pb::CloudRole::Grasp]
+                .map(|role| pb::SceneOp {
+                    op: Some(pb::scene_op::Op::SetCloud(pb::SetCloud {
+                        role: role as i32,
+                        cloud: Some(api::cloud_message(&points, camera)),
+                    })),
+                })
+                .into(),
+        };
+        let cameras = || {
+            let scenes = lock(&s.scenes);
+            let c = &scenes["c"];
+            (c.camera, c.grasp_camera)
+        };
+        assert_eq!(s.update_scene(&set(Some(eye))).status.unwrap().code, 0);
+        assert_eq!(cameras(), (Some(eye), Some(eye)));
+        // The camera belongs to the cloud it came with.
+        assert_eq!(s.update_scene(&set(None)).status.unwrap().code, 0);
+        assert_eq!(cameras(), (None, None));
     }
 
     /// What a camera at `eye` (−x, above) sees of an L lying along x: the
