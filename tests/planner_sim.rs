@@ -536,6 +536,21 @@ fn bad_clouds_are_errors_and_an_object_out_of_reach_is_unreachable() {
     narrow.table.max[0] = narrow.table.min[0] + 0.06;
     let e = planner.plan(&narrow, &Task::Pack, PlannerKind::Joint, &opts).unwrap_err();
     assert!(e.to_string().contains("leaves no room inside the footprint margin"), "{e}");
+    // Sizes that would not fit in memory, or overflow: errors, not aborts.
+    for (o, what) in [
+        (PlannerOptions { prior_cell: 1e-9, ..PlannerOptions::default() }, "prior_cell"),
+        (PlannerOptions { grasp_samples: 1 << 40, ..PlannerOptions::default() }, "grasp_samples"),
+    ] {
+        let e = planner.plan(&clouds, &Task::Pack, PlannerKind::Joint, &o).unwrap_err();
+        assert!(e.to_string().contains(what), "{e}");
+    }
+    // "As many starts as there are" must not overflow a product of counts.
+    let all = PlannerOptions { grasp_starts: usize::MAX, plan_motion: false, ..PlannerOptions::default() };
+    assert!(planner.plan(&clouds, &Task::Pack, PlannerKind::Sequential, &all).is_ok());
+    // A task with a NaN in it is an error, not an "infeasible" plan.
+    let nan_target = Task::Target { position: Point3::new(f64::NAN, 0.3, 0.05), yaw: 0.0, yaw_weight: 0.0 };
+    let e = planner.plan(&clouds, &nan_target, PlannerKind::Joint, &opts).unwrap_err();
+    assert!(e.to_string().contains("task target position must be finite"), "{e}");
     // The object 2 m away: no grasp is reachable, which is a plan status.
     let mut far = clouds.clone();
     for p in &mut far.object {

@@ -252,6 +252,41 @@ fn urdf_errors_name_the_file_and_element() {
     let m = bundled();
     assert!(matches!(Chain::new(&m, "reflex_palm", "iiwa_link_0"), Err(Error::NotAChain { .. })));
     assert!(matches!(Chain::new(&m, "nope", "iiwa_link_0"), Err(Error::UnknownName { kind: "link", .. })));
+    // Joints in a cycle beside the tree (b → c → b): refused at loading,
+    // where a chain through them would loop for ever.
+    let joint = |n: &str, p: &str, c: &str| {
+        format!("<joint name='{n}' type='fixed'><parent link='{p}'/><child link='{c}'/></joint>")
+    };
+    let cyclic = format!(
+        "<robot name='x'><link name='a'/><link name='b'/><link name='c'/>{}{}</robot>",
+        joint("j1", "b", "c"),
+        joint("j2", "c", "b")
+    );
+    let err = RobotModel::from_urdf_str(&cyclic, None, &[]).unwrap_err().to_string();
+    assert!(err.contains("cycle"), "{err}");
+    // A chain with no joint has nothing for IK to move: an error, not a panic.
+    let still = Chain::new(&m, "iiwa_link_3", "iiwa_link_3").unwrap();
+    let e = solve_ik(&still, &IkTarget::position(Point3::new(0.5, 0.0, 0.5)), &[], &IkOptions::default());
+    assert!(matches!(e, Err(Error::InvalidInput(_))), "{e:?}");
+}
+
+#[test]
+fn flat_and_degenerate_shapes_get_a_bounded_cover() {
+    use jpp_core::robot::{Geometry, cover};
+    let at = Isometry3::identity();
+    // A plate of zero thickness, and a cylinder of zero radius: covered
+    // by at most 64 cells an axis, not by usize::MAX spheres.
+    let plate = [(at, Geometry::Box { half_extents: Vector3::new(0.1, 0.05, 0.0) })];
+    let s = cover(&plate, "plate").unwrap();
+    assert!(!s.is_empty() && s.len() <= 64 * 64, "{}", s.len());
+    for p in [Point3::new(0.1, 0.05, 0.0), Point3::new(-0.03, 0.01, 0.0)] {
+        assert!(s.iter().any(|(c, r)| (p - c).norm() <= r + 1e-12), "{p:?} uncovered");
+    }
+    let rod = [(at, Geometry::Cylinder { radius: 0.0, length: 0.2 })];
+    let s = cover(&rod, "rod").unwrap();
+    assert!(s.len() <= 64 && s.iter().any(|(c, r)| (Point3::new(0.0, 0.0, 0.1) - c).norm() <= r + 1e-12));
+    let bad = [(at, Geometry::Sphere { radius: f64::NAN })];
+    assert!(cover(&bad, "bad").is_err());
 }
 
 const HAND_TIPS: [&str; 3] = ["reflex_distal_1", "reflex_distal_2", "reflex_distal_3"];

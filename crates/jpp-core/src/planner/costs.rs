@@ -14,6 +14,7 @@ use std::sync::Arc;
 use nalgebra::{Isometry3, Point3, Vector3};
 
 use super::scene::SceneModel;
+use crate::{Error, Result};
 
 /// Gradient of a placement cost w.r.t. a rigid motion of the object (see the module docs).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -103,6 +104,40 @@ impl std::fmt::Debug for Task {
 }
 
 impl Task {
+    /// Checks the task's numbers: finite, a yaw weight ≥ 0, a user cost's
+    /// α finite and ≥ 0 (a negative α would maximise its H). A NaN here
+    /// would make every start's objective NaN and the plan "infeasible".
+    pub fn validate(&self) -> Result<()> {
+        let finite = |name: &str, v: &[f64]| {
+            if v.iter().all(|x| x.is_finite()) {
+                Ok(())
+            } else {
+                Err(Error::InvalidInput(format!("task {name} must be finite, got {v:?}")))
+            }
+        };
+        match self {
+            Task::Target { position, yaw, yaw_weight } => {
+                finite("target position", position.coords.as_slice())?;
+                finite("target yaw", &[*yaw])?;
+                if !(yaw_weight.is_finite() && *yaw_weight >= 0.0) {
+                    return Err(Error::InvalidInput(format!("task target yaw_weight must be ≥ 0, got {yaw_weight}")));
+                }
+                Ok(())
+            }
+            Task::Pack => Ok(()),
+            Task::Stack { xy } => finite("stack xy", xy),
+            Task::Inline { point, angle } => finite("inline line", &[point[0], point[1], *angle]),
+            Task::Custom(c) => {
+                let a = c.alpha();
+                if a.is_finite() && a >= 0.0 {
+                    Ok(())
+                } else {
+                    Err(Error::InvalidInput(format!("cost '{}': alpha must be finite and ≥ 0, got {a}", c.name())))
+                }
+            }
+        }
+    }
+
     /// The cost of this task in `scene`.
     pub fn cost(&self, scene: &SceneModel) -> Arc<dyn PlaceCost> {
         match self {

@@ -367,9 +367,30 @@ impl PlannerOptions {
                 self.footprint_margin
             )));
         }
+        // Sizes whose arrays would not fit in memory.
+        let cells = (table.max[0] - table.min[0]) * (table.max[1] - table.min[1]) / (self.prior_cell * self.prior_cell);
+        if cells > MAX_PRIOR_CELLS {
+            return Err(Error::InvalidInput(format!(
+                "planner option prior_cell {} makes the footprint prior's grid {cells:.3e} cells over the table (at \
+                 most {MAX_PRIOR_CELLS:e})",
+                self.prior_cell
+            )));
+        }
+        if self.grasp_samples > MAX_GRASP_SAMPLES {
+            return Err(Error::InvalidInput(format!(
+                "planner option grasp_samples must be at most {MAX_GRASP_SAMPLES}, got {}",
+                self.grasp_samples
+            )));
+        }
         Ok(())
     }
 }
+
+/// The most cells the footprint prior's grid over the table may have (a
+/// 1 m table at 0.3 mm; the default is 1 cm).
+const MAX_PRIOR_CELLS: f64 = 1e7;
+/// The most grasps the MDN prior may be asked to draw.
+const MAX_GRASP_SAMPLES: usize = 1_000_000;
 
 /// Metres of palm travel a radian of palm turn counts as, in choosing a
 /// transfer.
@@ -522,6 +543,7 @@ impl Planner {
         start: Instant,
     ) -> Result<(Plan, Option<Arc<Shared>>)> {
         opts.validate(&scene.table)?;
+        task.validate()?;
         // The deadline also bounds each solve, not only the stages between them.
         // One too far off for an `Instant` (centuries) bounds nothing.
         let solver = SolverOptions {
@@ -841,7 +863,7 @@ impl Planner {
             return Ok(Err((PlanStatus::Unreachable, no_place_reason(pool), staged_starts)));
         }
         let mut starts: Vec<Vec<f64>> =
-            rank(full, pairs, tol).into_iter().take(opts.grasp_starts * opts.places_per_grasp).collect();
+            rank(full, pairs, tol).into_iter().take(opts.grasp_starts.saturating_mul(opts.places_per_grasp)).collect();
         starts.extend(staged.iter().map(|s| s.z.clone()));
         let (mut solved, (n, feasible)) = self.best_of(full, &starts, &opts.solver, tol)?;
         let counts = (n + staged_starts, feasible + staged_feasible);
@@ -875,8 +897,13 @@ impl Planner {
         let grasp = GraspStart { q: l.qg(&g.z).to_vec(), s: l.s(&g.z), cost: g.objective, violation: g.violation };
         let pregrasp = l.qpg(&g.z).to_vec();
         // 2. The placement for that grasp.
-        let mut starts =
-            self.place_starts(sh, &grasp, opts.grasp_starts * opts.places_per_grasp, opts.place_tries, opts.seed);
+        let mut starts = self.place_starts(
+            sh,
+            &grasp,
+            opts.grasp_starts.saturating_mul(opts.places_per_grasp),
+            opts.place_tries,
+            opts.seed,
+        );
         if starts.is_empty() {
             return Ok(Err((PlanStatus::Unreachable, no_place_reason(1), counts.0)));
         }

@@ -68,6 +68,12 @@ impl HandArm {
     /// The planner's robot from a model and the names of its parts.
     pub fn new(model: &RobotModel, links: &RobotLinks, base: Isometry3<f64>) -> Result<Self> {
         let arm = Chain::new(model, &links.base, &links.palm)?;
+        if arm.dof() == 0 {
+            return Err(Error::InvalidInput(format!(
+                "the arm from '{}' to '{}' has no moving joint",
+                links.base, links.palm
+            )));
+        }
         let tips: Vec<&str> = links.fingertips.iter().map(String::as_str).collect();
         let spheres = SphereSet::new(model, &links.base, &tips, &HashMap::new())?;
         let n = arm.dof();

@@ -358,8 +358,16 @@ impl SeenDepth {
 /// cells over the seen cloud's xy box, a cell with no seen point that has
 /// seen cells on both sides along the camera's horizontal ray through it,
 /// nearer and farther, at most `max_gap` apart, at the lower of their two
-/// heights. Each such cell gets points at most `spacing` apart.
-fn shadow_gaps(cloud: &[Point3<f64>], camera: &Point3<f64>, h: f64, spacing: f64, max_gap: f64) -> Vec<Point3<f64>> {
+/// heights. Each such cell gets points at most `spacing` apart. Errors
+/// where the cloud's box holds more than [`MAX_SHADOW_CELLS`] cells (a
+/// stray point metres from the rest, as a depth camera's outliers are).
+fn shadow_gaps(
+    cloud: &[Point3<f64>],
+    camera: &Point3<f64>,
+    h: f64,
+    spacing: f64,
+    max_gap: f64,
+) -> Result<Vec<Point3<f64>>> {
     let k = (h / spacing).ceil().max(1.0) as usize;
     let cell = |x: f64, y: f64| ((x / h).floor() as i64, (y / h).floor() as i64);
     let mut top: std::collections::HashMap<(i64, i64), f64> = Default::default();
@@ -372,7 +380,18 @@ fn shadow_gaps(cloud: &[Point3<f64>], camera: &Point3<f64>, h: f64, spacing: f64
         hi = (hi.0.max(c.0), hi.1.max(c.1));
     }
     let inside = |c: (i64, i64)| c.0 >= lo.0 && c.0 <= hi.0 && c.1 >= lo.1 && c.1 <= hi.1;
-    let reach = (((hi.0 - lo.0).pow(2) + (hi.1 - lo.1).pow(2)) as f64).sqrt() + 2.0;
+    // (In f64: the cell indices of far points saturate, and their span would overflow.)
+    let (nx, ny) = (hi.0 as f64 - lo.0 as f64 + 1.0, hi.1 as f64 - lo.1 as f64 + 1.0);
+    if nx * ny > MAX_SHADOW_CELLS as f64 {
+        return Err(Error::InvalidInput(format!(
+            "the shadow fill's grid over the cloud would be {nx} × {ny} cells of {h} m (at most {MAX_SHADOW_CELLS}): \
+             the cloud spans {:.1} × {:.1} m; crop it to the table, or drop stray points",
+            nx * h,
+            ny * h
+        )));
+    }
+    // A seen cell farther than `max_gap` from a hidden one cannot bracket it.
+    let steps = (2.0 * (nx.hypot(ny) + 2.0)).min((2.0 * max_gap / h).ceil()) as usize;
     let mut out = vec![];
     for i in lo.0..=hi.0 {
         for j in lo.1..=hi.1 {
@@ -383,7 +402,7 @@ fn shadow_gaps(cloud: &[Point3<f64>], camera: &Point3<f64>, h: f64, spacing: f64
             let Some(away) = (centre - camera.xy().coords).try_normalize(1e-6) else { continue };
             // The first seen cell along ±`away`, in half-cell steps.
             let first = |sign: f64| {
-                (1..=(2.0 * reach) as usize)
+                (1..=steps)
                     .map(|k| centre + away * (sign * 0.5 * h * k as f64))
                     .map(|q| cell(q.x, q.y))
                     .take_while(|&c| inside(c))
@@ -400,8 +419,12 @@ fn shadow_gaps(cloud: &[Point3<f64>], camera: &Point3<f64>, h: f64, spacing: f64
             }
         }
     }
-    out
+    Ok(out)
 }
+
+/// The most cells the shadow fill's grid may have: a 20 m square at the
+/// default 1 cm (`SceneOptions::object_voxel`).
+pub const MAX_SHADOW_CELLS: usize = 4_000_000;
 
 fn fill_for(camera: Option<Point3<f64>>, support_z: f64, opts: &SceneOptions) -> Fill {
     match camera {
@@ -524,7 +547,7 @@ impl SceneModel {
             && let Some(camera) = scene.object_camera
         {
             solid.extend(
-                shadow_gaps(&scene.object, &camera, opts.object_voxel, 0.5 * opts.voxel_size, f64::INFINITY)
+                shadow_gaps(&scene.object, &camera, opts.object_voxel, 0.5 * opts.voxel_size, f64::INFINITY)?
                     .into_iter()
                     .filter(unseen),
             );
@@ -564,9 +587,9 @@ impl SceneModel {
                     for (p, l) in scene.place.iter().zip(labels).filter(|(p, _)| above_table(p)) {
                         by.entry(*l).or_default().push(*p);
                     }
-                    by.values().flat_map(|o| gaps(o)).collect()
+                    by.values().map(|o| gaps(o)).collect::<Result<Vec<_>>>()?.concat()
                 }
-                None => gaps(&clutter),
+                None => gaps(&clutter)?,
             };
             let hidden = hidden.into_iter().filter(|p| !seen.saw_through(p, opts.carve_tolerance));
             clutter.extend(hidden);
@@ -617,20 +640,27 @@ impl SceneModel {
     }
 
     /// Adds a placed object's points to the place scene (incrementally).
+    /// On an error (a non-finite point, a grid that cannot hold them) the
+    /// model is as it was.
     pub fn add_placed(&mut self, points: &[Point3<f64>]) -> Result<()> {
+        check_cloud("placed object", points, true)?;
         let table = self.table;
         let above: Vec<Point3<f64>> =
             points.iter().filter(|p| p.z > table.z + self.options.plane_band).copied().collect();
-        self.clutter.extend(&above);
         match &mut self.place_sdf {
             Some(sdf) if above.iter().all(|p| sdf.grid().voxel_of(p).is_some()) => {
+                // (All or nothing: jpp-sdf rolls a failed update back.)
                 sdf.add_points(&above, &Fill::Support { table_z: table.z })?;
+                self.clutter.extend(&above);
             }
             // Outside the grid: a grid around everything, each part with its fill.
             _ => {
-                let (seen, placed) = self.clutter.split_at(self.seen_clutter.min(self.clutter.len()));
+                let mut clutter = self.clutter.clone();
+                clutter.extend(&above);
+                let (seen, placed) = clutter.split_at(self.seen_clutter.min(clutter.len()));
                 let support = Fill::Support { table_z: table.z };
                 self.place_sdf = scene_sdf_of(&[(seen, self.place_fill), (placed, support)], &self.options)?;
+                self.clutter = clutter;
             }
         }
         Ok(())
@@ -782,6 +812,15 @@ mod tests {
         // the placed can (a complete model, support fill) solid too.
         let placed = can(0.2, 0.2, 0.03, 0.1);
         assert!(placed.iter().any(|p| seen.place_sdf.as_ref().unwrap().grid().voxel_of(p).is_none()));
+        // A placement with a non-finite point, or one a grid cannot hold:
+        // errors, and the model is as it was.
+        let before = (seen.clutter.len(), seen.place_sdf.as_ref().unwrap().grid().dims());
+        for bad in [Point3::new(0.2, 0.2, f64::INFINITY), Point3::new(1e9, 0.2, 0.05)] {
+            let mut with = placed.clone();
+            with.push(bad);
+            assert!(seen.add_placed(&with).is_err(), "{bad:?}");
+            assert_eq!((seen.clutter.len(), seen.place_sdf.as_ref().unwrap().grid().dims()), before);
+        }
         seen.add_placed(&placed).unwrap();
         assert_eq!(seen.seen_clutter, unseen.clutter.len());
         assert!(at(&seen, &behind) <= 0.0, "after the rebuild: {}", at(&seen, &behind));
@@ -818,6 +857,16 @@ mod tests {
         }
         let every = SceneOptions { place_shadow_max_gap: f64::INFINITY, ..SceneOptions::default() };
         assert!(SceneModel::build(&can_scene, &every).is_ok());
+        // One stray point kilometres away, with a camera (the shadow fill
+        // on): an error naming the cloud's span, not a fill over 10^10
+        // cells (or an i64 overflow at 3e7 m).
+        for far in [50_000.0, 3e7] {
+            let mut stray = Scene { camera: Some(Point3::new(-0.5, 0.0, 0.8)), ..can_scene.clone() };
+            stray.place = can(0.6, 0.3, 0.03, 0.1);
+            stray.place.push(Point3::new(far, far, 0.05));
+            let e = SceneModel::build(&stray, &SceneOptions::default()).unwrap_err();
+            assert!(e.to_string().contains("stray points"), "{e}");
+        }
     }
 
     /// What a pinhole camera at `eye` sees of axis-aligned boxes (lo, hi)

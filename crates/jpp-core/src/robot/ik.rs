@@ -95,6 +95,11 @@ pub struct IkResult {
 /// Solves IK for `chain` from `seed` (clamped into the limits).
 pub fn solve_ik(chain: &Chain, target: &IkTarget, seed: &[f64], opts: &IkOptions) -> Result<IkResult> {
     let n = chain.dof();
+    if chain.is_empty() || n == 0 {
+        return Err(Error::InvalidInput(
+            "IK needs a chain with a moving joint (its base and tip are one link, or every joint is fixed)".into(),
+        ));
+    }
     if seed.len() != n {
         return Err(Error::SizeMismatch { what: "IK seed".into(), expected: n, got: seed.len() });
     }

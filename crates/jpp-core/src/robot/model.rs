@@ -241,6 +241,24 @@ impl RobotModel {
         let [root] = roots[..] else {
             return Err(Error::urdf(source, "robot", format!("expected one root link, found {}", roots.len())));
         };
+        // Every link reaches the root (with one root and one parent each,
+        // a link that does not sits on a cycle of joints).
+        for start in 0..links.len() {
+            let mut link = start;
+            for _ in 0..=links.len() {
+                match links[link].parent_joint {
+                    Some(j) => link = joints[j].parent,
+                    None => break,
+                }
+            }
+            if link != root {
+                return Err(Error::urdf(
+                    source,
+                    &format!("link '{}'", links[start].name),
+                    "its joints form a cycle that never reaches the root link",
+                ));
+            }
+        }
         Ok(Self { name: robot.name, links, joints, root })
     }
 

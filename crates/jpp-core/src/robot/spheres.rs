@@ -20,14 +20,31 @@ use super::chain::Chain;
 use super::model::{Geometry, RobotModel};
 use crate::{Error, Result};
 
+/// The most cells along one axis of a shape: a flat box (a plate, or one of
+/// zero thickness) or a thin cylinder gets fewer, larger spheres, still
+/// covering it.
+const MAX_CELLS: f64 = 64.0;
+
 /// Spheres `(centre, radius)` in the link frame covering a link's shapes.
 pub fn cover(shapes: &[(Isometry3<f64>, Geometry)], link: &str) -> Result<Vec<(Point3<f64>, f64)>> {
     let mut out = Vec::new();
     for (x, g) in shapes {
+        let sizes: Vec<f64> = match g {
+            Geometry::Sphere { radius } => vec![*radius],
+            Geometry::Box { half_extents } => half_extents.iter().copied().collect(),
+            Geometry::Cylinder { radius, length } | Geometry::Capsule { radius, length } => vec![*radius, *length],
+            Geometry::Mesh { .. } => vec![],
+        };
+        if !sizes.iter().all(|v| v.is_finite() && *v >= 0.0) {
+            return Err(Error::InvalidInput(format!(
+                "link '{link}': a collision shape's sizes must be finite and ≥ 0, got {sizes:?}"
+            )));
+        }
         match *g {
             Geometry::Sphere { radius } => out.push((x * Point3::origin(), radius)),
+            Geometry::Box { half_extents: h } if h.max() == 0.0 => out.push((x * Point3::origin(), 0.0)),
             Geometry::Box { half_extents: h } => {
-                let edge = 2.0 * h.min();
+                let edge = (2.0 * h.min()).max(2.0 * h.max() / MAX_CELLS);
                 let n = h.map(|v| ((2.0 * v / edge - 1e-9).ceil() as usize).max(1));
                 let cell = Vector3::new(2.0 * h.x / n.x as f64, 2.0 * h.y / n.y as f64, 2.0 * h.z / n.z as f64);
                 let r = 0.5 * cell.norm();
@@ -42,7 +59,7 @@ pub fn cover(shapes: &[(Isometry3<f64>, Geometry)], link: &str) -> Result<Vec<(P
                 }
             }
             Geometry::Cylinder { radius, length } | Geometry::Capsule { radius, length } => {
-                let n = ((length / radius - 1e-9).ceil() as usize).max(1);
+                let n = ((length / radius - 1e-9).ceil().min(MAX_CELLS) as usize).max(1);
                 let h = length / n as f64;
                 let r = (radius * radius + 0.25 * h * h).sqrt();
                 for k in 0..n {
