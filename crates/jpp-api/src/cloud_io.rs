@@ -88,7 +88,28 @@ fn read_ply(path: &Path) -> Result<Vec<Point3<f64>>> {
     bail!("{}: PLY file has no 'vertex' element", path.display())
 }
 
+/// The shape an NPY file's header states, read before npyz sees it: npyz
+/// multiplies the dimensions out unchecked (an overflow panic in a debug
+/// build, a wrapped count in a release one). `None` where it cannot tell.
+fn npy_header_shape(path: &Path) -> Option<Vec<u128>> {
+    use std::io::Read;
+    let mut head = vec![];
+    File::open(path).ok()?.take(1 << 16).read_to_end(&mut head).ok()?;
+    let text = String::from_utf8_lossy(&head);
+    let after = &text[text.find("'shape'")? + "'shape'".len()..];
+    let inside = &after[after.find('(')? + 1..];
+    let inside = &inside[..inside.find(')')?];
+    inside.split(',').map(str::trim).filter(|s| !s.is_empty()).map(|s| s.parse().ok()).collect()
+}
+
 fn read_npy(path: &Path) -> Result<Vec<Point3<f64>>> {
+    let bytes = std::fs::metadata(path).with_context(|| format!("cannot read {}", path.display()))?.len();
+    // At least 4 bytes a value (float32): more than the file holds is a lie.
+    if let Some(shape) = npy_header_shape(path)
+        && shape.iter().try_fold(4u128, |a, d| a.checked_mul(*d)).is_none_or(|b| b > u128::from(bytes))
+    {
+        bail!("{}: the NPY header promises shape {shape:?}, more than the file's {bytes} bytes hold", path.display());
+    }
     let file = File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
     let npy =
         npyz::NpyFile::new(BufReader::new(file)).map_err(|e| anyhow!("{}: malformed NPY file: {e}", path.display()))?;
@@ -96,14 +117,22 @@ fn read_npy(path: &Path) -> Result<Vec<Point3<f64>>> {
     if shape.len() != 2 || shape[1] != 3 {
         bail!("{}: NPY array has shape {shape:?}; expected (N, 3)", path.display());
     }
-    let n = shape[0] as usize;
+    let n = usize::try_from(shape[0]).unwrap_or(usize::MAX);
     let order = npy.order();
-    let values: Vec<f64> = match npy.dtype() {
-        npyz::DType::Plain(t) if t.type_char() == npyz::TypeChar::Float && t.size_field() == 4 => {
-            npy.into_vec::<f32>().map(|v| v.into_iter().map(f64::from).collect())
+    let size = match npy.dtype() {
+        npyz::DType::Plain(t) if t.type_char() == npyz::TypeChar::Float && [4, 8].contains(&t.size_field()) => {
+            t.size_field() as usize
         }
-        npyz::DType::Plain(t) if t.type_char() == npyz::TypeChar::Float && t.size_field() == 8 => npy.into_vec::<f64>(),
         other => bail!("{}: NPY dtype {} is not float32 or float64", path.display(), other.descr()),
+    };
+    // The header's count against the file, before anything is allocated for it.
+    if n.checked_mul(3 * size).is_none_or(|b| b as u64 > bytes) {
+        bail!("{}: the NPY header promises {n} points, more than the file's {bytes} bytes hold", path.display());
+    }
+    let values: Vec<f64> = if size == 4 {
+        npy.into_vec::<f32>().map(|v| v.into_iter().map(f64::from).collect())
+    } else {
+        npy.into_vec::<f64>()
     }
     .map_err(|e| anyhow!("{}: cannot read NPY data: {e}", path.display()))?;
     if values.len() != 3 * n {
@@ -169,5 +198,37 @@ mod tests {
         let err = read_cloud(&bad).unwrap_err().to_string();
         assert!(err.contains("no property 'y'"), "{err}");
         assert!(read_cloud(&dir.path().join("c.xyz")).is_err());
+    }
+
+    /// An NPY file of two floats whose header says `shape` (format 1.0).
+    fn npy_claiming(shape: &str, fortran: bool) -> Vec<u8> {
+        let order = if fortran { "True" } else { "False" };
+        let mut header = format!("{{'descr': '<f4', 'fortran_order': {order}, 'shape': {shape}, }}");
+        while (10 + header.len() + 1) % 64 != 0 {
+            header.push(' ');
+        }
+        header.push('\n');
+        let mut out = b"\x93NUMPY\x01\x00".to_vec();
+        out.extend((header.len() as u16).to_le_bytes());
+        out.extend(header.as_bytes());
+        out.extend([1.0f32, 2.0].iter().flat_map(|v| v.to_le_bytes()));
+        out
+    }
+
+    #[test]
+    fn an_npy_header_promising_more_than_the_file_holds_is_an_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("c.npy");
+        write_npy_f32(&path, &[2, 3], &[0.0, 1.0, 2.0, 3.0, 4.0, 5.0]).unwrap();
+        assert_eq!(read_cloud(&path).unwrap()[1], Point3::new(3.0, 4.0, 5.0));
+        // 3 × 6148914691236517206 wraps to 2 in 64 bits: the two floats
+        // there would have passed a wrapped count check.
+        for (shape, fortran) in
+            [("(6148914691236517206, 3)", true), ("(6148914691236517206, 3)", false), ("(1000, 3)", false)]
+        {
+            std::fs::write(&path, npy_claiming(shape, fortran)).unwrap();
+            let err = read_cloud(&path).unwrap_err().to_string();
+            assert!(err.contains("more than the file"), "{shape}: {err}");
+        }
     }
 }

@@ -40,7 +40,7 @@ pub enum Error {
         max: usize,
     },
     /// The truncation distance must be finite and positive (metres).
-    #[error("truncation must be finite and > 0, got {0}")]
+    #[error("truncation must be finite, > 0 and at most f32::MAX (it is stored as f32), got {0}")]
     InvalidTruncation(f64),
     /// A fill mode parameter is not finite or out of range.
     #[error("invalid {fill} fill: {parameter} = {value}")]
@@ -69,6 +69,12 @@ pub enum Error {
     /// A voxel would hold more than `u32::MAX` contributions.
     #[error("voxel {0:?} would hold more than u32::MAX point contributions")]
     CountOverflow([usize; 3]),
+    /// A distance handed to a field is NaN.
+    #[error("distance {index} is NaN")]
+    NanDistance {
+        /// Its index in the slice (C order).
+        index: usize,
+    },
     /// Two slices that must have equal length do not.
     #[error("length mismatch: {what} has {got} elements, expected {expected}")]
     LengthMismatch {

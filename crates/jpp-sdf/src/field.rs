@@ -52,10 +52,14 @@ pub struct DistanceField {
 
 impl DistanceField {
     /// A field from voxel distances in C order (metres), e.g. one read back
-    /// from a `jpp sdf` file. Values are clamped to `± truncation`.
+    /// from a `jpp sdf` file. Values are clamped to `± truncation`; a NaN
+    /// is an error (it would read as "far from everything" nowhere).
     pub fn from_distances(grid: Grid, truncation: f64, distances: &[f32]) -> Result<Self> {
-        if !(truncation.is_finite() && truncation > 0.0) {
+        if !(truncation.is_finite() && truncation > 0.0 && truncation <= f64::from(f32::MAX)) {
             return Err(Error::InvalidTruncation(truncation));
+        }
+        if let Some(i) = distances.iter().position(|d| d.is_nan()) {
+            return Err(Error::NanDistance { index: i });
         }
         if distances.len() != grid.len() {
             return Err(Error::LengthMismatch { what: "distances", expected: grid.len(), got: distances.len() });

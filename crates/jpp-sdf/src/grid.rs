@@ -52,12 +52,14 @@ impl Grid {
             return Err(Error::InvalidVoxelSize(voxel_size));
         }
         let mut dims = [0usize; 3];
+        let n: [f64; 3] = std::array::from_fn(|a| ((max[a] - min[a]) / voxel_size * (1.0 - 1e-9)).ceil().max(1.0));
+        if n.iter().product::<f64>() > MAX_VOXELS as f64 {
+            // (The count as a float: it can pass u128 at small voxels.)
+            let voxels = n.iter().product::<f64>().min(u128::MAX as f64) as u128;
+            return Err(Error::TooManyVoxels { voxels, budget: MAX_VOXELS as u128 });
+        }
         for a in 0..3 {
-            let n = ((max[a] - min[a]) / voxel_size * (1.0 - 1e-9)).ceil();
-            if n > MAX_VOXELS as f64 {
-                return Err(Error::TooManyVoxels { voxels: u128::MAX, budget: MAX_VOXELS as u128 });
-            }
-            dims[a] = (n as usize).max(1);
+            dims[a] = n[a] as usize;
         }
         Self::new(min, voxel_size, dims)
     }
@@ -213,6 +215,11 @@ mod tests {
         assert!(matches!(Grid::new(o, f64::NAN, [1, 1, 1]), Err(Error::InvalidVoxelSize(_))));
         assert!(matches!(Grid::new(o, 1.0, [1, 0, 1]), Err(Error::EmptyGrid(_))));
         assert!(matches!(Grid::new(o, 1.0, [1 << 20, 1 << 20, 1 << 20]), Err(Error::TooManyVoxels { .. })));
+        // The count reported is the grid's (1e36 at 1e-12 m over 1 m³), not u128::MAX.
+        match Grid::from_bounds(o, Point3::new(1.0, 1.0, 1.0), 1e-12) {
+            Err(Error::TooManyVoxels { voxels, .. }) => assert!((voxels as f64 / 1e36 - 1.0).abs() < 1e-6, "{voxels}"),
+            other => panic!("{other:?}"),
+        }
         assert!(matches!(Grid::from_bounds(o, Point3::new(1.0, 0.0, 1.0), 0.1), Err(Error::InvalidBounds { .. })));
         assert!(matches!(
             Grid::from_bounds(o, Point3::new(1.0, f64::INFINITY, 1.0), 0.1),

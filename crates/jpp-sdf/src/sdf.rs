@@ -114,7 +114,8 @@ impl Sdf {
     }
 
     fn check(grid: &Grid, truncation: f64) -> Result<()> {
-        if !(truncation.is_finite() && truncation > 0.0) {
+        // (Stored as f32: a larger one would be +inf, and its gradients NaN.)
+        if !(truncation.is_finite() && truncation > 0.0 && truncation <= f64::from(f32::MAX)) {
             return Err(Error::InvalidTruncation(truncation));
         }
         if let Some(axis) = (0..3).find(|&a| grid.dims()[a] > MAX_AXIS) {

@@ -67,6 +67,16 @@ fn invalid_parameters_are_errors() {
         Err(Error::LengthMismatch { expected: 1, got: 2, .. })
     ));
     assert!(matches!(DistanceField::from_distances(grid(), 0.1, &[0.0; 3]), Err(Error::LengthMismatch { .. })));
+    // Stored as f32: a truncation past f32::MAX would be +inf (and every
+    // gradient NaN); a NaN distance would pass the clamp.
+    assert!(matches!(Sdf::new(grid(), 1e39), Err(Error::InvalidTruncation(_))));
+    let mut nan = vec![0.0f32; grid().len()];
+    nan[7] = f32::NAN;
+    assert_eq!(DistanceField::from_distances(grid(), 0.1, &nan).unwrap_err(), Error::NanDistance { index: 7 });
+    assert!(matches!(
+        DistanceField::from_distances(grid(), 1e39, &vec![0.0; grid().len()]),
+        Err(Error::InvalidTruncation(_))
+    ));
 }
 
 #[test]

@@ -59,7 +59,8 @@ pub struct SdfArgs {
     /// Refuse grids with more voxels than this.
     #[arg(long, default_value_t = 20_000_000)]
     pub max_voxels: u64,
-    /// Output: float32 array (nx, ny, nz), C order; OUT.json is written beside it.
+    /// Output: float32 array (nx, ny, nz), C order (.npy); its sidecar is
+    /// written beside it with the extension .json (`sdf.npy` → `sdf.json`).
     #[arg(long)]
     pub out: PathBuf,
     /// Also write a horizontal slice as a PNG.
@@ -155,6 +156,12 @@ pub fn run(args: &SdfArgs) -> Result<SdfReport> {
             args.max_voxels
         );
     }
+    if args.out.extension().is_some_and(|e| e.eq_ignore_ascii_case("json")) {
+        bail!(
+            "--out {}: the array's sidecar takes the name with .json; give the array another (e.g. .npy)",
+            args.out.display()
+        );
+    }
     let points = cloud_io::read_cloud(&args.cloud)?;
     if points.is_empty() {
         bail!("{}: the cloud has no points", args.cloud.display());
@@ -166,7 +173,10 @@ pub fn run(args: &SdfArgs) -> Result<SdfReport> {
     let (sdf, update) = Sdf::from_points(grid.clone(), args.truncation, &points, &fill)?;
     let build_ms = start.elapsed().as_secs_f64() * 1e3;
     if update.points.used == 0 {
-        eprintln!("warning: none of the {} finite points falls inside the grid; the field is free space", points.len());
+        eprintln!(
+            "warning: none of the {} finite points falls inside the grid; the field is free space",
+            points.len() - update.points.non_finite
+        );
     }
 
     let dims = grid.dims();

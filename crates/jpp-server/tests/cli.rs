@@ -125,6 +125,11 @@ fn bad_input_exits_non_zero_with_a_one_line_reason() {
     jpp_server::cloud_io::write_npy_f32(Path::new(&npy), &[6], &[0.0; 6]).unwrap();
     assert_fails(&jpp(&sdf_args(&npy, out)), "expected (N, 3)");
 
+    // An array named as its own sidecar would be overwritten by it.
+    let json = d("o.json");
+    assert_fails(&jpp(&sdf_args(good, &json)), "sidecar");
+    assert!(!Path::new(&json).exists());
+
     // Nothing was written by any of these.
     assert!(!Path::new(out).exists());
 }

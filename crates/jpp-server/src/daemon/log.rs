@@ -369,14 +369,23 @@ pub fn plan_scene(robot: &HandArm, object: &[Point3<f64>], plan: &pb::Plan) -> f
     fg::SceneUpdate { deletions: vec![], entities }
 }
 
-/// The log files in a folder, oldest first.
+/// The log files in a folder: by daemon (the `jpp-<daemon id>-` prefix),
+/// and each daemon's oldest first (by the number after it, so that
+/// `-1000` comes after `-999`).
 pub fn log_files(dir: &Path) -> Result<Vec<PathBuf>> {
     let mut out: Vec<PathBuf> = std::fs::read_dir(dir)
         .with_context(|| format!("reading {}", dir.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
         .collect();
-    out.sort();
+    let key = |p: &PathBuf| {
+        let stem = p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        match stem.rsplit_once('-').and_then(|(run, n)| Some((run.to_string(), n.parse::<u64>().ok()?))) {
+            Some((run, n)) => (run, n, stem),
+            None => (stem.clone(), 0, stem),
+        }
+    };
+    out.sort_by_cached_key(key);
     Ok(out)
 }
 
@@ -497,6 +506,20 @@ mod tests {
         assert!(!clean, "a crashed file ends early");
         assert_eq!(m.iter().map(|(_, s)| *s).collect::<Vec<_>>(), vec![0, 1, 2, 3, 4]);
         assert_eq!(daemon_metadata(&path).unwrap(), Some(meta()));
+    }
+
+    #[test]
+    fn log_files_are_ordered_by_daemon_then_by_number() {
+        let dir = tempfile::tempdir().unwrap();
+        for name in ["jpp-b-001.mcap", "jpp-a-1000.mcap", "jpp-a-999.mcap", "jpp-a-002.mcap", "notes.txt"] {
+            std::fs::write(dir.path().join(name), b"").unwrap();
+        }
+        let names: Vec<String> = log_files(dir.path())
+            .unwrap()
+            .iter()
+            .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(names, ["jpp-a-002.mcap", "jpp-a-999.mcap", "jpp-a-1000.mcap", "jpp-b-001.mcap"]);
     }
 
     #[test]

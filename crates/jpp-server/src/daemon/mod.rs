@@ -116,6 +116,21 @@ pub fn replay(args: &ReplayArgs) -> Result<String> {
             files.push(p.clone());
         }
     }
+    // One daemon run: each numbers its messages from 1, so two runs' would mix.
+    let mut runs = std::collections::BTreeMap::<String, usize>::new();
+    for f in &files {
+        if let Some(id) = log::daemon_metadata(f)?.and_then(|m| m.get("daemon_id").cloned()) {
+            *runs.entry(id).or_default() += 1;
+        }
+    }
+    if runs.len() > 1 {
+        let list: Vec<String> = runs.iter().map(|(id, n)| format!("{id} ({n} files)")).collect();
+        anyhow::bail!(
+            "the logs are of {} daemon runs: {}; replay one run's files (jpp-<daemon id>-*.mcap)",
+            runs.len(),
+            list.join(", ")
+        );
+    }
     // The configuration: as given, else as the daemon logged it, else the defaults.
     let logged = match files.first() {
         Some(f) => log::daemon_metadata(f)?.and_then(|m| m.get("config_toml").cloned()),
@@ -149,6 +164,8 @@ pub fn replay(args: &ReplayArgs) -> Result<String> {
 
 #[cfg(test)]
 mod tests {
+    use std::collections::BTreeMap;
+
     use clap::Parser;
 
     use crate::cli::{Cli, Command};
@@ -166,5 +183,20 @@ mod tests {
         assert_eq!((c.namespace.as_str(), c.workers), ("lab", 3));
         assert_eq!(serve_config(&["--log-dir", "x"]).log.dir, std::path::PathBuf::from("x"));
         assert_eq!(serve_config(&[]).log.dir, std::path::PathBuf::from("logs"));
+    }
+
+    #[test]
+    fn replay_refuses_the_logs_of_two_daemon_runs() {
+        // Each run numbers its messages from 1: mixed, one run's requests
+        // would meet the other's responses.
+        let dir = tempfile::tempdir().unwrap();
+        let cfg = super::config::LogConfig { dir: dir.path().to_path_buf(), ..Default::default() };
+        for id in ["run1", "run2"] {
+            let meta = BTreeMap::from([("daemon_id".to_string(), id.to_string())]);
+            super::log::McapLog::open(&cfg, id, meta).unwrap().unwrap().close().unwrap();
+        }
+        let args = super::ReplayArgs { logs: vec![dir.path().to_path_buf()], config: None, tolerance: 1e-6 };
+        let e = super::replay(&args).unwrap_err().to_string();
+        assert!(e.contains("2 daemon runs") && e.contains("run1") && e.contains("run2"), "{e}");
     }
 }
