@@ -3,7 +3,10 @@
 /// What can go wrong when building, updating or querying a field.
 ///
 /// Bad input is reported here and leaves the field unchanged; nothing in this
-/// crate panics on user data.
+/// crate panics on user data but a voxel outside the grid handed to the
+/// voxel accessors (`Sdf::count`, `Sdf::is_occupied`,
+/// `DistanceField::voxel_distance`, `voxel_gradient`), which panic as a
+/// slice index would (`Grid::checked_index` checks one first).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum Error {

@@ -94,13 +94,21 @@ impl DistanceField {
     }
 
     /// Distance stored at voxel `(i, j, k)` (metres).
+    ///
+    /// # Panics
+    /// If the voxel is outside the grid, as a slice index would.
+    #[track_caller]
     pub fn voxel_distance(&self, v: [usize; 3]) -> f32 {
-        self.cells[self.grid.index(v)][0]
+        self.cells[self.grid.index_of_named(v)][0]
     }
 
     /// Finite-difference gradient stored at voxel `(i, j, k)`.
+    ///
+    /// # Panics
+    /// If the voxel is outside the grid, as a slice index would.
+    #[track_caller]
     pub fn voxel_gradient(&self, v: [usize; 3]) -> Vector3<f32> {
-        let c = self.cells[self.grid.index(v)];
+        let c = self.cells[self.grid.index_of_named(v)];
         Vector3::new(c[1], c[2], c[3])
     }
 

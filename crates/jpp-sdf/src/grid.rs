@@ -94,7 +94,22 @@ impl Grid {
         false
     }
 
-    /// Linear (C order) index of voxel `(i, j, k)`. The voxel must be in the grid.
+    /// Linear (C order) index of voxel `(i, j, k)`, or `None` outside the
+    /// grid (for voxels that come from a caller: [`Grid::index`] does not
+    /// check in release builds).
+    pub fn checked_index(&self, v: [usize; 3]) -> Option<usize> {
+        (0..3).all(|a| v[a] < self.dims[a]).then(|| self.index(v))
+    }
+
+    /// The index of a voxel a caller named, or a panic naming it.
+    #[track_caller]
+    pub(crate) fn index_of_named(&self, v: [usize; 3]) -> usize {
+        self.checked_index(v).unwrap_or_else(|| panic!("voxel {v:?} is outside the grid of {:?} voxels", self.dims))
+    }
+
+    /// Linear (C order) index of voxel `(i, j, k)`. The voxel must be in
+    /// the grid; that is checked in debug builds only (see
+    /// [`Grid::checked_index`]).
     #[inline]
     pub fn index(&self, v: [usize; 3]) -> usize {
         debug_assert!((0..3).all(|a| v[a] < self.dims[a]));
@@ -206,6 +221,16 @@ mod tests {
         assert_eq!(g.voxel_of(&g.max()), None, "max corner is outside (half-open)");
         assert_eq!(g.voxel_of(&Point3::new(f64::NAN, 0.6, 2.1)), None);
         assert_eq!(g.voxel_of(&Point3::new(-1.0 - 1e-12, 0.6, 2.1)), None);
+    }
+
+    #[test]
+    fn a_voxel_past_one_axis_is_outside_not_the_next_row() {
+        let g = Grid::new(Point3::origin(), 0.1, [10, 8, 6]).unwrap();
+        assert_eq!(g.checked_index([0, 8, 0]), None, "index() would give voxel [1, 0, 0]'s");
+        assert_eq!(g.checked_index([9, 7, 5]), Some(g.len() - 1));
+        let sdf = crate::Sdf::new(g, 0.05).unwrap();
+        let caught = std::panic::catch_unwind(|| sdf.is_occupied([0, 8, 0]));
+        assert!(caught.is_err(), "an accessor must not read another voxel");
     }
 
     #[test]

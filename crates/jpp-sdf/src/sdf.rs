@@ -140,11 +140,20 @@ impl Sdf {
     }
 
     /// Point contributions held by voxel `(i, j, k)`; occupied when > 0.
+    ///
+    /// # Panics
+    /// If the voxel is outside the grid, as a slice index would (a voxel
+    /// past the end of one axis would read another voxel otherwise).
+    #[track_caller]
     pub fn count(&self, v: [usize; 3]) -> u32 {
-        self.counts[self.grid().index(v)]
+        self.counts[self.grid().index_of_named(v)]
     }
 
     /// Whether voxel `(i, j, k)` is occupied.
+    ///
+    /// # Panics
+    /// If the voxel is outside the grid.
+    #[track_caller]
     pub fn is_occupied(&self, v: [usize; 3]) -> bool {
         self.count(v) > 0
     }
