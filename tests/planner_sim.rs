@@ -540,6 +540,14 @@ fn bad_clouds_are_errors_and_an_object_out_of_reach_is_unreachable() {
     for (o, what) in [
         (PlannerOptions { prior_cell: 1e-9, ..PlannerOptions::default() }, "prior_cell"),
         (PlannerOptions { grasp_samples: 1 << 40, ..PlannerOptions::default() }, "grasp_samples"),
+        // Checked before the solve, not after it, when the motion is planned.
+        (
+            PlannerOptions {
+                motion: jpp_core::motion::MotionOptions { step: 0.0, ..Default::default() },
+                ..PlannerOptions::default()
+            },
+            "motion.step",
+        ),
     ] {
         let e = planner.plan(&clouds, &Task::Pack, PlannerKind::Joint, &o).unwrap_err();
         assert!(e.to_string().contains(what), "{e}");

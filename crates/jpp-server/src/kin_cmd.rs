@@ -29,6 +29,9 @@ impl ChainArgs {
     fn chain(&self) -> Result<Chain> {
         let model = match &self.urdf {
             Some(path) => RobotModel::from_urdf_file(path, &self.package_dirs)?,
+            None if !self.package_dirs.is_empty() => {
+                anyhow::bail!("--package-dir is for the meshes of a --urdf; the bundled robot needs none")
+            }
             None => RobotModel::bundled()?,
         };
         Ok(Chain::new(&model, &self.base, &self.tip)?)

@@ -64,8 +64,11 @@ pub fn parse_task(spec: &str) -> Result<Task> {
             .filter(|s| !s.is_empty())
             .map(|s| s.trim().parse::<f64>().with_context(|| format!("task {spec:?}: {s:?} is not a number")))
             .collect::<Result<_>>()?;
-        if v.len() != n || v.iter().any(|x| !x.is_finite()) {
+        if v.len() != n {
             bail!("task {spec:?}: {kind} takes {n} finite numbers, got {}", v.len());
+        }
+        if let Some(x) = v.iter().find(|x| !x.is_finite()) {
+            bail!("task {spec:?}: {kind} takes {n} finite numbers, got {x}");
         }
         Ok(v)
     };
@@ -101,6 +104,7 @@ fn base_pose(v: &Option<Vec<f64>>) -> Result<Isometry3<f64>> {
         Some(v) if v.len() == 4 && v.iter().all(|x| x.is_finite()) => {
             Ok(Isometry3::new(Vector3::new(v[0], v[1], v[2]), Vector3::z() * v[3]))
         }
+        Some(v) if v.len() == 4 => bail!("--base takes X,Y,Z,YAW (4 finite numbers), got {v:?}"),
         Some(v) => bail!("--base takes X,Y,Z,YAW (4 finite numbers), got {}", v.len()),
     }
 }

@@ -208,6 +208,7 @@ fn kinematics_misuse_exits_non_zero_with_a_reason() {
     assert_fails(&jpp(&["ik", "--position", "0.5,0"]), "--position needs 3 values");
     assert_fails(&jpp(&["ik", "--position", "0.5,0,0.5", "--quaternion", "0,0,0,0"]), "must not be zero");
     assert_fails(&jpp(&["fk", "--urdf", "missing.urdf", "--q", "0"]), "missing.urdf");
+    assert_fails(&jpp(&["fk", "--package-dir", "pkgs", "--q", "0,0,0,0,0,0,0"]), "--package-dir is for");
 }
 
 #[test]
@@ -322,4 +323,7 @@ fn plan_misuse_exits_non_zero_with_a_reason() {
         "--table takes X0,Y0,X1,Y1,Z (5 numbers), got 3",
     );
     bad("pack", &["--base", "1,2"], "--base takes X,Y,Z,YAW");
+    // A number that is not finite is named, not counted ("got 4" of 4).
+    bad("target:1,2,nan,0", &[], "target takes 4 finite numbers, got NaN");
+    bad("pack", &["--base", "0,0,0,inf"], "got [0.0, 0.0, 0.0, inf]");
 }

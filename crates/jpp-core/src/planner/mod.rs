@@ -376,6 +376,15 @@ impl PlannerOptions {
                 self.prior_cell
             )));
         }
+        let m = &self.motion;
+        for (name, v) in [("motion.step", m.step), ("motion.edge_resolution", m.edge_resolution)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::InvalidInput(format!("planner option {name} must be finite and > 0, got {v}")));
+            }
+        }
+        if m.max_iterations == 0 {
+            return Err(Error::InvalidInput("planner option motion.max_iterations must be at least 1".into()));
+        }
         if self.grasp_samples > MAX_GRASP_SAMPLES {
             return Err(Error::InvalidInput(format!(
                 "planner option grasp_samples must be at most {MAX_GRASP_SAMPLES}, got {}",
