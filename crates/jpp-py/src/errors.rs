@@ -65,3 +65,12 @@ pub fn to_py(e: jpp_core::Error) -> PyErr {
 pub fn invalid(message: impl Into<String>) -> PyErr {
     InvalidInputError::new_err(message.into())
 }
+
+/// A whole-number argument taken as `i128` and converted here, so that a
+/// negative or too large one raises `InvalidInputError` naming it (pyo3's
+/// own conversion to an unsigned type raises a bare `OverflowError`).
+pub fn whole<T: TryFrom<i128>>(v: i128, what: &str) -> PyResult<T> {
+    T::try_from(v).map_err(|_| {
+        invalid(format!("{what} must be a whole number ≥ 0 that fits {} bits, got {v}", 8 * std::mem::size_of::<T>()))
+    })
+}

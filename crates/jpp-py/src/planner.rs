@@ -551,7 +551,7 @@ impl Planner {
         &self,
         planner: &str,
         task: &Bound<'_, PyAny>,
-        seed: u64,
+        seed: i128,
         deadline: Option<f64>,
         plan_motion: bool,
         start: Option<Bound<'_, PyAny>>,
@@ -567,6 +567,7 @@ impl Planner {
             None => None,
         };
         let start = start.map(|s| arrays::vector(&s, Some(self.inner.robot().dof()), "start")).transpose()?;
+        let seed = crate::errors::whole(seed, "seed")?;
         let mut opts = PlannerOptions { seed, deadline, plan_motion, start, ..PlannerOptions::default() };
         for (name, given, field) in [
             ("grasp_weight", weights.grasp, &mut opts.grasp_weight),
@@ -691,7 +692,7 @@ impl Planner {
         camera: Option<Bound<'_, PyAny>>,
         grasp_camera: Option<Bound<'_, PyAny>>,
         place_labels: Option<Bound<'_, PyAny>>,
-        seed: u64,
+        seed: i128,
         deadline: Option<f64>,
         plan_motion: bool,
         start: Option<Bound<'_, PyAny>>,
@@ -720,7 +721,7 @@ impl Planner {
         object_cloud: &Bound<'_, PyAny>,
         task: &Bound<'_, PyAny>,
         planner: &str,
-        seed: u64,
+        seed: i128,
         deadline: Option<f64>,
         plan_motion: bool,
         start: Option<Bound<'_, PyAny>>,

@@ -94,9 +94,11 @@ impl Robot {
         py: Python<'py>,
         target: &Bound<'py, PyAny>,
         seed: Option<Bound<'py, PyAny>>,
-        restarts: usize,
-        rng_seed: u64,
+        restarts: i128,
+        rng_seed: i128,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let restarts: usize = crate::errors::whole(restarts, "restarts")?;
+        let rng_seed: u64 = crate::errors::whole(rng_seed, "rng_seed")?;
         let target = if arrays::shape(target, "target")?.len() == 1 {
             IkTarget::position(arrays::fixed::<3>(target, "target (a position)")?.into())
         } else {

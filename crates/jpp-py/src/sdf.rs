@@ -70,6 +70,16 @@ impl Sdf {
         self.state.read().unwrap_or_else(PoisonError::into_inner)
     }
 
+    /// Voxel (i, j, k), checked against the grid.
+    fn voxel(&self, i: i128, j: i128, k: i128) -> PyResult<[usize; 3]> {
+        let dims = self.read().sdf.grid().dims();
+        let inside = |v: i128, n: usize| usize::try_from(v).ok().filter(|v| *v < n);
+        match (inside(i, dims[0]), inside(j, dims[1]), inside(k, dims[2])) {
+            (Some(i), Some(j), Some(k)) => Ok([i, j, k]),
+            _ => Err(invalid(format!("voxel ({i}, {j}, {k}) is outside the grid of {dims:?}"))),
+        }
+    }
+
     fn write(&self) -> RwLockWriteGuard<'_, State> {
         self.state.write().unwrap_or_else(PoisonError::into_inner)
     }
@@ -166,20 +176,16 @@ impl Sdf {
     }
 
     /// Centre of voxel (i, j, k) (metres).
-    fn voxel_center(&self, i: usize, j: usize, k: usize) -> PyResult<[f64; 3]> {
-        let st = self.read();
-        let dims = st.sdf.grid().dims();
-        if i >= dims[0] || j >= dims[1] || k >= dims[2] {
-            return Err(invalid(format!("voxel ({i}, {j}, {k}) is outside the grid of {dims:?}")));
-        }
-        let c = st.sdf.grid().voxel_center([i, j, k]);
+    fn voxel_center(&self, i: i128, j: i128, k: i128) -> PyResult<[f64; 3]> {
+        let v = self.voxel(i, j, k)?;
+        let c = self.read().sdf.grid().voxel_center(v);
         Ok([c.x, c.y, c.z])
     }
 
     /// Whether voxel (i, j, k) is occupied.
-    fn is_occupied(&self, i: usize, j: usize, k: usize) -> PyResult<bool> {
-        self.voxel_center(i, j, k)?;
-        Ok(self.read().sdf.is_occupied([i, j, k]))
+    fn is_occupied(&self, i: i128, j: i128, k: i128) -> PyResult<bool> {
+        let v = self.voxel(i, j, k)?;
+        Ok(self.read().sdf.is_occupied(v))
     }
 
     /// What the last build, `add` or `remove` did with its points (as they return).

@@ -250,6 +250,8 @@ def test_bad_input_raises_and_infeasible_does_not(planner: jpp.Planner, scene: B
         planner.plan(scene.object, scene.place, table=scene.table, task=scene.task, deadline=-1.0)
     with pytest.raises(jpp.InvalidInputError, match="too large"):
         planner.plan(scene.object, scene.place, table=scene.table, task=scene.task, deadline=1e20)
+    with pytest.raises(jpp.InvalidInputError, match="seed"):
+        planner.plan(scene.object, scene.place, table=scene.table, task=scene.task, seed=-1)
     with pytest.raises(jpp.InvalidInputError, match=r"start must have shape \(7,\)"):
         planner.plan(scene.object, scene.place, table=scene.table, task=scene.task, start=np.zeros(3))
     with pytest.raises(jpp.InvalidInputError, match=r"grasp_camera\[0\] is not finite"):

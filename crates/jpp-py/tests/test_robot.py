@@ -71,6 +71,11 @@ def test_errors_are_mapped() -> None:
         robot.ik(np.array([3.0, 0.0, 0.5]), restarts=2)
     with pytest.raises(jpp.InvalidInputError, match=r"q must have shape \(7,\)"):
         robot.fk(np.zeros(6))
+    # A negative count is a JppError naming it, not pyo3's bare OverflowError.
+    with pytest.raises(jpp.InvalidInputError, match="restarts"):
+        robot.ik(np.array([0.4, 0.2, 0.6]), restarts=-1)
+    with pytest.raises(jpp.InvalidInputError, match="rng_seed"):
+        robot.ik(np.array([0.4, 0.2, 0.6]), rng_seed=2**64)
     with pytest.raises(jpp.InvalidInputError, match="not finite"):
         robot.fk([0, 0, np.nan, 0, 0, 0, 0])
     with pytest.raises(jpp.InvalidInputError, match="not a rigid transform"):

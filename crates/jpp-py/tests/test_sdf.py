@@ -52,6 +52,11 @@ def test_matches_brute_force_at_voxel_centres() -> None:
     sdf = jpp.Sdf.from_cloud(pts, H, BOUNDS, truncation=0.05)
     assert sdf.dims == [12, 10, 8]
     assert np.allclose(sdf.voxel_center(3, 2, 1), np.array(BOUNDS[0]) + (np.array([3, 2, 1]) + 0.5) * H)
+    for bad in [(-1, 0, 0), (12, 0, 0), (0, 0, 2**70)]:
+        with pytest.raises(jpp.InvalidInputError, match="outside the grid"):
+            sdf.voxel_center(*bad)
+        with pytest.raises(jpp.InvalidInputError, match="outside the grid"):
+            sdf.is_occupied(*bad)
     expected = brute_force(pts, sdf)
     assert np.abs(sdf.distances() - expected).max() < 1e-6
     d, g = sdf.query(centres(sdf))

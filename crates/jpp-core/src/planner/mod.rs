@@ -108,7 +108,9 @@ pub struct PlannerOptions {
     pub hand_object_clearance: f64,
     /// Clearance of the robot's spheres from the table and the pick surface (metres).
     pub table_margin: f64,
-    /// Grasp and place configurations stay this far inside the joint limits (radians).
+    /// Grasp and place configurations stay this far inside the joint limits
+    /// (radians); a joint whose range is 4 margins or less keeps its whole
+    /// range instead.
     pub joint_margin: f64,
     /// The placed object stays this far inside the table's edges (metres).
     pub footprint_margin: f64,

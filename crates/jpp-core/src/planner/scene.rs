@@ -118,6 +118,11 @@ pub struct SceneOptions {
     pub occlusion_thickness: f64,
     /// Voxel size of the object's collision points (metres).
     pub object_voxel: f64,
+    /// Most voxels of one scene SDF (about 28 bytes each): a cloud whose box
+    /// needs more is an error naming its span, not gigabytes allocated (a
+    /// stray point metres away, or a view of the whole room). The default
+    /// is 20 times a 0.8 × 0.6 × 0.4 m scene at 5 mm.
+    pub max_voxels: usize,
     /// Most object collision points (the voxel grows until they fit).
     pub max_object_points: usize,
     /// Complete the object's unseen back by mirroring its cloud through
@@ -167,6 +172,7 @@ impl Default for SceneOptions {
             plane_band: 0.01,
             occlusion_thickness: 0.03,
             object_voxel: 0.01,
+            max_voxels: 32_000_000,
             max_object_points: 160,
             mirror_object: true,
             carve_tolerance: 0.015,
@@ -293,6 +299,21 @@ fn scene_sdf_of(parts: &[(&[Point3<f64>], Fill)], opts: &SceneOptions) -> Result
         })
         .fold(0.0, f64::max);
     let pad = Vector3::repeat((opts.truncation * 0.5).max(behind) + 2.0 * opts.voxel_size);
+    let span = hi - lo + 2.0 * pad;
+    let voxels = span.iter().map(|s| (s / opts.voxel_size).ceil()).product::<f64>();
+    if voxels > opts.max_voxels as f64 {
+        return Err(Error::InvalidInput(format!(
+            "the clouds span {:.2} × {:.2} × {:.2} m (from {:?} to {:?}): {voxels:.3e} voxels of {} m, over \
+             SceneOptions::max_voxels ({}); crop the cloud to the table, or drop stray points",
+            span.x,
+            span.y,
+            span.z,
+            lo.as_slice(),
+            hi.as_slice(),
+            opts.voxel_size,
+            opts.max_voxels
+        )));
+    }
     let grid = Grid::from_bounds(Point3::from(lo - pad), Point3::from(hi + pad), opts.voxel_size)?;
     let Some(((first, fill), rest)) = parts.split_first() else { return Ok(None) };
     let mut sdf = Sdf::from_points(grid, opts.truncation, first, fill)?.0;
@@ -867,6 +888,12 @@ mod tests {
             let e = SceneModel::build(&stray, &SceneOptions::default()).unwrap_err();
             assert!(e.to_string().contains("stray points"), "{e}");
         }
+        // Without a camera, one 10 m off: the SDF would take 1e9 voxels
+        // (28 GB), over max_voxels.
+        let mut stray = Scene { place: can(0.6, 0.3, 0.03, 0.1), ..can_scene.clone() };
+        stray.place.push(Point3::new(10.0, 10.0, 1.0));
+        let e = SceneModel::build(&stray, &SceneOptions::default()).unwrap_err();
+        assert!(e.to_string().contains("max_voxels") && e.to_string().contains("stray points"), "{e}");
     }
 
     /// What a pinhole camera at `eye` sees of axis-aligned boxes (lo, hi)
