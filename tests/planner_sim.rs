@@ -555,6 +555,18 @@ fn bad_clouds_are_errors_and_an_object_out_of_reach_is_unreachable() {
     // "As many starts as there are" must not overflow a product of counts.
     let all = PlannerOptions { grasp_starts: usize::MAX, plan_motion: false, ..PlannerOptions::default() };
     assert!(planner.plan(&clouds, &Task::Pack, PlannerKind::Sequential, &all).is_ok());
+    // An arm with a continuous joint: the motion planner cannot sample it,
+    // which is said before the solve; without the motion it plans.
+    let mut model = RobotModel::bundled().unwrap();
+    let j = model.joint("iiwa_joint_7").unwrap();
+    (model.joints[j].lower, model.joints[j].upper) = (f64::NEG_INFINITY, f64::INFINITY);
+    let robot = jpp_core::planner::HandArm::new(&model, &Default::default(), nalgebra::Isometry3::identity()).unwrap();
+    let free = Planner::new(robot, std::sync::Arc::new(jpp_core::grasp::GraspModel::bundled().unwrap()));
+    let e = free.plan(&clouds, &Task::Pack, PlannerKind::Joint, &opts).unwrap_err();
+    assert!(e.to_string().contains("'iiwa_joint_7' has no finite limits"), "{e}");
+    let no_motion = PlannerOptions { plan_motion: false, ..opts.clone() };
+    let p = free.plan(&clouds, &Task::Pack, PlannerKind::Joint, &no_motion).unwrap();
+    assert_eq!(p.status, PlanStatus::Success, "{}", p.reason);
     // A task with a NaN in it is an error, not an "infeasible" plan.
     let nan_target = Task::Target { position: Point3::new(f64::NAN, 0.3, 0.05), yaw: 0.0, yaw_weight: 0.0 };
     let e = planner.plan(&clouds, &nan_target, PlannerKind::Joint, &opts).unwrap_err();

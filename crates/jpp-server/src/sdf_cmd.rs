@@ -130,6 +130,9 @@ pub struct SdfReport {
 
 /// Runs `jpp sdf`.
 pub fn run(args: &SdfArgs) -> Result<SdfReport> {
+    if args.camera.is_some() && matches!(args.fill, FillArg::None | FillArg::Support) {
+        eprintln!("warning: --camera is used by --fill occlusion and tabletop only; it is ignored here");
+    }
     let fill = match args.fill {
         FillArg::None => Fill::Surface,
         FillArg::Occlusion => {

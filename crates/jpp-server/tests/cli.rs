@@ -49,6 +49,7 @@ fn the_bundled_scene_builds_and_writes_npy_json_and_png() {
     let run = jpp(&args);
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
     assert!(String::from_utf8_lossy(&run.stdout).contains("[80, 60, 40]"));
+    assert!(!String::from_utf8_lossy(&run.stderr).contains("warning"), "{}", String::from_utf8_lossy(&run.stderr));
     let meta: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("f.json")).unwrap()).unwrap();
     assert_eq!(meta["dims"], serde_json::json!([80, 60, 40]));
@@ -65,6 +66,11 @@ fn the_bundled_scene_builds_and_writes_npy_json_and_png() {
     assert!(values.iter().all(|v| v.abs() <= 0.1));
     let png_bytes = std::fs::read(&png).unwrap();
     assert_eq!(&png_bytes[..8], b"\x89PNG\r\n\x1a\n");
+    // A camera that the fill does not use is said to be ignored.
+    let mut plain = sdf_args(cloud, out_s);
+    plain.extend(["--camera", "-0.2,0.05,0.8"]);
+    let run = jpp(&plain);
+    assert!(run.status.success() && String::from_utf8_lossy(&run.stderr).contains("--camera is used by"));
 }
 
 #[test]

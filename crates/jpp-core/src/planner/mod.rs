@@ -555,6 +555,18 @@ impl Planner {
     ) -> Result<(Plan, Option<Arc<Shared>>)> {
         opts.validate(&scene.table)?;
         task.validate()?;
+        // The motion planner samples within the arm's limits: say so now,
+        // not after the solve.
+        let arm = self.robot.arm();
+        if opts.plan_motion
+            && let Some(j) = (0..arm.dof()).find(|&j| !(arm.lower()[j].is_finite() && arm.upper()[j].is_finite()))
+        {
+            return Err(Error::InvalidInput(format!(
+                "arm joint '{}' has no finite limits (a continuous joint): motion planning samples within them; \
+                 give it limits in the URDF, or plan without the motion",
+                arm.joint_names()[j]
+            )));
+        }
         // The deadline also bounds each solve, not only the stages between them.
         // One too far off for an `Instant` (centuries) bounds nothing.
         let solver = SolverOptions {
