@@ -68,7 +68,8 @@ pub fn invalid(message: impl Into<String>) -> PyErr {
 
 /// A whole-number argument taken as `i128` and converted here, so that a
 /// negative or too large one raises `InvalidInputError` naming it (pyo3's
-/// own conversion to an unsigned type raises a bare `OverflowError`).
+/// own conversion to an unsigned type raises a bare `OverflowError`; one
+/// past i128, ±2**127, still does).
 pub fn whole<T: TryFrom<i128>>(v: i128, what: &str) -> PyResult<T> {
     T::try_from(v).map_err(|_| {
         invalid(format!("{what} must be a whole number ≥ 0 that fits {} bits, got {v}", 8 * std::mem::size_of::<T>()))

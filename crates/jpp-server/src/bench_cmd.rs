@@ -68,6 +68,11 @@ pub fn run(args: &BenchArgs) -> Result<String> {
     if args.planner_seeds.is_empty() {
         bail!("--planner-seeds needs at least one seed");
     }
+    if let Some(s) =
+        args.planner_seeds.iter().enumerate().find_map(|(i, s)| args.planner_seeds[..i].contains(s).then_some(s))
+    {
+        bail!("--planner-seeds lists {s} twice: a planner's runs of one trial would be two records of it");
+    }
     // Both places are made ready before the trials run (a full run takes
     // a quarter of an hour), so that a bad path fails at once.
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;

@@ -153,6 +153,9 @@ fn usage_errors_come_from_clap_with_status_2() {
         assert_eq!(run.status.code(), Some(2), "{seeds:?}");
         assert!(String::from_utf8_lossy(&run.stderr).contains("--planner-seeds"), "{seeds:?}");
     }
+    // A repeated seed is refused before any trial runs (its records would
+    // be two of one trial, which the report cannot pair).
+    assert_fails(&jpp(&["bench", "--planner-seeds", "0,1,0"]), "--planner-seeds lists 0 twice");
 }
 
 #[test]

@@ -234,7 +234,7 @@ pub fn compare<'a>(
             if by.insert((r.suite.as_str(), r.seed, r.trial, r.planner_seed), r).is_some() {
                 return Err(Error::Invalid(format!(
                     "the {side} run holds two records of {} trial {} (scene seed {}, planner seed {}): give each \
-                     side the records of one planner",
+                     side the records of one planner from one run",
                     r.suite, r.trial, r.seed, r.planner_seed
                 )));
             }

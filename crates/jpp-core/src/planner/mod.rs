@@ -378,14 +378,13 @@ impl PlannerOptions {
                 self.prior_cell
             )));
         }
+        // (What the motion planner would refuse after the solve; 0
+        // iterations is allowed: the straight edge only.)
         let m = &self.motion;
         for (name, v) in [("motion.step", m.step), ("motion.edge_resolution", m.edge_resolution)] {
-            if !(v.is_finite() && v > 0.0) {
+            if self.plan_motion && !(v.is_finite() && v > 0.0) {
                 return Err(Error::InvalidInput(format!("planner option {name} must be finite and > 0, got {v}")));
             }
-        }
-        if m.max_iterations == 0 {
-            return Err(Error::InvalidInput("planner option motion.max_iterations must be at least 1".into()));
         }
         if self.grasp_samples > MAX_GRASP_SAMPLES {
             return Err(Error::InvalidInput(format!(
@@ -398,7 +397,7 @@ impl PlannerOptions {
 }
 
 /// The most cells the footprint prior's grid over the table may have (a
-/// 1 m table at 0.3 mm; the default is 1 cm).
+/// 1 m square table at 0.32 mm; the default is 1 cm).
 const MAX_PRIOR_CELLS: f64 = 1e7;
 /// The most grasps the MDN prior may be asked to draw.
 const MAX_GRASP_SAMPLES: usize = 1_000_000;

@@ -118,7 +118,7 @@ pub struct SceneOptions {
     pub occlusion_thickness: f64,
     /// Voxel size of the object's collision points (metres).
     pub object_voxel: f64,
-    /// Most voxels of one scene SDF (about 28 bytes each): a cloud whose box
+    /// Most voxels of one scene SDF (about 30 bytes each): a cloud whose box
     /// needs more is an error naming its span, not gigabytes allocated (a
     /// stray point metres away, or a view of the whole room). The default
     /// is 20 times a 0.8 × 0.6 × 0.4 m scene at 5 mm.
@@ -389,6 +389,9 @@ fn shadow_gaps(
     spacing: f64,
     max_gap: f64,
 ) -> Result<Vec<Point3<f64>>> {
+    if cloud.is_empty() {
+        return Ok(vec![]);
+    }
     let k = (h / spacing).ceil().max(1.0) as usize;
     let cell = |x: f64, y: f64| ((x / h).floor() as i64, (y / h).floor() as i64);
     let mut top: std::collections::HashMap<(i64, i64), f64> = Default::default();

@@ -298,7 +298,8 @@ class PlannerClient:
         deadline and 5 s more if that is longer."""
         payload = request.SerializeToString()
         # (Zenoh takes no timeout past what its clock holds: at most 1e9 s.)
-        wait = max(self.timeout, min(request.deadline_s, 1e9) + 5.0)
+        d = request.deadline_s if math.isfinite(request.deadline_s) else 0.0  # (refused by the daemon at once)
+        wait = max(self.timeout, min(d, 1e9) + 5.0)
         start = time.monotonic()
         silent: list[str] = []
         while True:

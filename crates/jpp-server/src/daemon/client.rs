@@ -152,7 +152,10 @@ impl Client {
         // A daemon may plan until the request's deadline: wait that long (and
         // a margin) before taking its silence for absence.
         // (Zenoh takes no timeout past what its clock holds: at most 1e9 s.)
-        let deadline = Duration::try_from_secs_f64(req.deadline_s.min(1e9) + 5.0).unwrap_or_default();
+        let deadline = match req.deadline_s {
+            d if d.is_finite() => Duration::try_from_secs_f64(d.min(1e9) + 5.0).unwrap_or_default(),
+            _ => Duration::ZERO, // (refused by the daemon at once)
+        };
         let wait = self.timeout.max(deadline);
         let start = Instant::now();
         loop {
@@ -182,7 +185,8 @@ impl Client {
     }
 
     /// `UpdateScene` on every daemon; the first reply that is not OK, else
-    /// the first reply.
+    /// the first reply (a daemon shutting down, UNAVAILABLE, is passed over
+    /// where another one answered).
     pub fn update_scene(&self, req: &pb::SceneUpdate) -> Result<pb::SceneUpdateResponse, ClientError> {
         let key = &self.keys.scene_update;
         // Every daemon answers at once; a short wait bounds the cost of one

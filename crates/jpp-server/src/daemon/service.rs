@@ -50,8 +50,10 @@ struct StoredScene {
     placed: Vec<Vec<Point3<f64>>>,
     /// The scene model with its place SDF, once a plan has built it.
     model: Option<SceneModel>,
-    /// Bumped by every change, so a model built outside the lock is kept
-    /// only if the scene did not change meanwhile.
+    /// Set from the service's clock by every change (never reused, not
+    /// even by a scene deleted and made again under the same id), so a
+    /// model built outside the lock is kept only if the scene did not
+    /// change meanwhile.
     version: u64,
     /// When it was last used, for eviction.
     used: u64,
@@ -256,8 +258,8 @@ impl Service {
             scenes.remove(id);
             return Ok(info);
         }
-        s.version += 1;
-        s.used = self.tick();
+        s.version = self.tick();
+        s.used = s.version;
         let info = s.info(id);
         scenes.insert(id.to_string(), s);
         self.evict(&mut scenes, id);
@@ -518,8 +520,12 @@ mod tests {
             scene_id: "a".into(),
             ops: vec![op(pb::scene_op::Op::Delete(true)), op(pb::scene_op::Op::SetTable(table))],
         };
+        let before = lock(&s.scenes)["a"].version;
         let info = s.update_scene(&reset).scene.unwrap();
         assert!(!info.deleted);
+        // A new version, not the first one again: a plan that built the old
+        // scene's SDF meanwhile must not cache it into the new one.
+        assert!(lock(&s.scenes)["a"].version > before);
         assert_eq!((info.place_points, info.table), (0, Some(table)));
         assert_eq!(s.status().scenes.len(), 1);
         // A delete last drops it.
