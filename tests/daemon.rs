@@ -336,6 +336,8 @@ fn bad_requests_are_answered_with_errors_and_the_daemon_keeps_serving() {
         (10, 3),
         "10 carried out (or refused by the service), 2 undecodable, 1 past its deadline in the queue"
     );
+    // What a client must wait for a plan that sets no deadline.
+    assert_eq!(s.default_deadline_s, Config::default().default_deadline_s);
     c.close().unwrap();
     d.shutdown().unwrap();
 }

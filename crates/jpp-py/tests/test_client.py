@@ -134,6 +134,20 @@ def test_pose_message_round_trips() -> None:
         assert min(np.abs(got - q).max(), np.abs(got + q).max()) < 1e-12
 
 
+def test_a_plan_is_waited_for_until_its_deadline_or_the_daemons_default(client: PlannerClient) -> None:
+    from jpp.client import _plan_wait
+
+    assert _plan_wait(60.0, 0.0, 30.0) == 60.0
+    assert _plan_wait(60.0, 0.0, 120.0) == 125.0  # a daemon configured to plan longer
+    assert _plan_wait(60.0, 90.0, 30.0) == 95.0  # the request's own deadline wins
+    assert _plan_wait(60.0, 0.0, 0.0) == 60.0  # a daemon that does not say
+    for refused in (-1.0, float("nan"), float("inf")):
+        assert _plan_wait(60.0, refused, 30.0) == 60.0
+    # The daemon says its default (the test daemon's is the configured 30 s).
+    (status,) = client.status()
+    assert status.default_deadline_s == 30.0
+
+
 def test_a_daemon_shutting_down_does_not_fail_a_scene_update_the_others_applied() -> None:
     from jpp.client import _update_reply
 

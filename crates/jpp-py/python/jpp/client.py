@@ -81,6 +81,18 @@ def _raise_for(status: Any, daemon_id: str) -> None:
     raise cls(code, status.message, daemon_id)
 
 
+def _plan_wait(timeout: float, deadline_s: float, default_s: float) -> float:
+    """How long to wait for one daemon's answer to a plan before taking its
+    silence for absence: ``timeout``, or the plan's deadline (the request's,
+    or the daemon's default for one that sets none) and 5 s if longer. A
+    deadline the daemon refuses at once (negative, not finite) waits
+    ``timeout``; Zenoh takes no timeout past 1e9 s."""
+    d = default_s if deadline_s == 0 else deadline_s
+    if not (math.isfinite(d) and d >= 0):
+        return timeout
+    return max(timeout, min(d, 1e9) + 5.0)
+
+
 def _update_reply(codes: Sequence[int]) -> int:
     """Which of the daemons' answers to a scene update counts: the first
     error, else the first answer. A daemon shutting down (UNAVAILABLE) is
@@ -294,12 +306,11 @@ class PlannerClient:
     def plan_request(self, request: Any) -> Any:
         """Sends a ``jpp.v1.PlanRequest``; returns the ``PlanResponse`` (any code).
 
-        Each daemon gets ``timeout`` seconds to answer, or the request's
-        deadline and 5 s more if that is longer."""
+        Each daemon gets ``timeout`` seconds to answer, or the plan's
+        deadline (the request's, else the daemon's default) and 5 s more if
+        that is longer."""
         payload = request.SerializeToString()
-        # (Zenoh takes no timeout past what its clock holds: at most 1e9 s.)
-        d = request.deadline_s if math.isfinite(request.deadline_s) else 0.0  # (refused by the daemon at once)
-        wait = max(self.timeout, min(d, 1e9) + 5.0)
+        wait = self.timeout
         start = time.monotonic()
         silent: list[str] = []
         while True:
@@ -310,6 +321,7 @@ class PlannerClient:
             busy = None
             for s in daemons:
                 key = f"{self._prefix}/daemon/{s.daemon_id}/plan"
+                wait = _plan_wait(self.timeout, request.deadline_s, s.default_deadline_s)
                 replies = self._query(key, payload, all_=False, timeout=wait)
                 if not replies:
                     silent.append(s.daemon_id)  # left, or planning past `wait`: try the next

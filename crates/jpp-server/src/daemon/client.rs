@@ -145,18 +145,10 @@ impl Client {
     /// `Plan`: to the least loaded daemon that answers the status query,
     /// then the next ones while they answer busy or shutting down; if none
     /// answers, again until `retry_for` has passed. Each daemon gets
-    /// `timeout`, or the request's deadline and 5 s if that is longer.
+    /// [`plan_wait`]: `timeout`, or the plan's deadline and 5 s if longer.
     pub fn plan(&self, req: &pb::PlanRequest) -> Result<pb::PlanResponse, ClientError> {
         let code = |r: &pb::PlanResponse| r.status.as_ref().map_or(pb::Code::Ok as i32, |s| s.code);
         let payload = req.encode_to_vec();
-        // A daemon may plan until the request's deadline: wait that long (and
-        // a margin) before taking its silence for absence.
-        // (Zenoh takes no timeout past what its clock holds: at most 1e9 s.)
-        let deadline = match req.deadline_s {
-            d if d.is_finite() => Duration::try_from_secs_f64(d.min(1e9) + 5.0).unwrap_or_default(),
-            _ => Duration::ZERO, // (refused by the daemon at once)
-        };
-        let wait = self.timeout.max(deadline);
         let start = Instant::now();
         loop {
             let mut daemons: Vec<pb::ServiceStatus> =
@@ -165,6 +157,7 @@ impl Client {
             let mut busy = None;
             for s in daemons {
                 let key = self.keys.daemon_plan(&s.daemon_id);
+                let wait = plan_wait(self.timeout, req.deadline_s, s.default_deadline_s);
                 let Some(b) = self.query_for(&key, payload.clone(), false, wait)?.into_iter().next() else { continue };
                 let r: pb::PlanResponse = Self::decode(&key, &b)?;
                 match code(&r) {
@@ -226,6 +219,21 @@ impl Client {
     }
 }
 
+/// How long to wait for one daemon's answer to a plan before taking its
+/// silence for absence: `timeout`, or the plan's deadline and a 5 s margin
+/// if that is longer. The plan's deadline is the request's, or for one
+/// that sets none (0), the daemon's default (`ServiceStatus`). A deadline
+/// the daemon refuses at once (negative, not finite) waits `timeout`.
+fn plan_wait(timeout: Duration, deadline_s: f64, default_s: f64) -> Duration {
+    let d = if deadline_s == 0.0 { default_s } else { deadline_s };
+    // (Zenoh takes no timeout past what its clock holds: at most 1e9 s.)
+    let deadline = match d {
+        d if d.is_finite() && d >= 0.0 => Duration::try_from_secs_f64(d.min(1e9) + 5.0).unwrap_or_default(),
+        _ => Duration::ZERO,
+    };
+    timeout.max(deadline)
+}
+
 /// Which of the daemons' answers to a scene update the caller gets: the
 /// first error, else the first answer. A daemon that is shutting down
 /// (UNAVAILABLE) is passed over where another one answered: the update is
@@ -247,6 +255,20 @@ mod tests {
             status: Some(pb::RpcStatus { code: code as i32, message: String::new() }),
             ..Default::default()
         }
+    }
+
+    #[test]
+    fn a_plan_is_waited_for_until_its_deadline_or_the_daemons_default() {
+        let s = Duration::from_secs_f64;
+        let t = s(60.0);
+        assert_eq!(plan_wait(t, 0.0, 30.0), t, "the daemon's 30 s default is within the timeout");
+        assert_eq!(plan_wait(t, 0.0, 120.0), s(125.0), "a daemon configured to plan longer is waited for");
+        assert_eq!(plan_wait(t, 90.0, 30.0), s(95.0), "the request's own deadline wins");
+        assert_eq!(plan_wait(t, 0.0, 0.0), t, "a daemon that does not say");
+        for refused in [-1.0, f64::NAN, f64::INFINITY] {
+            assert_eq!(plan_wait(t, refused, 30.0), t, "{refused}");
+        }
+        assert_eq!(plan_wait(t, 1e20, 30.0), s(1e9 + 5.0), "capped where Zenoh's clock ends");
     }
 
     #[test]

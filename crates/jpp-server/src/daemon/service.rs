@@ -410,6 +410,7 @@ impl Service {
             requests_rejected: c.rejected,
             scene_memory_bytes: infos.iter().map(|s| s.memory_bytes).sum(),
             scene_memory_limit: self.opts.scene_memory_limit,
+            default_deadline_s: self.opts.default_deadline.as_secs_f64(),
             scenes: infos,
             ..Default::default()
         }
