@@ -9,6 +9,7 @@
 
 pub mod client;
 pub mod config;
+mod gate;
 pub mod log;
 pub mod replay;
 pub mod server;

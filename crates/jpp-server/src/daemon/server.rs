@@ -9,10 +9,10 @@
 //! of their own, so they never wait behind plans.
 
 use std::collections::BTreeMap;
-use std::sync::atomic::{AtomicBool, AtomicU32, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicU32, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use anyhow::{Context, Result};
 use jpp_core::planner::Planner;
@@ -22,6 +22,7 @@ use zenoh::query::{Query, Queryable};
 use zenoh::sample::Sample;
 
 use super::config::Config;
+use super::gate::Gate;
 use super::log::{McapLog, plan_scene, topic};
 use super::service::Service;
 use crate::api::{self, ApiError, pb};
@@ -81,7 +82,8 @@ struct Shared {
     busy: AtomicUsize,
     /// Plan requests taken and not yet answered (queued + planning).
     taken: AtomicUsize,
-    stopping: AtomicBool,
+    /// Closed when the daemon stops: no job is queued after that.
+    gate: Gate,
     seq: AtomicU32,
     started: Instant,
 }
@@ -131,7 +133,7 @@ impl Shared {
         s.uptime_s = self.started.elapsed().as_secs_f64();
         s.log_path =
             self.log.as_ref().and_then(|l| l.files().last().map(|p| p.display().to_string())).unwrap_or_default();
-        s.shutting_down = self.stopping.load(Ordering::Relaxed);
+        s.shutting_down = self.gate.is_closed();
         s
     }
 
@@ -158,15 +160,16 @@ impl Shared {
             }
             Ok(())
         });
-        if self.stopping.load(Ordering::Relaxed) {
+        let unavailable = || ApiError { code: pb::Code::Unavailable, message: "the daemon is shutting down".into() };
+        let Some(open) = self.gate.enter() else {
             self.service.count_rejected();
-            let e = ApiError { code: pb::Code::Unavailable, message: "the daemon is shutting down".into() };
-            return self.plan_error(&query, seq, req.request_id.clone(), &e);
-        }
+            return self.plan_error(&query, seq, req.request_id.clone(), &unavailable());
+        };
         // Admission: at most `workers + queue` requests taken at once.
         let capacity = self.workers + self.queue;
         let taken = self.taken.fetch_update(Ordering::AcqRel, Ordering::Acquire, |n| (n < capacity).then_some(n + 1));
         if taken.is_err() {
+            drop(open);
             self.service.count_rejected();
             let e = ApiError {
                 code: pb::Code::ResourceExhausted,
@@ -175,12 +178,11 @@ impl Shared {
             return self.plan_error(&query, seq, req.request_id.clone(), &e);
         }
         let id = req.request_id.clone();
-        if let Err(flume::SendError(Job::Plan { query, .. })) =
-            tx.send(Job::Plan { query, req: Box::new(req), received, seq })
-        {
+        let sent = tx.send(Job::Plan { query, req: Box::new(req), received, seq });
+        drop(open);
+        if let Err(flume::SendError(Job::Plan { query, .. })) = sent {
             self.taken.fetch_sub(1, Ordering::AcqRel);
-            let e = ApiError { code: pb::Code::Unavailable, message: "the daemon is shutting down".into() };
-            self.plan_error(&query, seq, id, &e);
+            self.plan_error(&query, seq, id, &unavailable());
         }
     }
 
@@ -209,10 +211,10 @@ impl Shared {
                     code: pb::Code::Unavailable,
                     message: "the daemon is shutting down: the update was not applied here".into(),
                 };
-                if self.stopping.load(Ordering::Relaxed) {
-                    return reply_err(stopping());
-                }
-                match tx.try_send(Job::Update { query: Some(query.clone()), req, seq }) {
+                let Some(open) = self.gate.enter() else { return reply_err(stopping()) };
+                let sent = tx.try_send(Job::Update { query: Some(query.clone()), req, seq });
+                drop(open);
+                match sent {
                     Ok(()) => {}
                     Err(flume::TrySendError::Full(_)) => reply_err(ApiError {
                         code: pb::Code::ResourceExhausted,
@@ -249,7 +251,12 @@ impl Shared {
             op: Some(pb::scene_op::Op::SetCloud(pb::SetCloud { role: role as i32, cloud: Some(cloud) })),
         };
         let req = pb::SceneUpdate { scene_id, ops: vec![op] };
-        if tx.try_send(Job::Update { query: None, req, seq }).is_err() {
+        let Some(open) = self.gate.enter() else {
+            return eprintln!("warning: {key}: the daemon is shutting down, cloud dropped");
+        };
+        let sent = tx.try_send(Job::Update { query: None, req, seq });
+        drop(open);
+        if sent.is_err() {
             eprintln!("warning: {key}: scene updates queue full, cloud dropped");
         }
     }
@@ -260,25 +267,12 @@ impl Shared {
         self.reply(&query, &s);
     }
 
-    /// The next job, or `None` once the daemon stops and the queue is empty
-    /// (Zenoh may hold a withdrawn queryable's callback, and with it a
-    /// sender, until the session closes).
-    fn next(&self, rx: &flume::Receiver<Job>) -> Option<Job> {
-        loop {
-            match rx.recv_timeout(Duration::from_millis(50)) {
-                Ok(job) => return Some(job),
-                Err(flume::RecvTimeoutError::Timeout) if !self.stopping.load(Ordering::Relaxed) => {}
-                Err(_) => return None,
-            }
-        }
-    }
-
     /// A worker: plans until the daemon stops. The slot is given back just
     /// before the reply is sent (a client that sends its next request the
     /// moment it has the reply must find the daemon free); logging and
     /// publishing come after.
     fn work(&self, rx: &flume::Receiver<Job>) {
-        while let Some(job) = self.next(rx) {
+        while let Some(job) = self.gate.next(rx) {
             let Job::Plan { query, req, received, seq } = job else { continue };
             let (resp, planned) = self.plan_job(&req, received);
             self.taken.fetch_sub(1, Ordering::AcqRel);
@@ -311,7 +305,7 @@ impl Shared {
             };
             (resp, false)
         };
-        if self.stopping.load(Ordering::Relaxed) {
+        if self.gate.is_closed() {
             return refuse(pb::Code::Unavailable, "cancelled: the daemon is shutting down".into());
         }
         if let Ok(d) = self.service.deadline(req)
@@ -333,7 +327,7 @@ impl Shared {
 
     /// The scene thread: applies updates in order.
     fn scenes(&self, rx: &flume::Receiver<Job>) {
-        while let Some(job) = self.next(rx) {
+        while let Some(job) = self.gate.next(rx) {
             let Job::Update { query, req, seq } = job else { continue };
             self.log(|l| {
                 l.proto(topic::SCENE_UPDATE, seq, &req)?;
@@ -398,7 +392,7 @@ impl Daemon {
             queue: cfg.queue,
             busy: AtomicUsize::new(0),
             taken: AtomicUsize::new(0),
-            stopping: AtomicBool::new(false),
+            gate: Gate::default(),
             seq: AtomicU32::new(0),
             started: Instant::now(),
         });
@@ -465,10 +459,11 @@ impl Daemon {
     fn stop(&mut self) -> Result<()> {
         let Some(senders) = self.senders.take() else { return Ok(()) };
         // New queries are answered UNAVAILABLE from here on (clients go to
-        // another daemon); the queryables stay declared until the running
+        // another daemon), and the gate waits for a callback that is queueing
+        // a job, so the workers see it; the queryables stay declared until the running
         // plans are answered, since Zenoh drops replies to a query whose
         // queryable is gone.
-        self.shared.stopping.store(true, Ordering::Relaxed);
+        self.shared.gate.close();
         drop(senders);
         for t in self.threads.drain(..) {
             let _ = t.join();
