@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use jpp_e2e::{read_npy_f32, write_npy, write_ply};
 use jpp_sdf::{Fill, Grid, Sdf};
-use jpp_server::sdf_cmd::{FillArg, SdfArgs, SdfMeta, run};
+use jpp_server::sdf_cmd::{FillArg, SdfArgs, SdfMeta, run, unused_flags};
 use nalgebra::Point3;
 
 /// A small random-looking cloud (f32-exact coordinates) with a few points
@@ -30,7 +30,7 @@ fn args(cloud: PathBuf, out: PathBuf, fill: FillArg) -> SdfArgs {
         max: [0.4, 0.4, 0.4],
         fill,
         camera: Some([1.0, -0.5, 1.5]),
-        thickness: 0.08,
+        thickness: Some(0.08),
         table_z: Some(0.12),
         truncation: 0.17,
         max_voxels: 1000,
@@ -73,11 +73,13 @@ fn every_cloud_format_gives_the_in_memory_field_and_the_brute_force_distances() 
         let a = args(PathBuf::new(), PathBuf::new(), fill_arg);
         let fill = match fill_arg {
             FillArg::None => Fill::Surface,
-            FillArg::Occlusion => Fill::Occlusion { camera: Point3::from(a.camera.unwrap()), thickness: a.thickness },
+            FillArg::Occlusion => {
+                Fill::Occlusion { camera: Point3::from(a.camera.unwrap()), thickness: a.thickness.unwrap() }
+            }
             FillArg::Support => Fill::Support { table_z: a.table_z.unwrap() },
             FillArg::Tabletop => Fill::Tabletop {
                 camera: Point3::from(a.camera.unwrap()),
-                thickness: a.thickness,
+                thickness: a.thickness.unwrap(),
                 table_z: a.table_z.unwrap(),
             },
         };
@@ -135,4 +137,29 @@ fn a_fill_without_its_camera_or_table_is_a_clear_error() {
         assert!(e.contains(says), "{fill:?}: {e}");
         assert!(!out.exists(), "nothing is written");
     }
+}
+
+#[test]
+fn a_flag_the_fill_does_not_use_is_named_and_nothing_else_is() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = |fill| args(dir.path().join("c.ply"), dir.path().join("o.npy"), fill);
+    // `args` gives --camera, --thickness and --table-z.
+    for (fill, ignored) in [
+        (FillArg::None, &["--camera", "--thickness", "--table-z"][..]),
+        (FillArg::Occlusion, &["--table-z"][..]),
+        (FillArg::Support, &["--camera", "--thickness"][..]),
+        (FillArg::Tabletop, &[][..]),
+    ] {
+        let w = unused_flags(&a(fill));
+        assert_eq!(w.len(), ignored.len(), "{fill:?}: {w:?}");
+        for (w, flag) in w.iter().zip(ignored) {
+            assert!(w.starts_with(flag) && w.contains("ignore"), "{fill:?}: {w}");
+        }
+    }
+    // Flags not given are not warned about.
+    let bare = SdfArgs { camera: None, thickness: None, table_z: None, ..a(FillArg::None) };
+    assert!(unused_flags(&bare).is_empty());
+    // An ignored --table-z still places the PNG's slice, and says so.
+    let png = SdfArgs { png: Some(dir.path().join("s.png")), ..a(FillArg::Occlusion) };
+    assert!(unused_flags(&png)[0].contains("--png slice"), "{:?}", unused_flags(&png));
 }

@@ -8,7 +8,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::arrays;
-use crate::errors::{invalid, to_py};
+use crate::errors::{invalid, to_py, whole};
 use jpp_core::sdf::{self, Fill, Grid, Update};
 
 /// A signed distance field (metres) built from point-cloud occupancy on a
@@ -31,7 +31,31 @@ struct State {
     last: Update,
 }
 
-fn fill_of(name: &str, camera: Option<[f64; 3]>, thickness: f64, table_z: Option<f64>) -> PyResult<Fill> {
+/// The fill named `name`, and a warning for each argument given that it
+/// does not use.
+fn fill_of(
+    name: &str,
+    camera: Option<[f64; 3]>,
+    thickness: Option<f64>,
+    table_z: Option<f64>,
+) -> PyResult<(Fill, Vec<String>)> {
+    let (uses_camera, uses_table) = match name {
+        "occlusion" => (true, false),
+        "support" => (false, true),
+        "tabletop" => (true, true),
+        _ => (false, false),
+    };
+    let mut ignored = vec![];
+    if !uses_camera && camera.is_some() {
+        ignored.push("camera is used by fill='occlusion' and 'tabletop' only; it is ignored here");
+    }
+    if !uses_camera && thickness.is_some() {
+        ignored.push("thickness is used by fill='occlusion' and 'tabletop' only; it is ignored here");
+    }
+    if !uses_table && table_z.is_some() {
+        ignored.push("table_z is used by fill='support' and 'tabletop' only; it is ignored here");
+    }
+    let thickness = thickness.unwrap_or(0.03);
     let fill = match name {
         "none" | "surface" => Fill::Surface,
         "occlusion" => Fill::Occlusion {
@@ -49,7 +73,7 @@ fn fill_of(name: &str, camera: Option<[f64; 3]>, thickness: f64, table_z: Option
         }
     };
     fill.validate().map_err(|e| invalid(e.to_string()))?;
-    Ok(fill)
+    Ok((fill, ignored.into_iter().map(String::from).collect()))
 }
 
 fn update_dict<'py>(py: Python<'py>, u: &Update) -> PyResult<Bound<'py, PyDict>> {
@@ -106,15 +130,20 @@ impl Sdf {
     /// `bounds = (min_xyz, max_xyz)` with cubic voxels of `voxel_size`.
     ///
     /// `fill` marks voxels beyond the seen surface as occupied: `"none"`
-    /// (the surface only), `"occlusion"` (up to `thickness` behind the
-    /// surface as seen from `camera`), `"support"` (down to the plane
-    /// `z = table_z`) or `"tabletop"` (both: behind the surface, and down
-    /// to the table under that). A NaN or infinite point is an error unless
+    /// (the surface only), `"occlusion"` (up to `thickness`, default 3 cm,
+    /// behind the surface as seen from `camera`), `"support"` (down to the
+    /// plane `z = table_z`) or `"tabletop"` (both: behind the surface, and
+    /// down to the table under that); an argument the fill does not use
+    /// raises a `UserWarning`. A NaN or infinite point is an error unless
     /// `drop_non_finite=True`, which drops (and counts) them, as a depth
     /// camera's missing returns; points outside the grid are dropped and
-    /// counted in `last_update`.
+    /// counted in `last_update`. A grid of more than `max_voxels` voxels is
+    /// refused before anything is allocated. A voxel holds about 28 bytes
+    /// (distance and gradient, count, distance, transform buffer), so the
+    /// default of 20 million, as for `jpp sdf`, is about 0.6 GB: a 0.8 m
+    /// cube at 3 mm.
     #[staticmethod]
-    #[pyo3(signature = (points, voxel_size, bounds, truncation=0.1, fill="none", camera=None, thickness=0.03, table_z=None, drop_non_finite=false))]
+    #[pyo3(signature = (points, voxel_size, bounds, truncation=0.1, fill="none", camera=None, thickness=None, table_z=None, drop_non_finite=false, max_voxels=20_000_000))]
     #[allow(clippy::too_many_arguments)]
     fn from_cloud(
         py: Python<'_>,
@@ -124,21 +153,32 @@ impl Sdf {
         truncation: f64,
         fill: &str,
         camera: Option<Bound<'_, PyAny>>,
-        thickness: f64,
+        thickness: Option<f64>,
         table_z: Option<f64>,
         drop_non_finite: bool,
+        max_voxels: i128,
     ) -> PyResult<Self> {
+        let max_voxels: usize = whole(max_voxels, "max_voxels")?;
         let b = arrays::bounds(bounds)?;
         let camera = camera.map(|c| arrays::fixed::<3>(&c, "camera")).transpose()?;
-        let fill = fill_of(fill, camera, thickness, table_z)?;
+        let (fill, ignored) = fill_of(fill, camera, thickness, table_z)?;
+        for w in ignored {
+            PyErr::warn(py, &py.get_type::<pyo3::exceptions::PyUserWarning>(), &std::ffi::CString::new(w)?, 1)?;
+        }
         let (lo, hi) = (nalgebra::Point3::from(b[0]), nalgebra::Point3::from(b[1]));
+        let grid = Grid::from_bounds(lo, hi, voxel_size).map_err(|e| to_py(e.into()))?;
+        if grid.len() > max_voxels {
+            return Err(invalid(format!(
+                "a grid of {:?} voxels ({}) is over max_voxels ({max_voxels}): coarsen voxel_size, shrink bounds \
+                 or raise max_voxels (about 28 bytes a voxel)",
+                grid.dims(),
+                grid.len()
+            )));
+        }
         let (inner, update) = arrays::with_points(points, "points", !drop_non_finite, |pts| {
-            py.detach(|| -> jpp_core::Result<_> {
-                let grid = Grid::from_bounds(lo, hi, voxel_size)?;
-                Ok(sdf::Sdf::from_points(grid, truncation, pts, &fill)?)
-            })
+            py.detach(|| sdf::Sdf::from_points(grid, truncation, pts, &fill))
         })?
-        .map_err(to_py)?;
+        .map_err(|e| to_py(e.into()))?;
         Ok(Self { state: RwLock::new(State { sdf: inner, last: update }), fill, drop_non_finite })
     }
 

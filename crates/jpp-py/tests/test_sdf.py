@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -136,6 +138,22 @@ def test_bad_input_is_named() -> None:
         jpp.Sdf.from_cloud([[0.01, 0.01, 0.01]], H, BOUNDS, fill="tabletop", camera=(0.0, 0.0, 1.0))
     with pytest.raises(jpp.InvalidInputError, match="unknown fill"):
         jpp.Sdf.from_cloud([[0.01, 0.01, 0.01]], H, BOUNDS, fill="solid")
+    # A grid over the byte budget is refused before it is allocated: 10 m at 1 cm is 1e9 voxels (28 GB).
+    with pytest.raises(jpp.InvalidInputError, match=r"\[1000, 1000, 1000\] voxels \(1000000000\) is over max_voxels"):
+        jpp.Sdf.from_cloud([[0.01, 0.01, 0.01]], 0.01, ((0, 0, 0), (10, 10, 10)))
+    with pytest.raises(jpp.InvalidInputError, match="over max_voxels"):
+        jpp.Sdf.from_cloud([[0.01, 0.01, 0.01]], H, BOUNDS, max_voxels=10)
+    with pytest.raises(jpp.InvalidInputError, match="max_voxels must be a whole number"):
+        jpp.Sdf.from_cloud([[0.01, 0.01, 0.01]], H, BOUNDS, max_voxels=-1)
+    # An argument the fill does not use is named in a warning, and the field is the fill's own.
+    plain = jpp.Sdf.from_cloud([[0.05, 0.05, 0.05]], H, BOUNDS)
+    with pytest.warns(UserWarning) as caught:
+        ignored = jpp.Sdf.from_cloud([[0.05, 0.05, 0.05]], H, BOUNDS, camera=(0, 0, 1), thickness=0.05, table_z=0.0)
+    assert [str(w.message).split(" ")[0] for w in caught] == ["camera", "thickness", "table_z"]
+    np.testing.assert_array_equal(ignored.distances(), plain.distances())
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        jpp.Sdf.from_cloud([[0.05, 0.05, 0.05]], H, BOUNDS, fill="tabletop", camera=(0, 0, 1), thickness=0.05, table_z=0.0)
     # A depth camera's missing returns can be dropped instead, and are counted.
     sdf = jpp.Sdf.from_cloud([[0.01, 0.01, 0.01], [np.nan, 0.0, 0.0], [5.0, 5.0, 5.0]], H, BOUNDS, drop_non_finite=True)
     assert sdf.last_update == {**sdf.last_update, "used": 1, "non_finite": 1, "outside": 1}

@@ -47,10 +47,12 @@ pub struct SdfArgs {
     /// Camera origin X,Y,Z (metres); required by --fill occlusion and tabletop.
     #[arg(long, value_parser = parse_xyz, allow_hyphen_values = true)]
     pub camera: Option<[f64; 3]>,
-    /// Depth of solid behind each seen surface for --fill occlusion and tabletop (metres).
-    #[arg(long, default_value_t = 0.03)]
-    pub thickness: f64,
-    /// Table plane height (metres); required by --fill support and tabletop.
+    /// Depth of solid behind each seen surface for --fill occlusion and
+    /// tabletop (metres) [default: 0.03].
+    #[arg(long)]
+    pub thickness: Option<f64>,
+    /// Table plane height (metres); required by --fill support and tabletop
+    /// (also the default height of --png's slice).
     #[arg(long, allow_hyphen_values = true)]
     pub table_z: Option<f64>,
     /// Distances are clamped to ± this (metres).
@@ -128,16 +130,42 @@ pub struct SdfReport {
     pub meta_path: PathBuf,
 }
 
+/// `--thickness` when not given (metres).
+pub const DEFAULT_THICKNESS: f64 = 0.03;
+
+/// A warning for each flag given that `--fill` does not use (the run goes on).
+pub fn unused_flags(args: &SdfArgs) -> Vec<String> {
+    let (camera, table) = match args.fill {
+        FillArg::None => (false, false),
+        FillArg::Occlusion => (true, false),
+        FillArg::Support => (false, true),
+        FillArg::Tabletop => (true, true),
+    };
+    let mut out = vec![];
+    if !camera && args.camera.is_some() {
+        out.push("--camera is used by --fill occlusion and tabletop only; it is ignored here".to_string());
+    }
+    if !camera && args.thickness.is_some() {
+        out.push("--thickness is used by --fill occlusion and tabletop only; it is ignored here".to_string());
+    }
+    if !table && args.table_z.is_some() {
+        let png = if args.png.is_some() && args.slice_z.is_none() { " (it still sets the --png slice)" } else { "" };
+        out.push(format!("--table-z is used by --fill support and tabletop only; the fill ignores it{png}"));
+    }
+    out
+}
+
 /// Runs `jpp sdf`.
 pub fn run(args: &SdfArgs) -> Result<SdfReport> {
-    if args.camera.is_some() && matches!(args.fill, FillArg::None | FillArg::Support) {
-        eprintln!("warning: --camera is used by --fill occlusion and tabletop only; it is ignored here");
+    for w in unused_flags(args) {
+        eprintln!("warning: {w}");
     }
+    let thickness = args.thickness.unwrap_or(DEFAULT_THICKNESS);
     let fill = match args.fill {
         FillArg::None => Fill::Surface,
         FillArg::Occlusion => {
             let Some(c) = args.camera else { bail!("--fill occlusion needs --camera X,Y,Z") };
-            Fill::Occlusion { camera: Point3::from(c), thickness: args.thickness }
+            Fill::Occlusion { camera: Point3::from(c), thickness }
         }
         FillArg::Support => {
             let Some(table_z) = args.table_z else { bail!("--fill support needs --table-z Z") };
@@ -146,7 +174,7 @@ pub fn run(args: &SdfArgs) -> Result<SdfReport> {
         FillArg::Tabletop => {
             let Some(c) = args.camera else { bail!("--fill tabletop needs --camera X,Y,Z") };
             let Some(table_z) = args.table_z else { bail!("--fill tabletop needs --table-z Z") };
-            Fill::Tabletop { camera: Point3::from(c), thickness: args.thickness, table_z }
+            Fill::Tabletop { camera: Point3::from(c), thickness, table_z }
         }
     };
     fill.validate()?;

@@ -56,9 +56,10 @@ class Sdf:
         truncation: float = 0.1,
         fill: str = "none",
         camera: npt.ArrayLike | None = None,
-        thickness: float = 0.03,
+        thickness: float | None = None,
         table_z: float | None = None,
         drop_non_finite: bool = False,
+        max_voxels: int = 20_000_000,
     ) -> Sdf: ...
     def query(self, points: npt.ArrayLike) -> tuple[_F64, _F64]: ...
     def add(self, points: npt.ArrayLike) -> dict[str, int]: ...
