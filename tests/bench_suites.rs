@@ -58,6 +58,9 @@ fn a_short_run_records_every_step_and_writes_a_report() {
     let summaries = summarise(&records);
     assert_eq!(summaries.len(), 2);
     assert_eq!(summaries[0].trials, 3);
+    // The inline trial is rated over its four cups, however far it got.
+    assert_eq!((records[2].sequence, summaries[1].steps), (4, 4));
+    assert_eq!(summaries[1].attempted, records[2].steps.len());
     // Place successes per planner seed add up to the suite's.
     let by_seed = &summaries[0].places_by_seed;
     assert_eq!(by_seed.keys().copied().collect::<Vec<_>>(), [0, 5]);
@@ -149,6 +152,11 @@ fn denser_scenes_add_the_asked_clutter_on_the_place_table() {
     }
     let err = trial_scene_with(Suite::ClutterPack, 1, 5, Split::Test, 1).unwrap_err().to_string();
     assert!(err.contains("clutter-pack takes no extra place clutter"), "{err}");
+    // A count past any table (a sweep's `extra_place_clutter=1e30` is usize::MAX) is refused, not wrapped.
+    for n in [jpp_sim::bench::MAX_EXTRA_PLACE_CLUTTER + 1, usize::MAX] {
+        let err = trial_scene_with(Suite::UnreachableTarget, 0, 1, Split::Test, n).unwrap_err().to_string();
+        assert!(err.contains("at most"), "{n}: {err}");
+    }
 }
 
 #[test]

@@ -125,7 +125,9 @@ pub fn run(args: &BenchArgs) -> Result<String> {
          jpp-sim's thresholds (crates/jpp-sim/README.md). A step succeeds when the grasp holds, the object \
          comes to rest within 5 cm of the planned pose, upright, with no clutter tipped or moved more than \
          3 cm, and the arm neither collides nor leaves its reach; a step with no plan counts as failed for the \
-         grasp and the place. The paper's numbers are from a real robot. What fails most and why, and what \
+         grasp and the place, and so does every step of a sequence (inline, stack) after a failed one, not \
+         attempted. Plan times start with the clouds (the SDFs are built in them) and are over the steps \
+         attempted; medians of an even count are the mean of the middle two. The paper's numbers are from a real robot. What fails most and why, and what \
          to do about it: [results_analysis.md](results_analysis.md) (written by hand; this file is \
          regenerated).\n",
         args.suite,
@@ -193,6 +195,7 @@ mod tests {
             planner_seed: 0,
             place_clutter: 0,
             steps: vec![],
+            sequence: 5,
         };
         let path = dir.path().join("trials.json");
         let err = keep_finished(&path, &[record(0), record(1)], "stack trial 2", anyhow::anyhow!("no scene"));

@@ -164,6 +164,20 @@ pub struct TrialRecord {
     pub place_clutter: usize,
     /// The steps, in order (a sequence stops at the first failed step).
     pub steps: Vec<StepRecord>,
+    /// Steps the trial asks for (the suite's sequence: 4 cups, 5 blocks,
+    /// else 1); those after a failed step were not attempted and count as
+    /// failed. 0 in records written before it was kept: see
+    /// [`TrialRecord::steps_asked`].
+    #[serde(default)]
+    pub sequence: usize,
+}
+
+impl TrialRecord {
+    /// Steps the trial asks for: [`sequence`](Self::sequence), or for an
+    /// older record the steps it holds.
+    pub fn steps_asked(&self) -> usize {
+        self.sequence.max(self.steps.len())
+    }
 }
 
 /// The targets of `unreachable-target` and `clutter-pack` (no lying
@@ -264,6 +278,12 @@ pub fn trial_scene_in(suite: Suite, k: usize, seed: u64, split: Split) -> Result
     trial_scene_with(suite, k, seed, split, 0)
 }
 
+/// The most [`trial_scene_with`] adds. The densest sweep measured used 3
+/// (7–10 objects); with 8, 10 of the 60 trials of seeds 1 and 2026 still
+/// find room on the table (the others answer that there is no free spot),
+/// and more would fit almost none.
+pub const MAX_EXTRA_PLACE_CLUTTER: usize = 8;
+
 /// [`trial_scene_in`] with `extra_place_clutter` more clutter objects on
 /// the place table than `unreachable-target`'s own 4–7: the benchmark's
 /// scenes made denser, to measure how the planners' difference depends on
@@ -280,6 +300,12 @@ pub fn trial_scene_with(
     split: Split,
     extra_place_clutter: usize,
 ) -> Result<(Scene, Vec<(String, Task)>)> {
+    if extra_place_clutter > MAX_EXTRA_PLACE_CLUTTER {
+        return Err(Error::Invalid(format!(
+            "extra place clutter {extra_place_clutter}: at most {MAX_EXTRA_PLACE_CLUTTER} more objects fit the \
+             place table"
+        )));
+    }
     if suite == Suite::ClutterPack && extra_place_clutter > 0 {
         return Err(Error::Invalid(format!(
             "clutter-pack takes no extra place clutter (asked for {extra_place_clutter}): its cluster would fill \
@@ -493,11 +519,18 @@ impl Bench {
             planner_seed: self.options.seed,
             place_clutter,
             steps: vec![],
+            sequence: steps.len(),
         };
         let mut model: Option<SceneModel> = None;
+        // The place scene's points as they are, not as the planner believes:
+        // each placed object where it came to rest. A step's likelihood is
+        // judged against it (a stack's top is where the blocks really are).
+        let mut truth: Option<Vec<Point3<f64>>> = None;
         for (step, (id, task)) in steps.iter().enumerate() {
-            let start = Instant::now();
+            // The cameras are the world's, not the planner's: its time starts
+            // with the clouds (the scene's SDFs are built in it).
             let clouds = observe(&scene, id, "place", observe_seed(seed, k, step))?;
+            let start = Instant::now();
             let m = match model.take() {
                 None => SceneModel::build(&clouds, &self.options.scene)?,
                 Some(mut m) => {
@@ -506,6 +539,7 @@ impl Bench {
                 }
             };
             let cost = task.cost(&m);
+            let truth = truth.get_or_insert_with(|| m.clutter.clone());
             let plan = self.planner.plan_in(m.clone(), task, kind, &self.options, start)?;
             let i = scene.object_index(id).ok_or_else(|| Error::Invalid(format!("no object {id}")))?;
             let mut rec = StepRecord {
@@ -574,7 +608,16 @@ impl Bench {
             if out.success {
                 // Which table it rests on now, for the next step's scene.
                 scene.objects[i].table = "place".into();
-                rec.likelihood = likelihood(cost.as_ref(), task, &m, &(after * before.inverse()));
+                let moved = after * before.inverse();
+                rec.likelihood = if *truth == m.clutter {
+                    likelihood(cost.as_ref(), task, &m, &moved)
+                } else {
+                    let mut real = m.clone();
+                    real.clutter.clone_from(truth);
+                    likelihood(task.cost(&real).as_ref(), task, &m, &moved)
+                };
+                let band = m.table.z + m.options.plane_band;
+                truth.extend(clouds.object.iter().map(|p| moved * p).filter(|p| p.z > band));
             }
             let ok = rec.place_success;
             record.steps.push(rec);

@@ -19,18 +19,24 @@ pub struct Summary {
     pub planner: String,
     /// Trials run.
     pub trials: usize,
-    /// Steps attempted (one per trial, more for sequences).
+    /// Steps the trials ask for (one per trial, 4 or 5 for the sequences):
+    /// the rates' denominator. Those after a failed step of a sequence were
+    /// not attempted, and count as failed.
     pub steps: usize,
+    /// Steps attempted.
+    pub attempted: usize,
     /// Steps whose grasp held.
     pub grasps: usize,
     /// Steps whose placement succeeded.
     pub places: usize,
-    /// Mean likelihood at the executed pose over the steps (0 for failures).
+    /// Mean likelihood at the executed pose over the steps asked for (0 for
+    /// failures and steps not attempted).
     pub mean_likelihood: f64,
     /// Median shift of the object in the hand between the lift and the end
     /// of the transfer, over the steps that got that far (metres).
     pub median_in_hand_shift: f64,
-    /// End-to-end plan time: median, mean, standard deviation (seconds).
+    /// End-to-end plan time over the steps attempted: median, mean, sample
+    /// standard deviation (seconds).
     pub plan_seconds: [f64; 3],
     /// Failure reasons, counted.
     pub failures: BTreeMap<String, usize>,
@@ -79,6 +85,32 @@ fn in_order_of_appearance<T: PartialEq>(items: impl Iterator<Item = T>) -> Vec<T
     out
 }
 
+/// The failure counted for each step of a sequence after a failed one.
+pub const NOT_ATTEMPTED: &str = "not attempted: an earlier step of the sequence failed";
+
+/// The median (the mean of the middle two of an even count; NaN for none).
+pub fn median(values: &[f64]) -> f64 {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => v[n / 2],
+        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+    }
+}
+
+/// The mean and the sample standard deviation (n − 1; 0 for one value,
+/// NaN for none).
+pub fn mean_and_std(values: &[f64]) -> (f64, f64) {
+    let n = values.len();
+    if n == 0 {
+        return (f64::NAN, f64::NAN);
+    }
+    let mean = values.iter().sum::<f64>() / n as f64;
+    let ss = values.iter().map(|t| (t - mean).powi(2)).sum::<f64>();
+    (mean, if n > 1 { (ss / (n - 1) as f64).sqrt() } else { 0.0 })
+}
+
 /// Per suite and planner, in the order they first appear.
 pub fn summarise(records: &[TrialRecord]) -> Vec<Summary> {
     in_order_of_appearance(records.iter().map(|r| (r.suite.clone(), r.planner.clone())))
@@ -86,33 +118,32 @@ pub fn summarise(records: &[TrialRecord]) -> Vec<Summary> {
         .map(|(suite, planner)| {
             let rs: Vec<&TrialRecord> = records.iter().filter(|r| r.suite == suite && r.planner == planner).collect();
             let steps: Vec<_> = rs.iter().flat_map(|r| r.steps.iter()).collect();
-            let mut times: Vec<f64> = steps.iter().map(|s| s.plan_seconds[4]).collect();
-            times.sort_by(f64::total_cmp);
-            let n = times.len().max(1) as f64;
-            let mean = times.iter().sum::<f64>() / n;
-            let std = (times.iter().map(|t| (t - mean).powi(2)).sum::<f64>() / n).sqrt();
-            let median = times.get(times.len() / 2).copied().unwrap_or(f64::NAN);
-            let mut shifts: Vec<f64> = steps.iter().filter_map(|s| s.in_hand_shift).collect();
-            shifts.sort_by(f64::total_cmp);
-            let median_in_hand_shift = shifts.get(shifts.len() / 2).copied().unwrap_or(f64::NAN);
+            let times: Vec<f64> = steps.iter().map(|s| s.plan_seconds[4]).collect();
+            let (mean, std) = mean_and_std(&times);
+            let shifts: Vec<f64> = steps.iter().filter_map(|s| s.in_hand_shift).collect();
             let mut places_by_seed: BTreeMap<u64, (usize, usize)> = BTreeMap::new();
             for r in &rs {
                 let e = places_by_seed.entry(r.planner_seed).or_default();
                 e.0 += r.steps.iter().filter(|s| s.place_success).count();
-                e.1 += r.steps.len();
+                e.1 += r.steps_asked();
             }
+            let asked: usize = rs.iter().map(|r| r.steps_asked()).sum();
             let mut failures = BTreeMap::new();
             for s in steps.iter().filter(|s| !s.failure.is_empty()) {
                 *failures.entry(kind_of(&s.failure)).or_insert(0) += 1;
             }
+            if asked > steps.len() {
+                failures.insert(NOT_ATTEMPTED.to_string(), asked - steps.len());
+            }
             Summary {
                 trials: rs.len(),
-                steps: steps.len(),
+                steps: asked,
+                attempted: steps.len(),
                 grasps: steps.iter().filter(|s| s.grasp_success).count(),
                 places: steps.iter().filter(|s| s.place_success).count(),
-                mean_likelihood: steps.iter().map(|s| s.likelihood).sum::<f64>() / n,
-                median_in_hand_shift,
-                plan_seconds: [median, mean, std],
+                mean_likelihood: steps.iter().map(|s| s.likelihood).sum::<f64>() / asked.max(1) as f64,
+                median_in_hand_shift: median(&shifts),
+                plan_seconds: [median(&times), mean, std],
                 failures,
                 places_by_seed,
                 suite,
@@ -258,7 +289,7 @@ pub fn compare<'a>(
                 c.outcomes.entry(outcome).or_default()[side] += 1;
                 placed[side] += usize::from(step.place_success);
             }
-            c.steps[side] += r.steps.len();
+            c.steps[side] += r.steps_asked();
             c.placed[side] += placed[side];
             c.by_seed.entry(key.1).or_default()[side] += placed[side];
         }
@@ -491,8 +522,7 @@ fn paper(suite: &str, planner: &str) -> &'static str {
 /// trial (`pairs`, from [`paired`]), then the failure reasons.
 pub fn markdown(summaries: &[Summary], pairs: &[Paired], header: &str, plots: &[(String, String)]) -> String {
     let mut out = String::from(header);
-    let mut suites: Vec<&str> = summaries.iter().map(|s| s.suite.as_str()).collect();
-    suites.dedup();
+    let suites = in_order_of_appearance(summaries.iter().map(|s| s.suite.as_str()));
     for suite in suites {
         out += &format!("\n## {suite}\n\n");
         out += "| planner | trials | steps | grasp success | place success | mean likelihood | in-hand shift (median) | plan time median | mean ± std | paper (Fig. 7 / 11) |\n";
@@ -545,7 +575,8 @@ pub fn markdown(summaries: &[Summary], pairs: &[Paired], header: &str, plots: &[
             }
         }
         for s in summaries.iter().filter(|s| s.suite == suite) {
-            if let Some((what, n)) = s.failures.iter().max_by_key(|(_, n)| **n) {
+            // (Of the steps attempted: a step not attempted failed before it.)
+            if let Some((what, n)) = s.failures.iter().filter(|(w, _)| *w != NOT_ATTEMPTED).max_by_key(|(_, n)| **n) {
                 out += &format!("\nMost common failure, {}: {what} ({n} of {} steps).", s.planner, s.steps);
             }
         }
@@ -637,7 +668,7 @@ pub fn likelihood_png(records: &[TrialRecord]) -> Result<Vec<u8>> {
         v.dedup();
         v
     };
-    let columns = records.iter().map(|r| (r.trial, r.steps.len())).fold(BTreeMap::new(), |mut m, (t, n)| {
+    let columns = records.iter().map(|r| (r.trial, r.steps_asked())).fold(BTreeMap::new(), |mut m, (t, n)| {
         let e = m.entry(t).or_insert(0usize);
         *e = (*e).max(n.max(1));
         m
@@ -661,9 +692,11 @@ pub fn likelihood_png(records: &[TrialRecord]) -> Result<Vec<u8>> {
         }
         for r in records.iter().filter(|r| r.trial == trial) {
             let k = planners.iter().position(|p| *p == r.planner).unwrap_or(0) as i64;
-            for (s, step) in r.steps.iter().enumerate() {
+            // A step not attempted (after a failed one) is a failure: 0.
+            let values = r.steps.iter().map(|s| s.likelihood).chain(std::iter::repeat(0.0));
+            for (s, likelihood) in values.take(r.steps_asked()).enumerate() {
                 let x = x0 + s as i64 * slot_w + 3 + 3 * k;
-                let y = y_of(step.likelihood);
+                let y = y_of(likelihood);
                 img.rect(x - 1, y - 1, x + 1, y + 1, colour(&r.planner));
             }
         }
@@ -742,7 +775,68 @@ mod tests {
             planner_seed,
             place_clutter: 4,
             steps: placed.iter().map(step).collect(),
+            sequence: placed.len(),
         }
+    }
+
+    #[test]
+    fn the_median_and_the_sample_std_match_their_definitions() {
+        assert_eq!(median(&[3.0, 1.0]), 2.0);
+        assert_eq!(median(&[5.0, 1.0, 3.0]), 3.0);
+        assert_eq!(median(&[4.0, 1.0, 3.0, 2.0]), 2.5);
+        assert!(median(&[]).is_nan());
+        // 2, 4, 4, 4, 5, 5, 7, 9: mean 5, squares summing to 32, so the
+        // sample variance is 32 / 7.
+        let (m, s) = mean_and_std(&[2.0, 4.0, 4.0, 4.0, 5.0, 5.0, 7.0, 9.0]);
+        assert_eq!(m, 5.0);
+        assert!((s - (32.0f64 / 7.0).sqrt()).abs() < 1e-12, "{s}");
+        assert_eq!(mean_and_std(&[1.5]), (1.5, 0.0));
+    }
+
+    /// A sequence that stopped early counts its steps not attempted as
+    /// failed: placing 3 of 4 cups in every trial rates above placing 4,
+    /// 4 and then none.
+    #[test]
+    fn a_sequence_is_rated_over_the_steps_it_asks_for() {
+        let mut early = vec![];
+        for (trial, placed) in [&[true; 4][..], &[true; 4][..], &[false][..]].into_iter().enumerate() {
+            let mut r = record("inline", "early", trial, 0, placed);
+            r.sequence = 4;
+            early.push(r);
+        }
+        let late: Vec<TrialRecord> = (0..3)
+            .map(|trial| TrialRecord { sequence: 4, ..record("inline", "late", trial, 0, &[true, true, true, false]) })
+            .collect();
+        let s = summarise(&[early, late].concat());
+        let (e, l) = (&s[0], &s[1]);
+        assert_eq!((e.steps, e.attempted, e.places), (12, 9, 8));
+        assert_eq!((l.steps, l.attempted, l.places), (12, 12, 9));
+        assert!(l.places * e.steps > e.places * l.steps, "the late failures place more cups");
+        assert_eq!(e.failures[NOT_ATTEMPTED], 3);
+        assert!(!l.failures.contains_key(NOT_ATTEMPTED));
+        assert_eq!(e.places_by_seed[&0], (8, 12));
+        // A record written before `sequence` was kept rates over its own steps.
+        let old: TrialRecord = serde_json::from_str(
+            &serde_json::to_string(&record("u", "joint", 0, 0, &[true])).unwrap().replace(",\"sequence\":1", ""),
+        )
+        .unwrap();
+        assert_eq!((old.sequence, old.steps_asked()), (0, 1));
+        // The most common failure is one of the steps attempted.
+        let md = markdown(&s, &[], "", &[]);
+        assert!(md.contains("Most common failure, early: place: x (1 of 12 steps)"), "{md}");
+        assert!(md.contains(&format!("- early: {NOT_ATTEMPTED} ×3")), "{md}");
+    }
+
+    #[test]
+    fn a_suite_is_one_section_whatever_the_record_order() {
+        let records = [
+            record("u", "joint", 0, 0, &[true]),
+            record("s", "joint", 0, 0, &[true]),
+            record("u", "sequential", 0, 0, &[true]),
+        ];
+        let md = markdown(&summarise(&records), &[], "", &[]);
+        assert_eq!(md.matches("\n## u\n").count(), 1, "{md}");
+        assert_eq!(md.matches("\n## s\n").count(), 1, "{md}");
     }
 
     /// A `trials.json` reads back as written, a step that rated no grasp

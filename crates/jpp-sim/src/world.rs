@@ -57,6 +57,37 @@ pub struct SimParams {
     pub friction_in_bias_pass: bool,
 }
 
+impl SimParams {
+    /// Every setting in a range rapier and the hand can work with: a
+    /// negative finger speed would open the hand where it should close,
+    /// and a zero mass or contact frequency makes rapier's solver divide by
+    /// zero.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.dt > 0.0 && self.dt <= 0.02) {
+            return Err(Error::Invalid(format!("sim params: dt must be in (0, 0.02] s, got {}", self.dt)));
+        }
+        if !(1..=1000).contains(&self.solver_iterations) || self.finger_extra_iterations > 1000 {
+            return Err(Error::Invalid(format!(
+                "sim params: solver_iterations must be 1–1000 and finger_extra_iterations at most 1000, got {} and {}",
+                self.solver_iterations, self.finger_extra_iterations
+            )));
+        }
+        for (name, v) in [
+            ("finger_speed", self.finger_speed),
+            ("flex_torque", self.flex_torque),
+            ("distal_torque", self.distal_torque),
+            ("motor_gain", self.motor_gain),
+            ("link_mass", self.link_mass),
+            ("contact_frequency", self.contact_frequency),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::Invalid(format!("sim params: {name} must be finite and > 0, got {v}")));
+            }
+        }
+        Ok(())
+    }
+}
+
 impl Default for SimParams {
     fn default() -> Self {
         Self {
@@ -142,9 +173,7 @@ impl SimWorld {
     /// objects dynamic at their poses.
     pub fn new(scene: &Scene, params: &SimParams) -> Result<Self> {
         scene.validate()?;
-        if !(params.dt > 0.0 && params.dt <= 0.02 && params.solver_iterations >= 1) {
-            return Err(Error::Invalid("sim params: dt must be in (0, 0.02] s and solver_iterations ≥ 1".into()));
-        }
+        params.validate()?;
         let mut world = PhysicsWorld::new();
         world.gravity = RVec::new(0.0, 0.0, -9.81);
         world.integration_parameters.dt = params.dt as f32;

@@ -101,6 +101,28 @@ fn too_much_clutter_and_bad_files_are_clear_errors() {
     assert!(e.to_string().contains("malformed JSON"), "{e}");
 }
 
+#[test]
+fn physics_settings_out_of_range_are_named_before_a_world_is_built() {
+    let scene = generate(&SceneConfig::default()).unwrap();
+    assert!(SimWorld::new(&scene, &SimParams::default()).is_ok());
+    let cases: [(&str, fn(&mut SimParams)); 8] = [
+        ("dt", |p| p.dt = 0.0),
+        ("finger_speed", |p| p.finger_speed = -2.0),
+        ("flex_torque", |p| p.flex_torque = f64::NAN),
+        ("distal_torque", |p| p.distal_torque = 0.0),
+        ("motor_gain", |p| p.motor_gain = f64::INFINITY),
+        ("link_mass", |p| p.link_mass = -1.0),
+        ("contact_frequency", |p| p.contact_frequency = 0.0),
+        ("solver_iterations", |p| p.solver_iterations = 0),
+    ];
+    for (name, set) in cases {
+        let mut p = SimParams::default();
+        set(&mut p);
+        let e = SimWorld::new(&scene, &p).err().unwrap_or_else(|| panic!("{name}: accepted"));
+        assert!(e.to_string().contains(name), "{name}: {e}");
+    }
+}
+
 fn exact(mut c: Camera) -> Camera {
     c.noise_std = 0.0;
     c.dropout = 0.0;
