@@ -67,8 +67,13 @@ fn recheck(plan: &Plan, clouds: &Clouds) {
         let x = chain.tip_pose(q).unwrap();
         assert!((x.translation.vector - palm.translation.vector).norm() < 1e-9);
         assert!(x.rotation.angle_to(&palm.rotation) < 1e-9);
+        // Within the limits less the planner's joint margin (on joints
+        // with room for it), where the transfer may have re-solved the place.
+        let m = PlannerOptions::default().joint_margin;
         for (i, v) in q.iter().enumerate() {
-            assert!(*v >= chain.lower()[i] - 1e-9 && *v <= chain.upper()[i] + 1e-9, "joint {i} = {v}");
+            let (lo, hi) = (chain.lower()[i], chain.upper()[i]);
+            let m = if hi - lo > 4.0 * m { m } else { 0.0 };
+            assert!(*v >= lo + m - 1e-6 && *v <= hi - m + 1e-6, "joint {i} = {v}, limits {lo}..{hi} less {m}");
         }
     }
     let t = plan.place_palm * plan.grasp_palm.inverse();
@@ -162,6 +167,12 @@ fn every_planner_plans_the_bundled_scene_and_the_plans_recheck() {
     // the joint plan's place here is one such).
     let clearance = PlannerOptions::default().transfer_clearance;
     assert!(rises.iter().filter(|r| **r >= clearance - 1e-6).count() >= 2, "{rises:?}");
+    // The fewest placement tries there are still give the joint solve starts of
+    // its own (it takes half a sequential start's: 1 / 2 was once 0 and
+    // every plan "unreachable").
+    let one = PlannerOptions { place_tries: 1, staged_start: false, ..PlannerOptions::default() };
+    let p = Planner::bundled().unwrap().plan(&clouds, &task, PlannerKind::Joint, &one).unwrap();
+    assert_eq!(p.status, PlanStatus::Success, "{}", p.reason);
 }
 
 /// The object's collision points (its filled occupancy) in the palm frame
@@ -540,6 +551,8 @@ fn bad_clouds_are_errors_and_an_object_out_of_reach_is_unreachable() {
     for (o, what) in [
         (PlannerOptions { prior_cell: 1e-9, ..PlannerOptions::default() }, "prior_cell"),
         (PlannerOptions { grasp_samples: 1 << 40, ..PlannerOptions::default() }, "grasp_samples"),
+        // A backoff of 1000 km walked in 5 mm steps per sample: a hang.
+        (PlannerOptions { grasp_backoff: 1e6, ..PlannerOptions::default() }, "grasp_backoff must be at most"),
         // Checked before the solve, not after it, when the motion is planned.
         (
             PlannerOptions {
@@ -567,6 +580,13 @@ fn bad_clouds_are_errors_and_an_object_out_of_reach_is_unreachable() {
     let no_motion = PlannerOptions { plan_motion: false, ..opts.clone() };
     let p = free.plan(&clouds, &Task::Pack, PlannerKind::Joint, &no_motion).unwrap();
     assert_eq!(p.status, PlanStatus::Success, "{}", p.reason);
+    // A start a rounding error past a limit is taken as at the limit (the
+    // motion planner, which allows no slack, once refused it after the solve).
+    let mut start = planner.robot().home.clone();
+    start[1] = planner.robot().arm().upper()[1] + 5e-10;
+    let p =
+        planner.plan(&clouds, &Task::Pack, PlannerKind::Joint, &PlannerOptions { start: Some(start), ..opts.clone() });
+    assert!(p.is_ok(), "{:?}", p.err());
     // A task with a NaN in it is an error, not an "infeasible" plan.
     let nan_target = Task::Target { position: Point3::new(f64::NAN, 0.3, 0.05), yaw: 0.0, yaw_weight: 0.0 };
     let e = planner.plan(&clouds, &nan_target, PlannerKind::Joint, &opts).unwrap_err();

@@ -220,6 +220,9 @@ pub fn shortcut(
             cum.push(cum[cum.len() - 1] + dist(&w[0], &w[1]));
         }
         let total = cum[cum.len() - 1];
+        if !total.is_finite() {
+            return Err(Error::InvalidInput("the path is too long to shortcut (its length overflows)".into()));
+        }
         if total <= 0.0 {
             break;
         }
@@ -477,8 +480,10 @@ fn check_problem(start: &[f64], goal: &[f64], lower: &[f64], upper: &[f64], opts
         if l.is_nan() || u.is_nan() || l > u {
             return Err(Error::InvalidBounds { what: "joint limits".into(), index, lower: l, upper: u });
         }
-        if !l.is_finite() || !u.is_finite() {
-            return Err(Error::InvalidInput(format!("joint limit {index} is infinite: cannot sample")));
+        if !(u - l).is_finite() {
+            return Err(Error::InvalidInput(format!(
+                "joint limits {index} ([{l}, {u}]) are infinite or too wide to sample"
+            )));
         }
     }
     for (what, q) in [("start", start), ("goal", goal)] {
@@ -775,6 +780,15 @@ mod tests {
             err(rrt_connect(&[0.1, 0.1], &[0.9, 0.9], &LO, &HI, &valid, &bad)),
             Error::InvalidOption { .. }
         ));
+
+        // Limits of ±f64::MAX are finite, but their width is not: rand
+        // panicked drawing in them.
+        let wide = [-f64::MAX, f64::MAX];
+        let e = err(rrt_connect(&[0.1, 0.1], &[0.9, 0.9], &[0.0, wide[0]], &[1.0, wide[1]], &|_: &[f64]| false, &o));
+        assert!(e.to_string().contains("too wide to sample"), "{e}");
+        // So is a path whose length overflows.
+        let far = vec![vec![-1e308], vec![1e308], vec![-1e308]];
+        assert!(matches!(shortcut(&far, &valid, 0.02, 10, 0), Err(Error::InvalidInput(_))));
 
         let ragged = vec![vec![0.0, 0.0], vec![1.0]];
         assert!(matches!(shortcut(&ragged, &valid, 0.02, 10, 0), Err(Error::SizeMismatch { .. })));

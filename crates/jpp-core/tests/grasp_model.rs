@@ -183,6 +183,29 @@ fn missing_or_corrupt_model_files_fail_at_load() {
     // The encoder in the head's place: loads as ONNX, fails the shape check.
     std::fs::copy(models().join("grasp_encoder.onnx"), dir.path().join("grasp_head.onnx")).unwrap();
     assert!(GraspModel::load(dir.path()).is_err());
+    // The head exported with a fixed batch of 1 (the shipped one's batch
+    // dimension pinned to 1): it runs one grasp, but the planner batches
+    // them, so it is refused at load, naming the batch.
+    {
+        use prost::Message;
+        use tract_onnx::pb::{ModelProto, tensor_shape_proto::dimension::Value as Dim, type_proto::Value as Type};
+        let mut head = ModelProto::decode(std::fs::read(models().join("grasp_head.onnx")).unwrap().as_slice()).unwrap();
+        let graph = head.graph.as_mut().unwrap();
+        let mut pinned = 0;
+        for v in graph.input.iter_mut().chain(graph.output.iter_mut()) {
+            let Some(Type::TensorType(t)) = v.r#type.as_mut().and_then(|t| t.value.as_mut()) else { continue };
+            if let Some(d) = t.shape.as_mut().and_then(|s| s.dim.first_mut()) {
+                d.value = Some(Dim::DimValue(1));
+                pinned += 1;
+            }
+        }
+        assert_eq!(pinned, 4, "two inputs and two outputs");
+        std::fs::write(dir.path().join("grasp_head.onnx"), head.encode_to_vec()).unwrap();
+        let e = GraspModel::load(dir.path()).unwrap_err();
+        assert!(e.to_string().contains("does not take a batch of 2 grasps"), "{e}");
+        std::fs::copy(models().join("grasp_head.onnx"), dir.path().join("grasp_head.onnx")).unwrap();
+        GraspModel::load(dir.path()).unwrap();
+    }
     std::fs::write(dir.path().join("grasp_prior.json"), "{\"components\": 0}").unwrap();
     let e = GraspModel::load(dir.path()).unwrap_err();
     assert!(e.to_string().contains("components"), "{e}");

@@ -360,3 +360,26 @@ fn multistart_is_deterministic_and_returns_the_best_feasible_start() {
     // Starts on both sides of the hump found both minima.
     assert!(parallel.results.iter().any(|r| r.x[0] > 0.9));
 }
+
+#[test]
+fn bounds_too_wide_to_sample_and_a_start_outside_them_are_handled() {
+    // Uniform starts in [−1e308, 1e308]: the width overflows, an error (rand panicked).
+    let mut p = Problem::new(1);
+    p.set_bounds(&[-1e308], &[1e308]).unwrap();
+    p.add_cost(
+        "x²",
+        FnCost::new(1, |x, g| {
+            g[0] = 2.0 * x[0];
+            x[0] * x[0]
+        }),
+        &[0],
+    )
+    .unwrap();
+    let e = random_starts(&p, 3, 1, &[0.0], 1.0).unwrap_err();
+    assert!(e.to_string().contains("too wide to sample"), "{e}");
+    assert!(random_starts(&p, 3, 1, &[0.0], INF).is_err());
+    // No outer iteration at all returns the start, moved into the bounds.
+    p.set_bounds(&[-1.0], &[1.0]).unwrap();
+    let r = solve(&p, &[5.0], &SolverOptions { max_outer: 0, ..SolverOptions::default() }).unwrap();
+    assert_eq!(r.x, [1.0]);
+}

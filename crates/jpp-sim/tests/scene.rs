@@ -105,7 +105,8 @@ fn too_much_clutter_and_bad_files_are_clear_errors() {
 fn physics_settings_out_of_range_are_named_before_a_world_is_built() {
     let scene = generate(&SceneConfig::default()).unwrap();
     assert!(SimWorld::new(&scene, &SimParams::default()).is_ok());
-    let cases: [(&str, fn(&mut SimParams)); 8] = [
+    type Set = fn(&mut SimParams);
+    let cases: [(&str, Set); 8] = [
         ("dt", |p| p.dt = 0.0),
         ("finger_speed", |p| p.finger_speed = -2.0),
         ("flex_torque", |p| p.flex_torque = f64::NAN),

@@ -296,7 +296,13 @@ impl GraspModel {
         )?;
         m.features = f.len();
         let enc = Encoding { features: f, extent: [0.1; 3] };
-        m.head(&enc, &[[0.0, 0.0, 0.2, 0.0, 0.0, -1.0, 1.0, 0.0, 0.0, 0.0]])?;
+        // The head runs on batches (every reached grasp at once): a head
+        // exported with a fixed batch of 1 is refused here, not at a plan.
+        let config = [0.0, 0.0, 0.2, 0.0, 0.0, -1.0, 1.0, 0.0, 0.0, 0.0];
+        m.head(&enc, &[config; 2]).map_err(|e| match e {
+            Error::Model { reason, .. } => model_err(&hp, format!("does not take a batch of 2 grasps: {reason}")),
+            e => e,
+        })?;
         m.prior_raw(&enc)?;
         Ok(m)
     }

@@ -287,6 +287,10 @@ impl Default for PlannerOptions {
     }
 }
 
+/// The most [`PlannerOptions::grasp_backoff`] may be (metres): a hand
+/// farther than this from the object is not grasping it.
+pub const MAX_GRASP_BACKOFF: f64 = 1.0;
+
 impl PlannerOptions {
     /// Checks counts, distances and weights, and that the table leaves room
     /// inside the footprint margin.
@@ -330,6 +334,13 @@ impl PlannerOptions {
         ];
         if let Some((name, v)) = non_negative.iter().find(|c| !(c.1.is_finite() && c.1 >= 0.0)) {
             return Err(Error::InvalidInput(format!("planner option {name} must be finite and ≥ 0, got {v}")));
+        }
+        // Each prior sample walks back to contact in 5 mm steps.
+        if self.grasp_backoff > MAX_GRASP_BACKOFF {
+            return Err(Error::InvalidInput(format!(
+                "planner option grasp_backoff must be at most {MAX_GRASP_BACKOFF} m, got {}",
+                self.grasp_backoff
+            )));
         }
         let positive = [
             ("upright_tolerance", self.upright_tolerance),
@@ -462,6 +473,16 @@ fn margins(problem: &Problem, z: &[f64]) -> Result<Vec<Margin>> {
     Ok(out)
 }
 
+/// `z` with the place configuration where the motion's descent ends. (The
+/// solve's pre-place configuration stays: it stands `reach_slack` higher
+/// than the motion's, only to show that the descent's top is reachable.)
+fn as_moved(l: &problem::Layout, z: &[f64], segments: &[Segment]) -> Vec<f64> {
+    match segments.iter().find(|g| g.name == "descend").and_then(|g| g.positions.last()) {
+        Some(q) => l.join(l.qg(z), l.s(z), q, l.qpg(z), l.qpp(z)),
+        None => z.to_vec(),
+    }
+}
+
 fn worst(m: &[Margin]) -> f64 {
     m.iter().map(|m| -m.margin).fold(0.0, f64::max)
 }
@@ -582,6 +603,10 @@ impl Planner {
         if !self.robot.within_limits(&home, 1e-9) {
             return Err(Error::InvalidInput("the start configuration is outside the joint limits".into()));
         }
+        // Within them exactly (the motion planner allows no slack).
+        let arm = self.robot.arm();
+        let home: Vec<f64> =
+            home.iter().zip(arm.lower().iter().zip(arm.upper())).map(|(q, (l, u))| q.clamp(*l, *u)).collect();
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(opts.seed);
         let samples = mixture.sample_grasps(&mut rng, opts.grasp_samples, self.robot.preshape_limits);
         // The prior's level set holding `prior_mass` of its samples.
@@ -679,13 +704,31 @@ impl Planner {
                 tried.push(&sol.z);
                 match self.motion(&sh, &home, &sol.z, opts)? {
                     Ok(segments) => {
-                        self.fill_solution(&sh, &full, sol, &mut plan)?;
-                        // The place configuration is where the descent
-                        // ends (the transfer may re-solve it on its branch).
-                        if let Some(q) = segments.iter().find(|g| g.name == "descend").and_then(|g| g.positions.last())
-                        {
-                            plan.q_place = q.clone();
+                        // The place configuration is where the descent ends:
+                        // the transfer may re-solve it on its IK branch, and
+                        // then it must meet the solve's constraints too.
+                        let moved = as_moved(&sh.layout(), &sol.z, &segments);
+                        let (lo, hi) = (full.lower(), full.upper());
+                        let m = margins(&full, &moved)?;
+                        let missed: Vec<String> = moved
+                            .iter()
+                            .zip(lo.iter().zip(hi))
+                            .position(|(v, (l, h))| {
+                                *v < l - opts.feasibility_tolerance || *v > h + opts.feasibility_tolerance
+                            })
+                            .map(|_| "the joint limits less joint_margin".to_string())
+                            .into_iter()
+                            .chain(m.iter().filter(|m| m.margin < -opts.feasibility_tolerance).map(|m| m.name.clone()))
+                            .collect();
+                        if !missed.is_empty() {
+                            first_failure.get_or_insert(format!(
+                                "descend: the place configuration on the transfer's IK branch misses {}",
+                                missed.join(", ")
+                            ));
+                            continue;
                         }
+                        let violation = worst(&m);
+                        self.fill_solution(&sh, &full, &Solved { z: moved, violation, ..*sol }, &mut plan)?;
                         plan.trajectory = segments;
                         first_failure = None;
                         break;
@@ -859,7 +902,8 @@ impl Planner {
             .par_iter()
             .enumerate()
             .flat_map_iter(|(i, g)| {
-                self.place_starts(sh, g, opts.places_per_grasp, opts.place_tries / 2, opts.seed ^ i as u64)
+                // (Half the tries of a sequential start each, one at least.)
+                self.place_starts(sh, g, opts.places_per_grasp, (opts.place_tries / 2).max(1), opts.seed ^ i as u64)
             })
             .collect();
         // The two-stage solution (the best grasp alone, then the placement
@@ -1048,13 +1092,16 @@ impl Planner {
     /// A straight palm path from the pose at `from` to `to` (position
     /// linear, orientation slerped) by IK every centimetre, seeded by the
     /// previous step; with `end`, the last configuration must be `end`.
-    /// None if IK fails, a joint jumps, or a configuration is not clear.
+    /// Each edge between them is checked every `res` radians (the motion's
+    /// `edge_resolution`). None if IK fails, a joint jumps, or a
+    /// configuration is not clear.
     fn cartesian(
         &self,
         from: &[f64],
         to: &Isometry3<f64>,
         end: Option<&[f64]>,
         valid: &dyn Fn(&[f64]) -> bool,
+        res: f64,
     ) -> Option<Vec<Vec<f64>>> {
         let x0 = self.robot.palm(from).ok()?;
         let dist = (to.translation.vector - x0.translation.vector).norm();
@@ -1077,14 +1124,14 @@ impl Planner {
                 None => prev.clone(),
             };
             let q = self.robot.ik(&x, &seed, 3, k as u64)?;
-            if max_jump(prev, &q) > 0.3 || !edge_is_valid(prev, &q, 0.02, valid) {
+            if max_jump(prev, &q) > 0.3 || !edge_is_valid(prev, &q, res, valid) {
                 return None;
             }
             path.push(q);
         }
         if let Some(e) = end {
             let last = path.last()?;
-            if max_jump(last, e) > 0.3 || !edge_is_valid(last, e, 0.02, valid) {
+            if max_jump(last, e) > 0.3 || !edge_is_valid(last, e, res, valid) {
                 return None;
             }
             path.push(e.to_vec());
@@ -1109,6 +1156,7 @@ impl Planner {
         clearance: f64,
         valid: &dyn Fn(&[f64]) -> bool,
         crossing: &dyn Fn(&[f64]) -> bool,
+        res: f64,
     ) -> Option<Vec<Vec<f64>>> {
         if clearance <= 0.0 {
             return None;
@@ -1120,9 +1168,9 @@ impl Planner {
             let at = |x: &Isometry3<f64>| {
                 Isometry3::from_parts(Translation3::new(x.translation.x, x.translation.y, z), x.rotation)
             };
-            let up = self.cartesian(q_from, &at(from), None, valid)?;
-            let across = self.cartesian(up.last()?, &at(to), None, crossing)?;
-            let down = self.cartesian(across.last()?, to, Some(q_to), valid)?;
+            let up = self.cartesian(q_from, &at(from), None, valid, res)?;
+            let across = self.cartesian(up.last()?, &at(to), None, crossing, res)?;
+            let down = self.cartesian(across.last()?, to, Some(q_to), valid, res)?;
             Some(up.into_iter().chain(across.into_iter().skip(1)).chain(down.into_iter().skip(1)).collect())
         })
     }
@@ -1157,8 +1205,9 @@ impl Planner {
         from: &Isometry3<f64>,
         end: &[f64],
         valid: &dyn Fn(&[f64]) -> bool,
+        res: f64,
     ) -> Option<Vec<Vec<f64>>> {
-        let mut path = self.cartesian(end, from, None, valid)?;
+        let mut path = self.cartesian(end, from, None, valid, res)?;
         path.reverse();
         Some(path)
     }
@@ -1174,6 +1223,8 @@ impl Planner {
     ) -> Result<std::result::Result<Vec<Segment>, String>> {
         let l = sh.layout();
         let (qg, s, qp) = (l.qg(z), l.s(z), l.qp(z));
+        // Every edge, straight or searched, is checked at this resolution.
+        let res = opts.motion.edge_resolution;
         let xg = self.robot.palm(qg)?;
         let xp = self.robot.palm(qp)?;
         let in_palm: Vec<Point3<f64>> = sh.scene.object.points.iter().map(|p| xg.inverse() * p).collect();
@@ -1197,7 +1248,8 @@ impl Planner {
         // Pre-grasp by IK, reached by RRT-Connect with the object as an obstacle.
         let pre = back(&xg, opts.pregrasp_distance);
         // Backwards from the grasp, else from the solved pre-grasp (a little farther out).
-        let approach = self.cartesian_to(&pre, qg, &free).or_else(|| self.cartesian(l.qpg(z), &xg, Some(qg), &free));
+        let approach =
+            self.cartesian_to(&pre, qg, &free, res).or_else(|| self.cartesian(l.qpg(z), &xg, Some(qg), &free, res));
         let Some(approach) = approach else {
             return Ok(Err("approach: no straight, reachable, collision-free approach to the grasp".into()));
         };
@@ -1209,15 +1261,16 @@ impl Planner {
         paths.push(("approach", false, true, approach));
         // Lift straight up, carrying.
         let lifted = up(&xg, opts.lift_height);
-        let Some(lift) = self.cartesian(qg, &lifted, None, &carrying) else {
+        let Some(lift) = self.cartesian(qg, &lifted, None, &carrying, res) else {
             return Ok(Err("lift: no straight, reachable, collision-free lift".into()));
         };
         let q_lift = lift.last().cloned().unwrap_or_else(|| qg.to_vec());
         paths.push(("lift", true, true, lift));
         // Descend is planned backwards from the place: pre-place above it.
         let preplace = up(&xp, opts.lift_height);
-        let descend =
-            self.cartesian_to(&preplace, qp, &carrying).or_else(|| self.cartesian(l.qpp(z), &xp, Some(qp), &carrying));
+        let descend = self
+            .cartesian_to(&preplace, qp, &carrying, res)
+            .or_else(|| self.cartesian(l.qpp(z), &xp, Some(qp), &carrying, res));
         let Some(mut descend) = descend else {
             return Ok(Err("descend: no straight, reachable, collision-free descent to the place".into()));
         };
@@ -1254,12 +1307,12 @@ impl Planner {
         let (over, across): (&dyn Fn(&[f64]) -> bool, &dyn Fn(&[f64]) -> bool) =
             if limit_tilt { (&level_transferring, &level_crossing) } else { (&transferring, &crossing) };
         let mut transfer = self
-            .over_the_top(&q_lift, &lifted, &preplace, &q_preplace, opts.transfer_clearance, over, across)
+            .over_the_top(&q_lift, &lifted, &preplace, &q_preplace, opts.transfer_clearance, over, across, res)
             .map(|p| (false, p));
         // The descent to the place, planned again from another pre-place
         // configuration `top` (the same palm pose on another IK branch).
         let descent_from = |top: &[f64]| {
-            self.robot.ik_exact(&xp, top).and_then(|q_end| self.cartesian(top, &xp, Some(&q_end), &carrying))
+            self.robot.ik_exact(&xp, top).and_then(|q_end| self.cartesian(top, &xp, Some(&q_end), &carrying, res))
         };
         let mut why = String::new();
         // The check a searched (RRT-Connect) transfer met.
@@ -1281,13 +1334,13 @@ impl Planner {
             if transfer.is_some() {
                 break;
             }
-            transfer = self.cartesian(&q_lift, &preplace, Some(&q_preplace), valid).map(|p| (true, p));
+            transfer = self.cartesian(&q_lift, &preplace, Some(&q_preplace), valid, res).map(|p| (true, p));
             // The same line, but onto the lift's branch of the redundant
             // arm's IK, the descent re-planned from where it arrives: the
             // solve's place configuration may lie on a branch no level
             // path reaches.
             if transfer.is_none()
-                && let Some(line) = self.cartesian(&q_lift, &preplace, None, valid)
+                && let Some(line) = self.cartesian(&q_lift, &preplace, None, valid, res)
                 && let Some(top) = line.last()
                 && let Some(down) = descent_from(top)
             {
@@ -1314,7 +1367,7 @@ impl Planner {
         // travels less.
         if let (Some(valid), Some((false, path))) = (searched, &transfer)
             && let Some(q_top) = self
-                .cartesian(&q_lift, &preplace, None, &|_: &[f64]| true)
+                .cartesian(&q_lift, &preplace, None, &|_: &[f64]| true, res)
                 .and_then(|line| self.robot.ik_exact(&preplace, line.last()?))
                 .or_else(|| self.robot.ik(&preplace, &q_lift, 8, 1).and_then(|q| self.robot.ik_exact(&preplace, &q)))
             && max_jump(&q_top, &q_preplace) > 1e-6
@@ -1331,7 +1384,7 @@ impl Planner {
         }
         let q_place = descend.last().cloned().unwrap_or_else(|| qp.to_vec());
         paths.push(("descend", true, true, descend));
-        let Some(retreat) = self.cartesian(&q_place, &back(&xp, opts.retreat_distance), None, &released) else {
+        let Some(retreat) = self.cartesian(&q_place, &back(&xp, opts.retreat_distance), None, &released, res) else {
             return Ok(Err("retreat: no straight, reachable, collision-free retreat".into()));
         };
         paths.push(("retreat", false, true, retreat));

@@ -360,7 +360,8 @@ pub fn solve(problem: &Problem, x0: &[f64], opts: &SolverOptions) -> Result<Solv
     let mut mu = opts.penalty_initial;
     let mut omega = 1.0 / mu;
     let mut eta = 1.0 / mu.powf(0.1);
-    let mut x = x0.to_vec();
+    // Within the variable bounds from the start (also what `max_outer = 0` returns).
+    let mut x: Vec<f64> = x0.iter().zip(xl.iter().zip(xu)).map(|(v, (l, u))| v.clamp(*l, *u)).collect();
     let mut trace = Vec::new();
     let mut inner_iterations = 0;
     let mut last: Option<BoxResult> = None;

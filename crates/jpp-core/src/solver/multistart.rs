@@ -45,7 +45,19 @@ pub fn random_starts(problem: &Problem, count: usize, seed: u64, center: &[f64],
     if center.len() != problem.num_vars() {
         return Err(Error::SizeMismatch { what: "center".into(), expected: problem.num_vars(), got: center.len() });
     }
+    if !(spread.is_finite() && spread >= 0.0 && center.iter().all(|c| c.is_finite())) {
+        return Err(Error::InvalidInput(format!(
+            "random starts: spread ({spread}) must be finite and ≥ 0, and the centre finite"
+        )));
+    }
     let (lo, hi) = (problem.lower(), problem.upper());
+    // Uniform sampling needs a finite width: bounds of ±1e308 overflow it.
+    if let Some(i) = (0..lo.len()).find(|&i| lo[i].is_finite() && hi[i].is_finite() && !(hi[i] - lo[i]).is_finite()) {
+        return Err(Error::InvalidInput(format!(
+            "random starts: variable {i}'s bounds [{}, {}] are too wide to sample uniformly",
+            lo[i], hi[i]
+        )));
+    }
     Ok((0..count as u64)
         .map(|k| {
             // One stream per start, so starts do not depend on each other.

@@ -286,7 +286,10 @@ fn line_search(
             x_new[i] = (x[i] + stp * d[i]).clamp(lower[i], upper[i]);
         }
         if x_new == x {
-            out.saw_finite = true; // the step vanished in rounding: not a numerical failure
+            // The step vanished in rounding: neither a numerical failure
+            // nor a failed search, but as far as x can move.
+            out.saw_finite = true;
+            out.at_rounding = true;
             return out;
         }
         let f_new = f(x_new, g_new);
