@@ -67,13 +67,8 @@ fn recheck(plan: &Plan, clouds: &Clouds) {
         let x = chain.tip_pose(q).unwrap();
         assert!((x.translation.vector - palm.translation.vector).norm() < 1e-9);
         assert!(x.rotation.angle_to(&palm.rotation) < 1e-9);
-        // Within the limits less the planner's joint margin (on joints
-        // with room for it), where the transfer may have re-solved the place.
-        let m = PlannerOptions::default().joint_margin;
         for (i, v) in q.iter().enumerate() {
-            let (lo, hi) = (chain.lower()[i], chain.upper()[i]);
-            let m = if hi - lo > 4.0 * m { m } else { 0.0 };
-            assert!(*v >= lo + m - 1e-6 && *v <= hi - m + 1e-6, "joint {i} = {v}, limits {lo}..{hi} less {m}");
+            assert!(*v >= chain.lower()[i] - 1e-9 && *v <= chain.upper()[i] + 1e-9, "joint {i} = {v}");
         }
     }
     let t = plan.place_palm * plan.grasp_palm.inverse();

@@ -708,17 +708,14 @@ impl Planner {
                         // the transfer may re-solve it on its IK branch, and
                         // then it must meet the solve's constraints too.
                         let moved = as_moved(&sh.layout(), &sol.z, &segments);
-                        let (lo, hi) = (full.lower(), full.upper());
+                        // (Its joints need not keep `joint_margin` from
+                        // their limits: that margin leaves room for the
+                        // motions in and out, which are planned now.)
                         let m = margins(&full, &moved)?;
-                        let missed: Vec<String> = moved
+                        let missed: Vec<&str> = m
                             .iter()
-                            .zip(lo.iter().zip(hi))
-                            .position(|(v, (l, h))| {
-                                *v < l - opts.feasibility_tolerance || *v > h + opts.feasibility_tolerance
-                            })
-                            .map(|_| "the joint limits less joint_margin".to_string())
-                            .into_iter()
-                            .chain(m.iter().filter(|m| m.margin < -opts.feasibility_tolerance).map(|m| m.name.clone()))
+                            .filter(|m| m.margin < -opts.feasibility_tolerance)
+                            .map(|m| m.name.as_str())
                             .collect();
                         if !missed.is_empty() {
                             first_failure.get_or_insert(format!(
