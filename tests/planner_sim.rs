@@ -581,7 +581,9 @@ fn bad_clouds_are_errors_and_an_object_out_of_reach_is_unreachable() {
     start[1] = planner.robot().arm().upper()[1] + 5e-10;
     let p =
         planner.plan(&clouds, &Task::Pack, PlannerKind::Joint, &PlannerOptions { start: Some(start), ..opts.clone() });
-    assert!(p.is_ok(), "{:?}", p.err());
+    // (A plan, or no path from there: either way the motion was planned from it.)
+    let p = p.unwrap();
+    assert!(matches!(p.status, PlanStatus::Success | PlanStatus::NoPath), "{:?}: {}", p.status, p.reason);
     // A task with a NaN in it is an error, not an "infeasible" plan.
     let nan_target = Task::Target { position: Point3::new(f64::NAN, 0.3, 0.05), yaw: 0.0, yaw_weight: 0.0 };
     let e = planner.plan(&clouds, &nan_target, PlannerKind::Joint, &opts).unwrap_err();

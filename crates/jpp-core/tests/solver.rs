@@ -377,7 +377,11 @@ fn bounds_too_wide_to_sample_and_a_start_outside_them_are_handled() {
     .unwrap();
     let e = random_starts(&p, 3, 1, &[0.0], 1.0).unwrap_err();
     assert!(e.to_string().contains("too wide to sample"), "{e}");
-    assert!(random_starts(&p, 3, 1, &[0.0], INF).is_err());
+    // One infinite bound: drawn about the centre, where a spread of f64::MAX overflows too.
+    p.set_bounds(&[0.0], &[INF]).unwrap();
+    assert_eq!(random_starts(&p, 3, 1, &[0.0], 1.0).unwrap().len(), 3);
+    let e = random_starts(&p, 3, 1, &[0.0], f64::MAX).unwrap_err();
+    assert!(e.to_string().contains("too wide to sample"), "{e}");
     // No outer iteration at all returns the start, moved into the bounds.
     p.set_bounds(&[-1.0], &[1.0]).unwrap();
     let r = solve(&p, &[5.0], &SolverOptions { max_outer: 0, ..SolverOptions::default() }).unwrap();

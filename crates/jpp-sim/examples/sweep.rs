@@ -122,17 +122,14 @@ fn main() -> anyhow::Result<()> {
     if let Some(path) = &out {
         std::fs::write(path, serde_json::to_string_pretty(&records)?)?;
     }
-    // The report's own summary (steps attempted, failure kinds), plus the
-    // likelihood the plans promised.
+    // The report's own summary (the steps the trials ask for, failure
+    // kinds), plus the likelihood the plans promised.
     let [sum] = summarise(&records).try_into().map_err(|_| anyhow::anyhow!("one suite and planner expected"))?;
     let steps = sum.steps.max(1);
     let planned = records.iter().flat_map(|r| &r.steps).map(|s| s.planned_likelihood).sum::<f64>() / steps as f64;
     // The motion stage's median plan time (the summary has the total's).
-    let motion_median = {
-        let mut v: Vec<f64> = records.iter().flat_map(|r| &r.steps).map(|s| s.plan_seconds[3]).collect();
-        v.sort_by(f64::total_cmp);
-        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
-    };
+    let motion_median =
+        jpp_sim::report::median(&records.iter().flat_map(|r| &r.steps).map(|s| s.plan_seconds[3]).collect::<Vec<_>>());
     println!(
         "{} {} {rest:?}: grasp {}/{steps} place {}/{steps} likelihood {:.3} (planned {planned:.3}) shift median {:.3} \
          plan median {:.2} s (motion {:.2} s)",

@@ -522,10 +522,13 @@ impl Bench {
             sequence: steps.len(),
         };
         let mut model: Option<SceneModel> = None;
-        // The place scene's points as they are, not as the planner believes:
-        // each placed object where it came to rest. A step's likelihood is
-        // judged against it (a stack's top is where the blocks really are).
-        let mut truth: Option<Vec<Point3<f64>>> = None;
+        // A step's likelihood is judged against the place scene as it is,
+        // not as the planner believes it: the place cloud's clutter, and
+        // each object placed before where it is now (a stack's top is where
+        // the blocks really are). Those objects' points are kept in their
+        // own frames, as seen at their picks.
+        let mut seen_clutter: Option<Vec<Point3<f64>>> = None;
+        let mut placed_before: Vec<(usize, Vec<Point3<f64>>)> = Vec::new();
         for (step, (id, task)) in steps.iter().enumerate() {
             // The cameras are the world's, not the planner's: its time starts
             // with the clouds (the scene's SDFs are built in it).
@@ -539,7 +542,7 @@ impl Bench {
                 }
             };
             let cost = task.cost(&m);
-            let truth = truth.get_or_insert_with(|| m.clutter.clone());
+            let seen_clutter = seen_clutter.get_or_insert_with(|| m.clutter.clone());
             let plan = self.planner.plan_in(m.clone(), task, kind, &self.options, start)?;
             let i = scene.object_index(id).ok_or_else(|| Error::Invalid(format!("no object {id}")))?;
             let mut rec = StepRecord {
@@ -609,15 +612,19 @@ impl Bench {
                 // Which table it rests on now, for the next step's scene.
                 scene.objects[i].table = "place".into();
                 let moved = after * before.inverse();
-                rec.likelihood = if *truth == m.clutter {
+                rec.likelihood = if placed_before.is_empty() {
                     likelihood(cost.as_ref(), task, &m, &moved)
                 } else {
+                    let band = m.table.z + m.options.plane_band;
                     let mut real = m.clone();
-                    real.clutter.clone_from(truth);
+                    real.clutter.clone_from(seen_clutter);
+                    for (j, local) in &placed_before {
+                        let now = scene.objects[*j].pose.iso();
+                        real.clutter.extend(local.iter().map(|p| now * p).filter(|p| p.z > band));
+                    }
                     likelihood(task.cost(&real).as_ref(), task, &m, &moved)
                 };
-                let band = m.table.z + m.options.plane_band;
-                truth.extend(clouds.object.iter().map(|p| moved * p).filter(|p| p.z > band));
+                placed_before.push((i, clouds.object.iter().map(|p| before.inverse() * p).collect()));
             }
             let ok = rec.place_success;
             record.steps.push(rec);

@@ -237,7 +237,8 @@ pub struct Comparison {
     pub by_seed: BTreeMap<u64, [usize; 2]>,
     /// Every step of the paired trials by how it ended (first, second):
     /// `placed`, or the failure's class, its text before the first colon
-    /// (`no plan (infeasible)`, `grasp`, `place`, `arm`, …).
+    /// (`no plan (infeasible)`, `grasp`, `place`, `arm`, …), or
+    /// [`NOT_ATTEMPTED`] for the steps of a sequence after a failed one.
     pub outcomes: BTreeMap<String, [usize; 2]>,
 }
 
@@ -288,6 +289,9 @@ pub fn compare<'a>(
                 };
                 c.outcomes.entry(outcome).or_default()[side] += 1;
                 placed[side] += usize::from(step.place_success);
+            }
+            if r.steps_asked() > r.steps.len() {
+                c.outcomes.entry(NOT_ATTEMPTED.to_string()).or_default()[side] += r.steps_asked() - r.steps.len();
             }
             c.steps[side] += r.steps_asked();
             c.placed[side] += placed[side];
@@ -575,9 +579,10 @@ pub fn markdown(summaries: &[Summary], pairs: &[Paired], header: &str, plots: &[
             }
         }
         for s in summaries.iter().filter(|s| s.suite == suite) {
-            // (Of the steps attempted: a step not attempted failed before it.)
+            // Of the steps attempted: a step not attempted failed before it.
             if let Some((what, n)) = s.failures.iter().filter(|(w, _)| *w != NOT_ATTEMPTED).max_by_key(|(_, n)| **n) {
-                out += &format!("\nMost common failure, {}: {what} ({n} of {} steps).", s.planner, s.steps);
+                out +=
+                    &format!("\nMost common failure, {}: {what} ({n} of {} steps attempted).", s.planner, s.attempted);
             }
         }
         out += "\n\nFailures:\n\n";
@@ -807,7 +812,7 @@ mod tests {
         let late: Vec<TrialRecord> = (0..3)
             .map(|trial| TrialRecord { sequence: 4, ..record("inline", "late", trial, 0, &[true, true, true, false]) })
             .collect();
-        let s = summarise(&[early, late].concat());
+        let s = summarise(&[early.clone(), late.clone()].concat());
         let (e, l) = (&s[0], &s[1]);
         assert_eq!((e.steps, e.attempted, e.places), (12, 9, 8));
         assert_eq!((l.steps, l.attempted, l.places), (12, 12, 9));
@@ -823,7 +828,13 @@ mod tests {
         assert_eq!((old.sequence, old.steps_asked()), (0, 1));
         // The most common failure is one of the steps attempted.
         let md = markdown(&s, &[], "", &[]);
-        assert!(md.contains("Most common failure, early: place: x (1 of 12 steps)"), "{md}");
+        assert!(md.contains("Most common failure, early: place: x (1 of 9 steps attempted)"), "{md}");
+        // Paired, every step asked for ends one way or another.
+        let c = compare(&early, &late).unwrap();
+        for side in 0..2 {
+            assert_eq!(c.outcomes.values().map(|v| v[side]).sum::<usize>(), c.steps[side], "{c:?}");
+        }
+        assert_eq!(c.outcomes[NOT_ATTEMPTED], [3, 0]);
         assert!(md.contains(&format!("- early: {NOT_ATTEMPTED} ×3")), "{md}");
     }
 

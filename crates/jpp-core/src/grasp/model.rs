@@ -299,6 +299,7 @@ impl GraspModel {
         // The head runs on batches (every reached grasp at once): a head
         // exported with a fixed batch of 1 is refused here, not at a plan.
         let config = [0.0, 0.0, 0.2, 0.0, 0.0, -1.0, 1.0, 0.0, 0.0, 0.0];
+        m.head(&enc, &[config])?;
         m.head(&enc, &[config; 2]).map_err(|e| match e {
             Error::Model { reason, .. } => model_err(&hp, format!("does not take a batch of 2 grasps: {reason}")),
             e => e,

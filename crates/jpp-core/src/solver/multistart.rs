@@ -45,30 +45,33 @@ pub fn random_starts(problem: &Problem, count: usize, seed: u64, center: &[f64],
     if center.len() != problem.num_vars() {
         return Err(Error::SizeMismatch { what: "center".into(), expected: problem.num_vars(), got: center.len() });
     }
-    if !(spread.is_finite() && spread >= 0.0 && center.iter().all(|c| c.is_finite())) {
-        return Err(Error::InvalidInput(format!(
-            "random starts: spread ({spread}) must be finite and ≥ 0, and the centre finite"
-        )));
-    }
     let (lo, hi) = (problem.lower(), problem.upper());
-    // Uniform sampling needs a finite width: bounds of ±1e308 overflow it.
-    if let Some(i) = (0..lo.len()).find(|&i| lo[i].is_finite() && hi[i].is_finite() && !(hi[i] - lo[i]).is_finite()) {
+    // Where each variable is drawn: its bounds, or ± spread about the
+    // centre where a bound is infinite.
+    let ranges: Vec<(f64, f64)> = (0..lo.len())
+        .map(|i| {
+            if lo[i].is_finite() && hi[i].is_finite() {
+                (lo[i], hi[i])
+            } else {
+                (center[i] - spread, center[i] + spread)
+            }
+        })
+        .collect();
+    // Uniform sampling needs a finite width: bounds of ±1e308 overflow it,
+    // as do an infinite or NaN spread or centre where they are used.
+    if let Some((i, (a, b))) = ranges.iter().enumerate().find(|(_, (a, b))| !(b - a).is_finite()) {
         return Err(Error::InvalidInput(format!(
-            "random starts: variable {i}'s bounds [{}, {}] are too wide to sample uniformly",
-            lo[i], hi[i]
+            "random starts: variable {i} would be drawn in [{a}, {b}], too wide to sample uniformly"
         )));
     }
     Ok((0..count as u64)
         .map(|k| {
             // One stream per start, so starts do not depend on each other.
             let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed ^ k.wrapping_mul(0x9e37_79b9_7f4a_7c15));
-            (0..lo.len())
-                .map(|i| {
-                    let (a, b) = if lo[i].is_finite() && hi[i].is_finite() {
-                        (lo[i], hi[i])
-                    } else {
-                        (center[i] - spread, center[i] + spread)
-                    };
+            ranges
+                .iter()
+                .enumerate()
+                .map(|(i, &(a, b))| {
                     let v: f64 = if b > a { rng.random_range(a..b) } else { a };
                     v.clamp(lo[i], hi[i])
                 })

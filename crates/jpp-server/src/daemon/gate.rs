@@ -40,14 +40,24 @@ impl Gate {
     /// disconnect: Zenoh can hold a withdrawn queryable's callback, and with
     /// it a sender, until the session closes.)
     pub(super) fn next<T>(&self, rx: &flume::Receiver<T>) -> Option<T> {
+        self.next_of(|| rx.recv_timeout(Duration::from_millis(50)), || rx.try_recv().ok())
+    }
+
+    /// [`next`](Self::next) with its two ways of receiving: `wait` (a
+    /// while) and `look` (at once).
+    fn next_of<T>(
+        &self,
+        mut wait: impl FnMut() -> Result<T, flume::RecvTimeoutError>,
+        look: impl FnOnce() -> Option<T>,
+    ) -> Option<T> {
         loop {
-            match rx.recv_timeout(Duration::from_millis(50)) {
+            match wait() {
                 Ok(job) => return Some(job),
                 Err(flume::RecvTimeoutError::Timeout) if !self.is_closed() => {}
-                // Closed: any job sent after the timeout above was sent
-                // before the close we have just seen, so one more look
+                // Closed: any job sent after the wait above timed out was
+                // sent before the close we have just seen, so one more look
                 // finds it.
-                Err(_) => return rx.try_recv().ok(),
+                Err(_) => return look(),
             }
         }
     }
@@ -105,6 +115,29 @@ mod tests {
         assert_eq!(gate.next(&rx), Some(2));
         assert_eq!(gate.next(&rx), None);
         drop(tx);
+    }
+
+    /// The race itself, staged: the wait times out on an empty queue, and
+    /// before the worker looks at the gate a callback queues a job under a
+    /// pass and the daemon closes it. The worker must still get the job.
+    #[test]
+    fn a_job_queued_between_a_timeout_and_the_close_is_not_lost() {
+        let gate = Gate::default();
+        let (tx, rx) = flume::unbounded();
+        let mut waits = 0;
+        let wait = || {
+            waits += 1;
+            let timed_out = rx.recv_timeout(Duration::from_millis(1));
+            if waits == 1 {
+                let pass = gate.enter().unwrap();
+                tx.send(9).unwrap();
+                drop(pass);
+                gate.close();
+            }
+            timed_out
+        };
+        assert_eq!(gate.next_of(wait, || rx.try_recv().ok()), Some(9));
+        assert_eq!(gate.next(&rx), None);
     }
 
     #[test]
