@@ -724,8 +724,12 @@ impl Planner {
                             ));
                             continue;
                         }
-                        let violation = worst(&m);
-                        self.fill_solution(&sh, &full, &Solved { z: moved, violation, ..*sol }, &mut plan)?;
+                        // The plan's poses stay the solve's (the re-solved
+                        // configuration reaches the same palm pose to
+                        // rounding); its joints and margins are the motion's.
+                        self.fill_solution(&sh, &full, sol, &mut plan)?;
+                        plan.q_place = sh.layout().qp(&moved).to_vec();
+                        plan.margins = m;
                         plan.trajectory = segments;
                         first_failure = None;
                         break;
