@@ -437,6 +437,26 @@ fn likelihood(cost: &dyn PlaceCost, task: &Task, model: &SceneModel, t: &Isometr
     (-cost.alpha() * (h - base).max(0.0)).exp()
 }
 
+/// The likelihood at the executed pose `moved` of `model`'s object, with
+/// the task's cost built on the place scene as it is: the place cloud's
+/// clutter `seen`, and each object placed before (its points in its own
+/// frame) at its pose now.
+fn judged_likelihood<'a>(
+    task: &Task,
+    model: &SceneModel,
+    seen: &[Point3<f64>],
+    placed: impl Iterator<Item = (Isometry3<f64>, &'a [Point3<f64>])>,
+    moved: &Isometry3<f64>,
+) -> f64 {
+    let band = model.table.z + model.options.plane_band;
+    let mut real = model.clone();
+    real.clutter = seen.to_vec();
+    for (now, local) in placed {
+        real.clutter.extend(local.iter().map(|p| now * p).filter(|p| p.z > band));
+    }
+    likelihood(task.cost(&real).as_ref(), task, model, moved)
+}
+
 /// The camera-noise seed with which trial `trial`'s step `step` is
 /// observed under the suite seed `seed`: a test that replays a trial
 /// observes it with this, to see what the bench saw.
@@ -615,14 +635,8 @@ impl Bench {
                 rec.likelihood = if placed_before.is_empty() {
                     likelihood(cost.as_ref(), task, &m, &moved)
                 } else {
-                    let band = m.table.z + m.options.plane_band;
-                    let mut real = m.clone();
-                    real.clutter.clone_from(seen_clutter);
-                    for (j, local) in &placed_before {
-                        let now = scene.objects[*j].pose.iso();
-                        real.clutter.extend(local.iter().map(|p| now * p).filter(|p| p.z > band));
-                    }
-                    likelihood(task.cost(&real).as_ref(), task, &m, &moved)
+                    let now = placed_before.iter().map(|(j, local)| (scene.objects[*j].pose.iso(), local.as_slice()));
+                    judged_likelihood(task, &m, seen_clutter, now, &moved)
                 };
                 placed_before.push((i, clouds.object.iter().map(|p| before.inverse() * p).collect()));
             }
@@ -671,5 +685,48 @@ fn short(reason: &str) -> String {
             format!("{head}; missed {}", names.join(", "))
         }
         None => head,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Translation3, Vector3};
+
+    /// A block set on a block is judged against the lower block where it
+    /// is. Set centred on that block's top face (the mean of its points
+    /// within 5 mm of its top), the placement pays only for its height;
+    /// judged against the same block 4 cm off, where a planner may have
+    /// believed it was, it also pays the centring term, ½·k·(4 cm)² with
+    /// k = 100, α = 10: a likelihood exp(−0.8) times as high.
+    #[test]
+    fn a_stacked_block_is_judged_against_where_the_block_below_is() {
+        let (scene, steps) = trial_scene(Suite::Stack, 0, 3).unwrap();
+        let (id, task) = &steps[0];
+        let Task::Stack { xy } = task else { panic!("{task:?}") };
+        let clouds = observe(&scene, id, "place", 1).unwrap();
+        let m = SceneModel::build(&clouds, &jpp_core::planner::SceneOptions::default()).unwrap();
+        let before = scene.objects[scene.object_index(id).unwrap()].pose.iso();
+        let local: Vec<Point3<f64>> = clouds.object.iter().map(|p| before.inverse() * p).collect();
+        // The block below: this block as picked, moved to stand at the stack's spot (or 4 cm off).
+        let at = |dx: f64| {
+            let t = Vector3::new(xy[0] + dx - before.translation.x, xy[1] - before.translation.y, 0.0);
+            Translation3::from(t + Vector3::z() * (m.table.z - m.object.support_z)) * before
+        };
+        let below: Vec<Point3<f64>> = local.iter().map(|p| at(0.0) * p).collect();
+        let near = |p: &&Point3<f64>| (p.x - xy[0]).hypot(p.y - xy[1]) < 0.06;
+        let top = below.iter().filter(near).map(|p| p.z).fold(f64::NEG_INFINITY, f64::max);
+        let face: Vec<&Point3<f64>> = below.iter().filter(|p| (p.z - top).abs() < 0.005).collect();
+        let face_centre = face.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / face.len() as f64;
+        // This block's model (its collision points) centred over that face, resting on its top.
+        let n = m.object.points.len() as f64;
+        let mean = m.object.points.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / n;
+        let lowest = m.object.points.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
+        let moved = Isometry3::translation(face_centre.x - mean.x, face_centre.y - mean.y, top - lowest);
+        let judge = |dx: f64| judged_likelihood(task, &m, &[], [(at(dx), local.as_slice())].into_iter(), &moved);
+        let (real, believed) = (judge(0.0), judge(0.04));
+        assert!(real > 0.0 && real <= 1.0, "{real}");
+        let ratio = believed / real;
+        assert!((ratio - (-0.8f64).exp()).abs() < 0.01, "{believed} / {real} = {ratio}, not exp(-0.8)");
     }
 }
