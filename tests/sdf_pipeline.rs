@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use jpp_e2e::{read_npy_f32, write_npy, write_ply};
 use jpp_sdf::{Fill, Grid, Sdf};
-use jpp_server::sdf_cmd::{FillArg, SdfArgs, SdfMeta, run, unused_flags};
+use jpp_server::sdf_cmd::{FillArg, SdfArgs, SdfMeta, fill_of, run, unused_flags};
 use nalgebra::Point3;
 
 /// A small random-looking cloud (f32-exact coordinates) with a few points
@@ -150,7 +150,7 @@ fn a_flag_the_fill_does_not_use_is_named_and_nothing_else_is() {
         (FillArg::Support, &["--camera", "--thickness"][..]),
         (FillArg::Tabletop, &[][..]),
     ] {
-        let w = unused_flags(&a(fill));
+        let w = unused_flags(&a(fill), &fill_of(&a(fill)).unwrap());
         assert_eq!(w.len(), ignored.len(), "{fill:?}: {w:?}");
         for (w, flag) in w.iter().zip(ignored) {
             assert!(w.starts_with(flag) && w.contains("ignore"), "{fill:?}: {w}");
@@ -158,8 +158,9 @@ fn a_flag_the_fill_does_not_use_is_named_and_nothing_else_is() {
     }
     // Flags not given are not warned about.
     let bare = SdfArgs { camera: None, thickness: None, table_z: None, ..a(FillArg::None) };
-    assert!(unused_flags(&bare).is_empty());
+    assert!(unused_flags(&bare, &fill_of(&bare).unwrap()).is_empty());
     // An ignored --table-z still places the PNG's slice, and says so.
     let png = SdfArgs { png: Some(dir.path().join("s.png")), ..a(FillArg::Occlusion) };
-    assert!(unused_flags(&png)[0].contains("--png slice"), "{:?}", unused_flags(&png));
+    let w = unused_flags(&png, &fill_of(&png).unwrap());
+    assert!(w[0].contains("--png slice"), "{w:?}");
 }

@@ -39,23 +39,8 @@ fn fill_of(
     thickness: Option<f64>,
     table_z: Option<f64>,
 ) -> PyResult<(Fill, Vec<String>)> {
-    let (uses_camera, uses_table) = match name {
-        "occlusion" => (true, false),
-        "support" => (false, true),
-        "tabletop" => (true, true),
-        _ => (false, false),
-    };
-    let mut ignored = vec![];
-    if !uses_camera && camera.is_some() {
-        ignored.push("camera is used by fill='occlusion' and 'tabletop' only; it is ignored here");
-    }
-    if !uses_camera && thickness.is_some() {
-        ignored.push("thickness is used by fill='occlusion' and 'tabletop' only; it is ignored here");
-    }
-    if !uses_table && table_z.is_some() {
-        ignored.push("table_z is used by fill='support' and 'tabletop' only; it is ignored here");
-    }
-    let thickness = thickness.unwrap_or(0.03);
+    let given_thickness = thickness.is_some();
+    let thickness = thickness.unwrap_or(Fill::DEFAULT_THICKNESS);
     let fill = match name {
         "none" | "surface" => Fill::Surface,
         "occlusion" => Fill::Occlusion {
@@ -73,6 +58,16 @@ fn fill_of(
         }
     };
     fill.validate().map_err(|e| invalid(e.to_string()))?;
+    let mut ignored = vec![];
+    if !fill.uses_camera() && camera.is_some() {
+        ignored.push("camera is used by fill='occlusion' and 'tabletop' only; it is ignored here");
+    }
+    if !fill.uses_camera() && given_thickness {
+        ignored.push("thickness is used by fill='occlusion' and 'tabletop' only; it is ignored here");
+    }
+    if !fill.uses_table() && table_z.is_some() {
+        ignored.push("table_z is used by fill='support' and 'tabletop' only; it is ignored here");
+    }
     Ok((fill, ignored.into_iter().map(String::from).collect()))
 }
 

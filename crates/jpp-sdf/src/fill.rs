@@ -66,6 +66,21 @@ pub enum Fill {
 }
 
 impl Fill {
+    /// The thickness behind the surface that `jpp sdf` and
+    /// `jpp.Sdf.from_cloud` use when none is given (metres).
+    pub const DEFAULT_THICKNESS: f64 = 0.03;
+
+    /// Whether the fill looks along camera rays: it uses a camera and a
+    /// thickness (`occlusion`, `tabletop`).
+    pub fn uses_camera(&self) -> bool {
+        matches!(self, Fill::Occlusion { .. } | Fill::Tabletop { .. })
+    }
+
+    /// Whether the fill goes down to a table plane (`support`, `tabletop`).
+    pub fn uses_table(&self) -> bool {
+        matches!(self, Fill::Support { .. } | Fill::Tabletop { .. })
+    }
+
     /// The name used on the command line and in files: `none`, `occlusion`,
     /// `support`, `tabletop`.
     pub fn name(&self) -> &'static str {

@@ -130,17 +130,10 @@ pub struct SdfReport {
     pub meta_path: PathBuf,
 }
 
-/// `--thickness` when not given (metres).
-pub const DEFAULT_THICKNESS: f64 = 0.03;
-
-/// A warning for each flag given that `--fill` does not use (the run goes on).
-pub fn unused_flags(args: &SdfArgs) -> Vec<String> {
-    let (camera, table) = match args.fill {
-        FillArg::None => (false, false),
-        FillArg::Occlusion => (true, false),
-        FillArg::Support => (false, true),
-        FillArg::Tabletop => (true, true),
-    };
+/// A warning for each flag given that `fill` (the fill of `args`) does not
+/// use (the run goes on).
+pub fn unused_flags(args: &SdfArgs, fill: &Fill) -> Vec<String> {
+    let (camera, table) = (fill.uses_camera(), fill.uses_table());
     let mut out = vec![];
     if !camera && args.camera.is_some() {
         out.push("--camera is used by --fill occlusion and tabletop only; it is ignored here".to_string());
@@ -155,12 +148,9 @@ pub fn unused_flags(args: &SdfArgs) -> Vec<String> {
     out
 }
 
-/// Runs `jpp sdf`.
-pub fn run(args: &SdfArgs) -> Result<SdfReport> {
-    for w in unused_flags(args) {
-        eprintln!("warning: {w}");
-    }
-    let thickness = args.thickness.unwrap_or(DEFAULT_THICKNESS);
+/// The fill `--fill` asks for, with the flags it needs.
+pub fn fill_of(args: &SdfArgs) -> Result<Fill> {
+    let thickness = args.thickness.unwrap_or(Fill::DEFAULT_THICKNESS);
     let fill = match args.fill {
         FillArg::None => Fill::Surface,
         FillArg::Occlusion => {
@@ -178,6 +168,15 @@ pub fn run(args: &SdfArgs) -> Result<SdfReport> {
         }
     };
     fill.validate()?;
+    Ok(fill)
+}
+
+/// Runs `jpp sdf`.
+pub fn run(args: &SdfArgs) -> Result<SdfReport> {
+    let fill = fill_of(args)?;
+    for w in unused_flags(args, &fill) {
+        eprintln!("warning: {w}");
+    }
     let grid = Grid::from_bounds(Point3::from(args.min), Point3::from(args.max), args.voxel_size)?;
     if grid.len() as u64 > args.max_voxels {
         bail!(
