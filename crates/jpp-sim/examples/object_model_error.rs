@@ -35,6 +35,7 @@ use jpp_core::planner::{SceneModel, SceneOptions};
 use jpp_sim::bench::{Suite, observe_seed, trial_scene};
 use jpp_sim::bridge::observe;
 use jpp_sim::object::{ObjectSpec, Primitive};
+use jpp_sim::report::median;
 use nalgebra::{Isometry3, Point3};
 use rayon::prelude::*;
 
@@ -201,14 +202,14 @@ fn main() -> anyhow::Result<()> {
     println!("|---|---|---|---|---|");
     let line = |name: &str, v: &[&Row]| {
         let m = v.len() as f64;
-        let mut deep: Vec<f64> = v.iter().map(|r| r.2).collect();
-        deep.sort_by(f64::total_cmp);
+        let deep: Vec<f64> = v.iter().map(|r| r.2).collect();
+        let deepest = deep.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         println!(
             "| {name} | {} | {:.1} % | {:.1} cm, {:.1} cm | {:.2} |",
             v.len(),
             100.0 * v.iter().map(|r| r.1).sum::<f64>() / m,
-            100.0 * deep[deep.len() / 2],
-            100.0 * deep[deep.len() - 1],
+            100.0 * median(&deep),
+            100.0 * deepest,
             v.iter().map(|r| r.3).sum::<f64>() / m
         );
     };
@@ -217,14 +218,12 @@ fn main() -> anyhow::Result<()> {
     }
     line("all", &rows.iter().collect::<Vec<_>>());
     if place {
-        let mut sorted = phantoms.clone();
-        sorted.sort_by(f64::total_cmp);
         println!(
             "\nplace model's phantom (solid where no true object is, over the place table): mean {:.0} ml per scene, median {:.0}, max {:.0}, over {} scenes",
             phantoms.iter().sum::<f64>() / phantoms.len().max(1) as f64,
-            sorted[sorted.len() / 2],
-            sorted[sorted.len() - 1],
-            sorted.len()
+            median(&phantoms),
+            phantoms.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            phantoms.len()
         );
     }
     Ok(())

@@ -84,6 +84,11 @@ impl ArmModel {
         self.chain.dof()
     }
 
+    /// Joint limits: lower, upper (radians).
+    pub fn limits(&self) -> (&[f64], &[f64]) {
+        (self.chain.lower(), self.chain.upper())
+    }
+
     /// Palm pose in the arm's base frame.
     pub fn palm_pose(&self, q: &[f64]) -> Result<Isometry3<f64>> {
         Ok(self.chain.tip_pose(q)?)

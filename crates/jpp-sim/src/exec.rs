@@ -14,7 +14,8 @@
 //! Place: transfer to the pre-place pose (`lift_height` above the place
 //! pose), descend (guarded: it stops when the object sets down on the table
 //! or another object, a contact within 45° of vertical; a neighbour it
-//! brushes does not stop it), open, retreat along the palm's −x, settle for
+//! brushes does not stop it), open, retreat along the palm's −x (as far as
+//! the arm reaches, at most `retreat_distance`), settle for
 //! `settle_seconds`. Success: the object rests on a table (touching it,
 //! slower than 5 cm/s, not touching the hand), within `place_tolerance` of
 //! its planned position and `max_tilt_deg` of its planned orientation's z
@@ -99,7 +100,8 @@ pub struct Thresholds {
     pub transfer_speed: f64,
     /// Time to open the fingers (s).
     pub open_seconds: f64,
-    /// Retreat along the palm's −x after opening (m).
+    /// Retreat along the palm's −x after opening (m; less where the arm's
+    /// reach ends first).
     pub retreat_distance: f64,
     /// Settle time after the retreat (s).
     pub settle_seconds: f64,
@@ -300,6 +302,31 @@ impl LabelOptions {
 /// The pose backed off `d` along the palm's −x (the approach axis).
 pub fn backed_off(palm: &Isometry3<f64>, d: f64) -> Isometry3<f64> {
     palm * Translation3::new(-d, 0.0, 0.0)
+}
+
+/// How far (metres, at most `d`) the retreat from `stopped` along the
+/// palm's −x stays within the arm's reach, IK (`reach`, from a palm pose
+/// and a seed) followed along it every 5 mm from `q`. The arm stops
+/// where its reach ends, as a real one would: a descent that stopped short
+/// of the plan (on a neighbour's top, say) can leave the plan's retreat
+/// reaching past it near the workspace's edge.
+fn reachable_retreat(
+    stopped: &Isometry3<f64>,
+    d: f64,
+    q: &[f64],
+    reach: impl Fn(&Isometry3<f64>, &[f64]) -> Option<Vec<f64>>,
+) -> f64 {
+    const STEP: f64 = 0.005;
+    let steps = (d / STEP).ceil() as usize;
+    let mut q = q.to_vec();
+    for k in 1..=steps {
+        let s = (k as f64 * STEP).min(d);
+        match reach(&backed_off(stopped, s), &q) {
+            Some(next) => q = next,
+            None => return (k - 1) as f64 * STEP,
+        }
+    }
+    d
 }
 
 /// How far past `grasp` the approach may aim: `overshoot`, less where
@@ -990,7 +1017,8 @@ pub fn execute(
         hold(&mut sim, th.open_seconds, every, &mut watch);
         record(&sim, "open", &mut phases);
         watch.phase = "retreat";
-        let retreat = backed_off(&place, th.retreat_distance);
+        let reach = |x: &Isometry3<f64>, q: &[f64]| arm.ik(&(base.inverse() * x), q);
+        let retreat = backed_off(&place, reachable_retreat(&place, th.retreat_distance, &watch.q, reach));
         drive(&mut sim, &retreat, th.retreat_distance / th.approach_speed, every, &mut watch);
         record(&sim, "retreat", &mut phases);
         hold(&mut sim, th.settle_seconds, every, &mut NoWatch);
@@ -1013,4 +1041,38 @@ pub fn execute(
     let final_poses =
         scene.objects.iter().enumerate().map(|(i, o)| (o.id.clone(), Pose::from_iso(&sim.object_pose(i)))).collect();
     Ok(ExecOutcome { success, grasp: g, place: place_outcome, arm: arm_report, final_poses, phases })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::RngExt;
+
+    #[test]
+    fn the_retreat_stops_where_the_arms_reach_ends() {
+        // The palm pointing down, 70 cm out from the base: straight up, the
+        // wrist leaves the arm's reach long before 50 cm.
+        let arm = ArmModel::bundled().unwrap();
+        let down = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f64::consts::FRAC_PI_2);
+        let stopped = Isometry3::from_parts(Translation3::new(0.7, 0.0, 0.2), down);
+        assert!((stopped.rotation * Vector3::x() + Vector3::z()).norm() < 1e-12, "the palm's x points down");
+        let q = arm.ik(&stopped, &arm.home).expect("the stop is reachable");
+        let reach = |x: &Isometry3<f64>, q: &[f64]| arm.ik(x, q);
+        let s = reachable_retreat(&stopped, 0.5, &q, reach);
+        assert!(s > 0.05 && s < 0.5, "retreat {s:.3} m: not at the reach's edge, the test says nothing");
+        // Reachable there, and 1 cm farther no IK from any of 40 random
+        // seeds reaches (a brute-force look, not the walk's one seed).
+        assert!(arm.ik(&backed_off(&stopped, s), &q).is_some());
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(7);
+        let beyond = backed_off(&stopped, s + 0.01);
+        let (lo, hi) = arm.limits();
+        for _ in 0..40 {
+            let seed: Vec<f64> = (0..arm.dof()).map(|i| rng.random_range(lo[i]..hi[i])).collect();
+            assert!(arm.ik(&beyond, &seed).is_none(), "reached {:.3} m from {seed:?}", s + 0.01);
+        }
+        // Where all of it is within reach, the whole distance.
+        assert_eq!(reachable_retreat(&stopped, s - 0.02, &q, reach), s - 0.02);
+        // Nothing reachable: no retreat.
+        assert_eq!(reachable_retreat(&stopped, 0.1, &q, |_: &Isometry3<f64>, _: &[f64]| None), 0.0);
+    }
 }

@@ -255,6 +255,11 @@ fn setting_down_on_top_of_a_block_stops_the_descent_there() {
     let bottom = at("descend").object.position[2];
     assert!((bottom - block_top).abs() < 0.01, "stopped with the box's base at {bottom:.3} m: {:?}", out.phases);
     assert!(out.place.as_ref().unwrap().resting, "{:?}", out.place);
+    // Stopped 5 cm short, the hand retreats its 10 cm from there (the arm
+    // reaches that far here), clear of the box.
+    let (stop, end) = (at("descend").palm.position[2], at("retreat").palm.position[2]);
+    let d = Thresholds::default().retreat_distance;
+    assert!((end - stop - d).abs() < 0.005, "retreated from {stop:.3} m to {end:.3} m");
 }
 
 #[test]
@@ -342,7 +347,15 @@ fn a_descent_not_down_by_the_place_pose_goes_on_until_the_object_sets_down() {
         let th = Thresholds { approach_overshoot: 0.0, descent_overshoot: overshoot, ..Thresholds::default() };
         let out = execute(&s, &p, &hand, &arm, &SimParams::default(), &th).unwrap();
         assert!(out.grasp.success, "{:?}", out.grasp);
-        out.phases.iter().find(|ph| ph.phase == "descend").unwrap().object.position[2]
+        let at = |phase: &str| out.phases.iter().find(|ph| ph.phase == phase).unwrap();
+        // Below the place pose or at it, the retreat is the whole 10 cm
+        // from where the descent stopped.
+        let (stop, end) = (at("descend").palm.position[2], at("retreat").palm.position[2]);
+        let planned = top_grasp(&reach, [0.45, 0.30], 0.175 + above, 0.0, 0.08, 0.0).palm.position[2];
+        if stop <= planned + 1e-3 {
+            assert!((end - stop - th.retreat_distance).abs() < 0.005, "retreated from {stop:.3} m to {end:.3} m");
+        }
+        at("descend").object.position[2]
     };
     // Stopping at the place pose, the box is let go 3 cm up.
     let z = base_at_descent(0.03, 0.0);
