@@ -42,7 +42,12 @@ pub struct SolverOptions {
     pub max_outer: usize,
     /// Most BFGS iterations per subproblem.
     pub max_inner: usize,
-    /// Relative-decrease tolerance of the subproblems.
+    /// Relative-decrease tolerance of the subproblems. Once the
+    /// subproblem tolerance ω is down to `opt_tol`, a subproblem stopped by
+    /// it counts as stationary: with `inner_ftol > 0` a feasible solve can
+    /// end [`Status::Converged`] with a projected gradient above `opt_tol`
+    /// ([`SolveResult::projected_gradient`] says how far). The default, 0,
+    /// stops only where f no longer changes at all (its rounding).
     pub inner_ftol: f64,
     /// The subproblems' line search.
     pub inner_line_search: LineSearch,
@@ -118,8 +123,9 @@ pub struct Violation {
 #[derive(Clone, Debug, PartialEq)]
 pub enum Status {
     /// Feasible within `feas_tol` and stationary within `opt_tol` (or, once
-    /// the subproblem tolerance is `opt_tol`, as stationary as the rounding
-    /// of f lets the subproblem measure).
+    /// the subproblem tolerance is `opt_tol`, stopped by the subproblem's
+    /// relative decrease falling below `inner_ftol`: with the default 0, as
+    /// stationary as the rounding of f lets the subproblem measure).
     Converged,
     /// Out of outer iterations while feasible but not yet stationary.
     IterationLimit,
