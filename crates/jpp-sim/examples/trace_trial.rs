@@ -83,6 +83,12 @@ fn main() -> anyhow::Result<()> {
             plan.grasp_probability,
             plan.preshape
         );
+        // The motion's segments: how each was found (a straight palm line or
+        // a joint-space path) and how many joint vectors it has.
+        for seg in &plan.trajectory {
+            let how = if seg.cartesian { "straight palm line" } else { "joint-space path" };
+            println!("  segment {:>11}: {how}, {} positions", seg.name, seg.positions.len());
+        }
         let Some(out) = &trace.outcome else { continue };
         let o = trace.start.objects.iter().find(|o| &o.id == id).ok_or_else(|| anyhow::anyhow!("no object {id}"))?;
         println!("object {id} ({})", o.object.name);
