@@ -545,6 +545,11 @@ fn bad_clouds_are_errors_and_an_object_out_of_reach_is_unreachable() {
     // Sizes that would not fit in memory, or overflow: errors, not aborts.
     for (o, what) in [
         (PlannerOptions { prior_cell: 1e-9, ..PlannerOptions::default() }, "prior_cell"),
+        // A millimetre grid, or clearances wider than the table: the
+        // footprint prior's cell-by-cell work, hours or terabytes.
+        (PlannerOptions { prior_cell: 1e-3, ..PlannerOptions::default() }, "prior_cell"),
+        (PlannerOptions { object_clearance: 100.0, ..PlannerOptions::default() }, "object_clearance must be at most"),
+        (PlannerOptions { hand_clearance: 50.0, ..PlannerOptions::default() }, "hand_clearance must be at most"),
         (PlannerOptions { grasp_samples: 1 << 40, ..PlannerOptions::default() }, "grasp_samples"),
         // A backoff of 1000 km walked in 5 mm steps per sample: a hang.
         (PlannerOptions { grasp_backoff: 1e6, ..PlannerOptions::default() }, "grasp_backoff must be at most"),

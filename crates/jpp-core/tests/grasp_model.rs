@@ -165,6 +165,15 @@ fn an_encoding_of_a_real_cloud_runs_end_to_end() {
     assert_eq!(out.len(), 64);
     assert!(out.iter().all(|o| o.logit.is_finite() && o.grad.iter().all(|g| g.is_finite())));
     assert!(m.head(&enc, &[]).unwrap().is_empty());
+    // Past one run's batch the head goes on in another: every grasp scored,
+    // the second run's as a batch of their own scores them.
+    let many: Vec<_> = xs.iter().cycle().take(jpp_core::grasp::model::HEAD_BATCH + 5).copied().collect();
+    let all = m.head(&enc, &many).unwrap();
+    assert_eq!(all.len(), many.len());
+    let tail = m.head(&enc, &many[jpp_core::grasp::model::HEAD_BATCH..]).unwrap();
+    for (a, b) in all[jpp_core::grasp::model::HEAD_BATCH..].iter().zip(&tail) {
+        assert!((a.logit - b.logit).abs() < 1e-5, "{} vs {}", a.logit, b.logit);
+    }
 }
 
 #[test]
@@ -203,6 +212,13 @@ fn missing_or_corrupt_model_files_fail_at_load() {
         std::fs::write(dir.path().join("grasp_head.onnx"), head.encode_to_vec()).unwrap();
         let e = GraspModel::load(dir.path()).unwrap_err();
         assert!(e.to_string().contains("does not take a batch of 2 grasps"), "{e}");
+        // A graph output that no node produces: tract's reader panics on
+        // it; the load says the file is bad.
+        let mut head = ModelProto::decode(std::fs::read(models().join("grasp_head.onnx")).unwrap().as_slice()).unwrap();
+        head.graph.as_mut().unwrap().output[0].name = "made_by_no_node".into();
+        std::fs::write(dir.path().join("grasp_head.onnx"), head.encode_to_vec()).unwrap();
+        let e = GraspModel::load(dir.path()).unwrap_err();
+        assert!(matches!(&e, Error::Model { file, .. } if file.ends_with("grasp_head.onnx")), "{e}");
         std::fs::copy(models().join("grasp_head.onnx"), dir.path().join("grasp_head.onnx")).unwrap();
         GraspModel::load(dir.path()).unwrap();
     }

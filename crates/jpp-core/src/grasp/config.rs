@@ -65,18 +65,38 @@ impl GraspConfig {
 }
 
 /// The palm orientation whose +x is `approach` and whose +z is `pinch`
-/// made orthogonal to it (Gram–Schmidt; neither needs to be unit). A zero
-/// approach axis, or a pinch axis parallel to it, is an error.
+/// made orthogonal to it (Gram–Schmidt; neither needs to be unit). An
+/// approach axis shorter than 1e-9, or a pinch axis whose part across the
+/// approach is shorter than 1e-9 of its length (parallel to it, or zero),
+/// is an error.
 pub fn palm_rotation(approach: &Vector3<f64>, pinch: &Vector3<f64>) -> Result<UnitQuaternion<f64>> {
     if approach.norm() < 1e-9 {
         return Err(Error::InvalidInput("grasp approach axis is zero".into()));
     }
     let x = approach.normalize();
     let z = pinch - x * x.dot(pinch);
-    if z.norm() < 1e-9 {
+    if z.norm() <= 1e-9 * pinch.norm() {
         return Err(Error::InvalidInput("grasp pinch axis is parallel to the approach axis".into()));
     }
     let z = z.normalize();
     let y = z.cross(&x);
     Ok(UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]))))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_short_pinch_axis_across_the_approach_is_a_pinch_and_a_parallel_or_zero_one_is_an_error() {
+        let (x, y) = (Vector3::x(), Vector3::y());
+        // Neither needs to be unit: 1e-10 long, across the approach.
+        let r = palm_rotation(&(3.0 * x), &(1e-10 * y)).unwrap();
+        assert!((r * Vector3::z() - y).norm() < 1e-12 && (r * Vector3::x() - x).norm() < 1e-12);
+        for pinch in [x, 2.0 * x + 1e-12 * y, Vector3::zeros()] {
+            let e = palm_rotation(&x, &pinch).unwrap_err();
+            assert!(e.to_string().contains("parallel"), "{pinch:?}: {e}");
+        }
+        assert!(palm_rotation(&Vector3::zeros(), &y).unwrap_err().to_string().contains("zero"));
+    }
 }

@@ -211,16 +211,31 @@ impl std::fmt::Debug for GraspModel {
     }
 }
 
+/// The most grasps the head scores in one tract run.
+pub const HEAD_BATCH: usize = 4096;
+
 fn model_err(file: &Path, reason: impl std::fmt::Display) -> Error {
     Error::Model { file: file.display().to_string(), reason: reason.to_string() }
 }
 
 fn load_plan(bytes: &[u8], path: &Path) -> Result<Plan> {
-    tract_onnx::onnx()
-        .model_for_read(&mut std::io::Cursor::new(bytes))
-        .and_then(|m| m.into_optimized())
-        .and_then(|m| m.into_runnable())
-        .map_err(|e| model_err(path, format!("not a usable ONNX model: {e:#}")))
+    // tract panics on some malformed graphs (a graph output that no node
+    // produces): a bad file, said as one.
+    let built = std::panic::catch_unwind(|| {
+        tract_onnx::onnx()
+            .model_for_read(&mut std::io::Cursor::new(bytes))
+            .and_then(|m| m.into_optimized())
+            .and_then(|m| m.into_runnable())
+    });
+    match built {
+        Ok(plan) => plan.map_err(|e| model_err(path, format!("not a usable ONNX model: {e:#}"))),
+        Err(_) => Err(model_err(path, "not a usable ONNX model: the ONNX reader failed on its graph")),
+    }
+}
+
+/// A run's first output (a graph with none is a bad file).
+fn first(out: &[TValue], file: &Path) -> Result<Vec<f32>> {
+    values(out.first().ok_or_else(|| model_err(file, "the model has no outputs"))?, file)
 }
 
 fn read(path: &Path) -> Result<Vec<u8>> {
@@ -290,10 +305,8 @@ impl GraspModel {
         };
         // Check the shapes once, with an empty grid.
         let out = m.encoder.run(tvec![tensor(&[1, 1, VOXELS, VOXELS, VOXELS], &vec![0.0; VOXELS.pow(3)], &ep)?]);
-        let f = values(
-            &out.map_err(|e| model_err(&ep, format!("does not take [1, 1, 32, 32, 32] voxels: {e:#}")))?[0],
-            &ep,
-        )?;
+        let f =
+            first(&out.map_err(|e| model_err(&ep, format!("does not take [1, 1, 32, 32, 32] voxels: {e:#}")))?, &ep)?;
         m.features = f.len();
         let enc = Encoding { features: f, extent: [0.1; 3] };
         // The head runs on batches (every reached grasp at once): a head
@@ -321,12 +334,22 @@ impl GraspModel {
             .run(tvec![tensor(&[1, 1, VOXELS, VOXELS, VOXELS], &grid.occupancy, e)?])
             .map_err(|x| model_err(e, x))?;
         let x = grid.frame.extent;
-        Ok(Encoding { features: values(&out[0], e)?, extent: [x.x as f32, x.y as f32, x.z as f32] })
+        Ok(Encoding { features: first(&out, e)?, extent: [x.x as f32, x.y as f32, x.z as f32] })
     }
 
     /// The head on a batch of configurations: logits and their gradients,
-    /// one tract run.
+    /// one tract run per [`HEAD_BATCH`] of them.
     pub fn head(&self, enc: &Encoding, configs: &[[f64; CONFIG_DIM]]) -> Result<Vec<HeadOutput>> {
+        // In runs of at most HEAD_BATCH: a million grasps in one would
+        // need gigabytes of activations.
+        let mut out = Vec::with_capacity(configs.len());
+        for chunk in configs.chunks(HEAD_BATCH) {
+            out.extend(self.head_batch(enc, chunk)?);
+        }
+        Ok(out)
+    }
+
+    fn head_batch(&self, enc: &Encoding, configs: &[[f64; CONFIG_DIM]]) -> Result<Vec<HeadOutput>> {
         let h = &self.dir.join("grasp_head.onnx");
         let b = configs.len();
         if b == 0 {
@@ -368,7 +391,7 @@ impl GraspModel {
             .prior
             .run(tvec![tensor(&[1, self.features], &enc.features, p)?, tensor(&[1, 3], &enc.extent, p)?])
             .map_err(|e| model_err(p, format!("prior run failed: {e:#}")))?;
-        let raw = values(&out[0], p)?;
+        let raw = first(&out, p)?;
         let per = 1 + CONFIG_DIM + CONFIG_DIM * (CONFIG_DIM + 1) / 2;
         if raw.len() != self.meta.components * per {
             return Err(model_err(

@@ -335,6 +335,21 @@ impl PlannerOptions {
         if let Some((name, v)) = non_negative.iter().find(|c| !(c.1.is_finite() && c.1 >= 0.0)) {
             return Err(Error::InvalidInput(format!("planner option {name} must be finite and ≥ 0, got {v}")));
         }
+        // The footprint prior dilates the clutter by the object's clearance
+        // and walks a disc of the hand's around each low hand sphere, cell
+        // by cell.
+        for (name, v) in [
+            ("object_clearance", self.object_clearance),
+            ("stack_clearance", self.stack_clearance),
+            ("fallback_clearance", self.fallback_clearance),
+            ("hand_clearance", self.hand_clearance),
+        ] {
+            if v > MAX_CLEARANCE {
+                return Err(Error::InvalidInput(format!(
+                    "planner option {name} must be at most {MAX_CLEARANCE} m, got {v}"
+                )));
+            }
+        }
         // Each prior sample walks back to contact in 5 mm steps.
         if self.grasp_backoff > MAX_GRASP_BACKOFF {
             return Err(Error::InvalidInput(format!(
@@ -408,8 +423,14 @@ impl PlannerOptions {
 }
 
 /// The most cells the footprint prior's grid over the table may have (a
-/// 1 m square table at 0.32 mm; the default is 1 cm).
-const MAX_PRIOR_CELLS: f64 = 1e7;
+/// 1 m square table at 3.2 mm; the default, 1.5 cm, gives about 2 000 on
+/// the benchmark's place table). Each grasp the prior places checks every
+/// cell at 12 yaws against every cell the object and the low hand cover.
+const MAX_PRIOR_CELLS: f64 = 1e5;
+/// The largest object, stack, fallback and hand clearance (metres): more
+/// is not a tabletop's clearance, and the footprint prior's work grows
+/// with its square.
+const MAX_CLEARANCE: f64 = 0.25;
 /// The most grasps the MDN prior may be asked to draw.
 const MAX_GRASP_SAMPLES: usize = 1_000_000;
 

@@ -69,17 +69,17 @@ fn candidates(sh: &Shared, q_g: &[f64], s: f64, max: usize, avoid_clutter: bool)
     };
     // Clutter occupancy, dilated by the clearance.
     let mut blocked = vec![false; nx * ny];
-    let dilate = (sh.object_clearance() / cell).ceil() as isize;
+    // (The dilation is clamped to the grid: a clearance wider than the
+    // table blocks it all, in as many steps as it has cells.)
+    let dilate = (sh.object_clearance() / cell).ceil().min((nx + ny) as f64) as isize;
     let mut top = t.z;
     for p in &sh.scene.clutter {
         top = top.max(p.z);
         if let Some((i, j)) = index(p.x, p.y) {
-            for di in -dilate..=dilate {
-                for dj in -dilate..=dilate {
-                    let (a, b) = (i as isize + di, j as isize + dj);
-                    if a >= 0 && b >= 0 && (a as usize) < nx && (b as usize) < ny {
-                        blocked[a as usize * ny + b as usize] = true;
-                    }
+            let (i, j) = (i as isize, j as isize);
+            for a in (i - dilate).max(0)..=(i + dilate).min(nx as isize - 1) {
+                for b in (j - dilate).max(0)..=(j + dilate).min(ny as isize - 1) {
+                    blocked[a as usize * ny + b as usize] = true;
                 }
             }
         }
@@ -90,6 +90,7 @@ fn candidates(sh: &Shared, q_g: &[f64], s: f64, max: usize, avoid_clutter: bool)
     let c = obj.frame.pose.translation.vector;
     let lift = sh.scene.table.z - obj.support_z;
     let mut offsets: Vec<(Vector3<f64>, bool)> = obj.points.iter().map(|p| (p.coords - c, true)).collect();
+    let diagonal = cell * ((nx * nx + ny * ny) as f64).sqrt();
     let mut sp = SpherePoses::default();
     if sh.robot.spheres(q_g, s, &mut sp).is_ok() {
         for (i, p) in sp.centers.iter().enumerate() {
@@ -97,7 +98,12 @@ fn candidates(sh: &Shared, q_g: &[f64], s: f64, max: usize, avoid_clutter: bool)
             if !sh.robot.on_hand[i] || p.z + lift - r > top + sh.opts.hand_clearance {
                 continue;
             }
-            let k = (r / cell).ceil() as isize;
+            // An offset farther from the object than the grid's diagonal
+            // lands off the grid at every yaw, where nothing is blocked:
+            // the disc is walked no wider than that (a hand clearance wider
+            // than the table adds nothing more).
+            let off = (p.coords - c).xy().norm();
+            let k = (r / cell).ceil().min(((diagonal + off) / cell).ceil() + 1.0) as isize;
             for di in -k..=k {
                 for dj in -k..=k {
                     let d = Vector3::new(di as f64 * cell, dj as f64 * cell, 0.0);
