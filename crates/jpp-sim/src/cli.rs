@@ -291,10 +291,17 @@ pub fn run(cli: &Cli) -> anyhow::Result<String> {
                 bail!("the request has no grasps");
             }
             let hand = HandModel::bundled()?;
+            // Each grasp its own draw of the execution noise (one seed for
+            // all would give them one shared palm error), as the data set's
+            // labels have.
             let outcomes = req
                 .grasps
                 .iter()
-                .map(|g| label_grasp(&hand, &object, &req.pose, g, &req.options))
+                .enumerate()
+                .map(|(i, g)| {
+                    let seed = req.options.seed ^ (i as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+                    label_grasp(&hand, &object, &req.pose, g, &LabelOptions { seed, ..req.options.clone() })
+                })
                 .collect::<crate::Result<Vec<_>>>()?;
             Ok(serde_json::to_string(&outcomes)?)
         }

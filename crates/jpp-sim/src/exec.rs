@@ -16,8 +16,9 @@
 //! or another object, a contact within 45° of vertical; a neighbour it
 //! brushes does not stop it), open, retreat along the palm's −x (as far as
 //! the arm reaches, at most `retreat_distance`), settle for
-//! `settle_seconds`. Success: the object rests on a table (touching it,
-//! slower than 5 cm/s, not touching the hand), within `place_tolerance` of
+//! `settle_seconds`. Success: the object rests on a table or on other
+//! objects (touching one, slower than 5 cm/s, not touching the hand; a
+//! stack's block rests on the blocks below it), within `place_tolerance` of
 //! its planned position and `max_tilt_deg` of its planned orientation's z
 //! axis; every other object stayed within `max_tilt_deg` of its start
 //! orientation and `max_clutter_shift` of its start position.
@@ -722,7 +723,8 @@ pub struct PlaceOutcome {
     pub position_error: f64,
     /// Angle between its z axis and the planned one (degrees).
     pub tilt_deg: f64,
-    /// It rests on a table, slow and free of the hand.
+    /// It rests on a table or another object (a stack's block on those
+    /// below it), slow and free of the hand.
     pub resting: bool,
     /// Every other object.
     pub clutter: Vec<ClutterReport>,
@@ -882,6 +884,10 @@ impl Watch for ArmWatch<'_> {
     }
 }
 
+/// The farthest a plan's palm waypoint may be from the robot's base
+/// (metres).
+pub const MAX_PALM_DISTANCE: f64 = 2.0;
+
 /// Executes a plan in the scene: grasp, lift, transfer, descend, open,
 /// retreat, settle; judges grasp, placement and arm.
 pub fn execute(
@@ -902,6 +908,15 @@ pub fn execute(
         match w {
             Waypoint::Palm { palm } => {
                 palm.validate(what).map_err(Error::Invalid)?;
+                // The arm reaches about 1.2 m; a palm much farther would be
+                // driven to for as long as the distance takes, and no arm
+                // follows it.
+                let far = (palm.iso().translation.vector - base.translation.vector).norm();
+                if far > MAX_PALM_DISTANCE {
+                    return Err(Error::Invalid(format!(
+                        "{what}: the palm is {far:.3} m from the robot's base (at most {MAX_PALM_DISTANCE} m)"
+                    )));
+                }
                 Ok(palm.iso())
             }
             Waypoint::Joints { q } => {

@@ -48,10 +48,18 @@ impl Pose {
         Self { position: [x, y, z], ..Self::default() }
     }
 
-    /// Checks that every number is finite and the quaternion is not zero.
+    /// Checks that every number is finite, the position within
+    /// [`MAX_COORDINATE`] of the origin, the quaternion not zero and its
+    /// components within ±[`MAX_COORDINATE`] (rapier takes them as f32, and
+    /// a larger quaternion's norm overflows).
     pub fn validate(&self, what: &str) -> Result<(), String> {
         if self.position.iter().chain(&self.orientation).any(|v| !v.is_finite()) {
             return Err(format!("{what}: pose has a non-finite number"));
+        }
+        if self.position.iter().chain(&self.orientation).any(|v| v.abs() > MAX_COORDINATE) {
+            return Err(format!(
+                "{what}: pose has a number beyond ±{MAX_COORDINATE} (metres, or quaternion components)"
+            ));
         }
         let n: f64 = self.orientation.iter().map(|v| v * v).sum::<f64>().sqrt();
         if n < 1e-9 {
@@ -60,6 +68,10 @@ impl Pose {
         Ok(())
     }
 }
+
+/// The largest position coordinate (metres) or quaternion component of a
+/// [`Pose`]: a tabletop scene in kilometres is a unit error.
+pub const MAX_COORDINATE: f64 = 1e3;
 
 /// nalgebra → rapier pose.
 pub fn to_rapier(x: &Isometry3<f64>) -> RPose {

@@ -102,17 +102,27 @@ impl Scene {
     pub fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(Error::Invalid(m));
         self.robot_base.validate("robot_base").map_err(Error::Invalid)?;
-        for t in &self.tables {
+        // Ids name the rendered cloud files (`<id>.ply`), table names the
+        // folders of their views.
+        let safe = |id: &str| !id.is_empty() && id.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+        for (i, t) in self.tables.iter().enumerate() {
             if t.size.iter().chain(&t.centre).chain([&t.height, &t.friction]).any(|v| !v.is_finite())
                 || t.size.iter().any(|&s| s <= 0.0)
             {
                 return bad(format!("table {:?}: sizes must be positive and finite", t.name));
             }
+            if t.friction < 0.0 {
+                return bad(format!("table {:?}: friction must be ≥ 0, got {}", t.name, t.friction));
+            }
+            if !safe(&t.name) {
+                return bad(format!("table name {:?} must be letters, digits, '_' or '-'", t.name));
+            }
+            if self.tables[..i].iter().any(|u| u.name == t.name) {
+                return bad(format!("table name {:?} appears twice", t.name));
+            }
         }
         for (i, o) in self.objects.iter().enumerate() {
-            // Ids name the rendered cloud files (`<id>.ply`).
-            let safe = !o.id.is_empty() && o.id.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
-            if !safe || o.id == "environment" {
+            if !safe(&o.id) || o.id == "environment" {
                 return bad(format!(
                     "object id {:?} must be letters, digits, '_' or '-' (and not 'environment')",
                     o.id

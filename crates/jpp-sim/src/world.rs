@@ -63,8 +63,10 @@ impl SimParams {
     /// and a zero mass or contact frequency makes rapier's solver divide by
     /// zero.
     pub fn validate(&self) -> Result<()> {
-        if !(self.dt > 0.0 && self.dt <= 0.02) {
-            return Err(Error::Invalid(format!("sim params: dt must be in (0, 0.02] s, got {}", self.dt)));
+        // (At most 0.02 s a step for the grasps to be physical; at least
+        // 1e-5 s, or a second of motion is more steps than a run can take.)
+        if !(self.dt >= 1e-5 && self.dt <= 0.02) {
+            return Err(Error::Invalid(format!("sim params: dt must be in [1e-5, 0.02] s, got {}", self.dt)));
         }
         if !(1..=1000).contains(&self.solver_iterations) || self.finger_extra_iterations > 1000 {
             return Err(Error::Invalid(format!(
@@ -80,13 +82,18 @@ impl SimParams {
             ("link_mass", self.link_mass),
             ("contact_frequency", self.contact_frequency),
         ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(Error::Invalid(format!("sim params: {name} must be finite and > 0, got {v}")));
+            // rapier takes them as f32: a value that rounds to 0 there is 0.
+            if !(v.is_finite() && v >= MIN_PARAM) {
+                return Err(Error::Invalid(format!("sim params: {name} must be finite and ≥ {MIN_PARAM}, got {v}")));
             }
         }
         Ok(())
     }
 }
+
+/// The least value of a [`SimParams`] speed, torque, gain, mass or
+/// frequency.
+pub const MIN_PARAM: f64 = 1e-6;
 
 impl Default for SimParams {
     fn default() -> Self {

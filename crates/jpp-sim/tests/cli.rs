@@ -50,10 +50,11 @@ fn scene_render_label_execute_round_trip() {
     std::fs::write(
         &req,
         // Side grasps from +x, pinching along y: palm face 4 cm from the
-        // can's axis, and 22 cm (out of reach).
+        // can's axis, and 22 cm (out of reach); then the first again.
         r#"{"object": "soup_can", "grasps": [
             {"palm": {"position": [0.115, 0.0, 0.05], "orientation": [0.0, 0.7071067811865476, 0.7071067811865476, 0.0]}},
-            {"palm": {"position": [0.3, 0.0, 0.05], "orientation": [0.0, 0.7071067811865476, 0.7071067811865476, 0.0]}}]}"#,
+            {"palm": {"position": [0.3, 0.0, 0.05], "orientation": [0.0, 0.7071067811865476, 0.7071067811865476, 0.0]}},
+            {"palm": {"position": [0.115, 0.0, 0.05], "orientation": [0.0, 0.7071067811865476, 0.7071067811865476, 0.0]}}]}"#,
     )
     .unwrap();
     let (ok, out, err) = jpp_sim(&["label", req.to_str().unwrap()]);
@@ -61,6 +62,9 @@ fn scene_render_label_execute_round_trip() {
     let v: Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v[0]["success"], true, "{out}");
     assert_eq!(v[1]["success"], false, "{out}");
+    // The same grasp twice is executed with two draws of the palm's noise,
+    // not one shared error: the physics ends differently.
+    assert_ne!(v[0], v[2], "{out}");
 }
 
 #[test]

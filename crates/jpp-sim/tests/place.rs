@@ -209,6 +209,12 @@ fn unknown_objects_bad_joint_vectors_and_bad_thresholds_are_errors() {
     p.grasp = Waypoint::Joints { q: vec![0.0, 0.0, 0.0, 5.0, 0.0, 0.0, 0.0] };
     let e = execute(&s, &p, &hand, &arm, &SimParams::default(), &Thresholds::default()).unwrap_err();
     assert!(e.to_string().contains("outside"), "{e}");
+    // A palm a kilometre away: driven to for an hour of simulated time
+    // before; now refused.
+    let mut p = plan(vec![]);
+    p.place = Waypoint::Palm { palm: Pose::at(1e3, 0.0, 0.3) };
+    let e = execute(&s, &p, &hand, &arm, &SimParams::default(), &Thresholds::default()).unwrap_err();
+    assert!(e.to_string().contains("from the robot's base"), "{e}");
     // A negative noise of the in-hand look is refused before anything moves.
     let th = Thresholds { in_hand_correction: 0.05, in_hand_noise: [-0.001, 0.02], ..Thresholds::default() };
     let e = execute(&s, &plan(vec![]), &hand, &arm, &SimParams::default(), &th).unwrap_err();

@@ -94,6 +94,25 @@ fn too_much_clutter_and_bad_files_are_clear_errors() {
     let mut s = good.clone();
     s.objects[0].pose.position[2] = f64::NAN;
     assert!(s.validate().unwrap_err().to_string().contains("non-finite"));
+    // A quaternion whose norm overflows, a position rapier's f32 cannot hold.
+    for (i, v) in [(3, 1e200), (0, 1e39)] {
+        let mut s = good.clone();
+        if i == 3 {
+            s.objects[0].pose.orientation[3] = v;
+        } else {
+            s.objects[0].pose.position[0] = v;
+        }
+        assert!(s.validate().unwrap_err().to_string().contains("beyond"), "{v}");
+    }
+    // Table names name the views' folders; friction below 0 drives sliding.
+    for (name, what) in [("../escape", "must be letters"), ("place", "appears twice")] {
+        let mut s = good.clone();
+        s.tables[0].name = name.into();
+        assert!(s.validate().unwrap_err().to_string().contains(what), "{name}");
+    }
+    let mut s = good.clone();
+    s.tables[0].friction = -2.0;
+    assert!(s.validate().unwrap_err().to_string().contains("friction must be"));
     let mut s = good;
     s.objects[0].object.mass = -1.0;
     assert!(s.validate().unwrap_err().to_string().contains("mass"));
@@ -106,8 +125,11 @@ fn physics_settings_out_of_range_are_named_before_a_world_is_built() {
     let scene = generate(&SceneConfig::default()).unwrap();
     assert!(SimWorld::new(&scene, &SimParams::default()).is_ok());
     type Set = fn(&mut SimParams);
-    let cases: [(&str, Set); 8] = [
+    let cases: [(&str, Set); 10] = [
         ("dt", |p| p.dt = 0.0),
+        // Endless steps, and 0 once rapier takes it as f32.
+        ("dt", |p| p.dt = 1e-300),
+        ("link_mass", |p| p.link_mass = 1e-46),
         ("finger_speed", |p| p.finger_speed = -2.0),
         ("flex_torque", |p| p.flex_torque = f64::NAN),
         ("distal_torque", |p| p.distal_torque = 0.0),
