@@ -7,7 +7,7 @@ use std::path::Path;
 
 use jpp_core::Error;
 use jpp_core::grasp::{CONFIG_DIM, GraspModel, VOXELS, VoxelGrid, voxelize_in};
-use jpp_core::grasp::{GraspConfig, ObjectFrame};
+use jpp_core::grasp::{GraspConfig, Mixture, ObjectFrame};
 use nalgebra::{Isometry3, Point3, Vector3};
 use rand::SeedableRng;
 use rand::rngs::Xoshiro256PlusPlus;
@@ -123,13 +123,13 @@ fn the_prior_samples_what_it_scores() {
     let r = reference();
     let enc = m.encode(&reference_grid(&r)).unwrap();
     let mix = m.prior(&enc).unwrap();
-    assert!((mix.weights.iter().sum::<f64>() - 1.0).abs() < 1e-9);
+    assert!((mix.weights().iter().sum::<f64>() - 1.0).abs() < 1e-9);
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(3);
     let xs = mix.sample(&mut rng, 4000);
     // The sample mean approaches the mixture mean (weights × means).
     let mean: Vec<f64> = (0..CONFIG_DIM).map(|i| xs.iter().map(|x| x[i]).sum::<f64>() / xs.len() as f64).collect();
     for i in 0..CONFIG_DIM {
-        let want: f64 = mix.weights.iter().zip(&mix.means).map(|(w, m)| w * m[i]).sum();
+        let want: f64 = mix.weights().iter().zip(mix.means()).map(|(w, m)| w * m[i]).sum();
         let spread = (xs.iter().map(|x| (x[i] - mean[i]).powi(2)).sum::<f64>() / xs.len() as f64).sqrt();
         assert!((mean[i] - want).abs() < 5.0 * spread / (xs.len() as f64).sqrt() + 1e-9, "dim {i}");
     }
@@ -225,6 +225,32 @@ fn missing_or_corrupt_model_files_fail_at_load() {
     std::fs::write(dir.path().join("grasp_prior.json"), "{\"components\": 0}").unwrap();
     let e = GraspModel::load(dir.path()).unwrap_err();
     assert!(e.to_string().contains("components"), "{e}");
+}
+
+#[test]
+fn a_mixture_built_by_hand_is_checked() {
+    let m = GraspModel::bundled().unwrap();
+    let mix = m.prior(&m.encode(&reference_grid(&reference())).unwrap()).unwrap();
+    let (w, mu, l) = (mix.weights().to_vec(), mix.means().to_vec(), mix.chol().to_vec());
+    let again = Mixture::new(w.clone(), mu.clone(), l.clone()).unwrap();
+    let x = mix.means()[0].as_slice().try_into().unwrap();
+    assert_eq!(again.log_density(&x), mix.log_density(&x));
+    let short = nalgebra::DVector::zeros(CONFIG_DIM - 1);
+    let mut halved = w.clone();
+    halved[0] *= 0.5;
+    for (bad, what) in [
+        (Mixture::new(vec![], vec![], vec![]), "at least one"),
+        (Mixture::new(w.clone(), mu[..1].to_vec(), l.clone()), "as many"),
+        (Mixture::new(halved, mu.clone(), l.clone()), "sum to 1"),
+        (Mixture::new(w.clone(), vec![short; w.len()], l.clone()), "mean 0"),
+        (
+            Mixture::new(w.clone(), mu.clone(), vec![nalgebra::DMatrix::zeros(CONFIG_DIM, CONFIG_DIM); w.len()]),
+            "factor 0",
+        ),
+    ] {
+        let e = bad.unwrap_err();
+        assert!(e.to_string().contains(what), "{what}: {e}");
+    }
 }
 
 #[test]

@@ -60,18 +60,65 @@ impl HeadOutput {
 }
 
 /// A Gaussian mixture over grasp configurations (the MDN's output), in
-/// configuration space.
+/// configuration space. Built by [`GraspModel::prior`], or checked by
+/// [`Mixture::new`].
 #[derive(Clone, Debug)]
 pub struct Mixture {
-    /// Component weights (sum to 1).
-    pub weights: Vec<f64>,
-    /// Component means.
-    pub means: Vec<DVector<f64>>,
-    /// Lower-triangular Cholesky factors of the component covariances.
-    pub chol: Vec<DMatrix<f64>>,
+    weights: Vec<f64>,
+    means: Vec<DVector<f64>>,
+    chol: Vec<DMatrix<f64>>,
 }
 
 impl Mixture {
+    /// A mixture of `weights.len()` components: weights finite, ≥ 0 and
+    /// summing to 1 (within 1e-6), means of [`CONFIG_DIM`] and
+    /// lower-triangular Cholesky factors of the covariances,
+    /// [`CONFIG_DIM`] square with a finite, non-zero diagonal.
+    pub fn new(weights: Vec<f64>, means: Vec<DVector<f64>>, chol: Vec<DMatrix<f64>>) -> Result<Self> {
+        let bad = |m: String| Err(Error::InvalidInput(format!("grasp mixture: {m}")));
+        let k = weights.len();
+        if k == 0 || means.len() != k || chol.len() != k {
+            return bad(format!(
+                "{k} weights, {} means and {} factors (at least one each, as many)",
+                means.len(),
+                chol.len()
+            ));
+        }
+        let sum: f64 = weights.iter().sum();
+        if weights.iter().any(|w| !(w.is_finite() && *w >= 0.0)) || (sum - 1.0).abs() > 1e-6 {
+            return bad(format!("weights must be ≥ 0 and sum to 1, got {weights:?}"));
+        }
+        for (i, (m, l)) in means.iter().zip(&chol).enumerate() {
+            if m.len() != CONFIG_DIM || m.iter().any(|v| !v.is_finite()) {
+                return bad(format!("mean {i} must be {CONFIG_DIM} finite numbers"));
+            }
+            if l.shape() != (CONFIG_DIM, CONFIG_DIM)
+                || l.iter().any(|v| !v.is_finite())
+                || (0..CONFIG_DIM).any(|d| l[(d, d)] == 0.0)
+            {
+                return bad(format!(
+                    "factor {i} must be {CONFIG_DIM} × {CONFIG_DIM}, finite, with a non-zero diagonal"
+                ));
+            }
+        }
+        Ok(Self { weights, means, chol })
+    }
+
+    /// Component weights (summing to 1).
+    pub fn weights(&self) -> &[f64] {
+        &self.weights
+    }
+
+    /// Component means.
+    pub fn means(&self) -> &[DVector<f64>] {
+        &self.means
+    }
+
+    /// Lower-triangular Cholesky factors of the component covariances.
+    pub fn chol(&self) -> &[DMatrix<f64>] {
+        &self.chol
+    }
+
     /// `n` samples, drawn with `rng`.
     pub fn sample<R: rand::Rng>(&self, rng: &mut R, n: usize) -> Vec<[f64; CONFIG_DIM]> {
         (0..n)
@@ -98,12 +145,13 @@ impl Mixture {
     /// `preshape` (the hand's limits); degenerate samples are dropped. Score
     /// these, not the raw samples: they are what the hand will execute and
     /// what the classifier was trained on.
+    /// (Limits the wrong way round clamp to the upper one.)
     pub fn sample_grasps<R: rand::Rng>(&self, rng: &mut R, n: usize, preshape: [f64; 2]) -> Vec<GraspConfig> {
         self.sample(rng, n)
             .iter()
             .filter_map(|x| GraspConfig::from_vector(x).ok())
             .map(|mut g| {
-                g.preshape = g.preshape.clamp(preshape[0], preshape[1]);
+                g.preshape = g.preshape.max(preshape[0]).min(preshape[1]);
                 g
             })
             .collect()
