@@ -30,16 +30,12 @@ fn main() {
             })
             .collect();
         times.sort_by(f64::total_cmp);
+        // (The median of an even count: the mean of the middle two.)
+        let n = times.len();
+        let median = if n % 2 == 1 { times[n / 2] } else { 0.5 * (times[n / 2 - 1] + times[n / 2]) };
         println!(
             "{{\"problem\": \"{}\", \"solver\": \"jpp\", \"status\": \"{:?}\", \"objective\": {:.12e}, \"f_star\": {:.12e}, \"max_violation\": {:.3e}, \"evaluations\": {}, \"iterations\": {}, \"median_us\": {:.2}}}",
-            tp.name,
-            r.status,
-            r.objective,
-            tp.f_star,
-            r.max_violation,
-            r.evaluations,
-            r.inner_iterations,
-            times[times.len() / 2]
+            tp.name, r.status, r.objective, tp.f_star, r.max_violation, r.evaluations, r.inner_iterations, median
         );
     }
 }
