@@ -113,12 +113,9 @@ fn ik(c: &mut Criterion) {
         })
         .collect();
     per.sort_by(f64::total_cmp);
-    // (The median of an even count: the mean of the middle two.)
-    let n = per.len();
-    let median = if n % 2 == 1 { per[n / 2] } else { 0.5 * (per[n / 2 - 1] + per[n / 2]) };
     eprintln!(
         "IK per-target median {:.1} µs, p90 {:.1} µs, max {:.1} µs",
-        median,
+        jpp_core::stats::median(&per),
         per[per.len() * 9 / 10],
         per[per.len() - 1]
     );

@@ -22,20 +22,24 @@ fn main() {
         };
         // Median wall time over enough repeats to last ~0.2 s.
         let reps = (0.2 / r.time.as_secs_f64().max(1e-6)).clamp(5.0, 5000.0) as usize;
-        let mut times: Vec<f64> = (0..reps)
+        let times: Vec<f64> = (0..reps)
             .map(|_| {
                 let t = Instant::now();
                 let _ = std::hint::black_box(solve(&p, &tp.x0, &opts));
                 t.elapsed().as_secs_f64() * 1e6
             })
             .collect();
-        times.sort_by(f64::total_cmp);
-        // (The median of an even count: the mean of the middle two.)
-        let n = times.len();
-        let median = if n % 2 == 1 { times[n / 2] } else { 0.5 * (times[n / 2 - 1] + times[n / 2]) };
+
         println!(
             "{{\"problem\": \"{}\", \"solver\": \"jpp\", \"status\": \"{:?}\", \"objective\": {:.12e}, \"f_star\": {:.12e}, \"max_violation\": {:.3e}, \"evaluations\": {}, \"iterations\": {}, \"median_us\": {:.2}}}",
-            tp.name, r.status, r.objective, tp.f_star, r.max_violation, r.evaluations, r.inner_iterations, median
+            tp.name,
+            r.status,
+            r.objective,
+            tp.f_star,
+            r.max_violation,
+            r.evaluations,
+            r.inner_iterations,
+            jpp_core::stats::median(&times)
         );
     }
 }

@@ -29,6 +29,7 @@ pub mod motion;
 pub mod planner;
 pub mod robot;
 pub mod solver;
+pub mod stats;
 
 pub use error::{Error, Result};
 pub use jpp_sdf as sdf;

@@ -89,15 +89,7 @@ fn in_order_of_appearance<T: PartialEq>(items: impl Iterator<Item = T>) -> Vec<T
 pub const NOT_ATTEMPTED: &str = "not attempted: an earlier step of the sequence failed";
 
 /// The median (the mean of the middle two of an even count; NaN for none).
-pub fn median(values: &[f64]) -> f64 {
-    let mut v = values.to_vec();
-    v.sort_by(f64::total_cmp);
-    match v.len() {
-        0 => f64::NAN,
-        n if n % 2 == 1 => v[n / 2],
-        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
-    }
-}
+pub use jpp_core::stats::median;
 
 /// The mean and the sample standard deviation (n − 1; 0 for one value,
 /// NaN for none).
