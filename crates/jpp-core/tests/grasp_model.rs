@@ -213,12 +213,13 @@ fn missing_or_corrupt_model_files_fail_at_load() {
         let e = GraspModel::load(dir.path()).unwrap_err();
         assert!(e.to_string().contains("does not take a batch of 2 grasps"), "{e}");
         // A graph output that no node produces: tract's reader panics on
-        // it; the load says the file is bad.
+        // it; the load says the file is bad, and which output.
         let mut head = ModelProto::decode(std::fs::read(models().join("grasp_head.onnx")).unwrap().as_slice()).unwrap();
         head.graph.as_mut().unwrap().output[0].name = "made_by_no_node".into();
         std::fs::write(dir.path().join("grasp_head.onnx"), head.encode_to_vec()).unwrap();
         let e = GraspModel::load(dir.path()).unwrap_err();
         assert!(matches!(&e, Error::Model { file, .. } if file.ends_with("grasp_head.onnx")), "{e}");
+        assert!(e.to_string().contains("\"made_by_no_node\" is made by no node"), "{e}");
         std::fs::copy(models().join("grasp_head.onnx"), dir.path().join("grasp_head.onnx")).unwrap();
         GraspModel::load(dir.path()).unwrap();
     }

@@ -267,18 +267,38 @@ fn model_err(file: &Path, reason: impl std::fmt::Display) -> Error {
 }
 
 fn load_plan(bytes: &[u8], path: &Path) -> Result<Plan> {
-    // tract panics on some malformed graphs (a graph output that no node
-    // produces): a bad file, said as one.
+    let bad = |why: String| model_err(path, format!("not a usable ONNX model: {why}"));
+    let proto =
+        tract_onnx::onnx().proto_model_for_read(&mut std::io::Cursor::new(bytes)).map_err(|e| bad(format!("{e:#}")))?;
+    // tract's reader panics on a graph output that no node produces: said
+    // here as what it is, before the reader meets it.
+    if let Some(name) = proto.graph.as_ref().and_then(unproduced_output) {
+        return Err(bad(format!("its output {name:?} is made by no node, input or initializer")));
+    }
+    // A backstop for any other graph the reader panics on.
     let built = std::panic::catch_unwind(|| {
         tract_onnx::onnx()
-            .model_for_read(&mut std::io::Cursor::new(bytes))
+            .model_for_proto_model(&proto)
             .and_then(|m| m.into_optimized())
             .and_then(|m| m.into_runnable())
     });
     match built {
-        Ok(plan) => plan.map_err(|e| model_err(path, format!("not a usable ONNX model: {e:#}"))),
-        Err(_) => Err(model_err(path, "not a usable ONNX model: the ONNX reader failed on its graph")),
+        Ok(plan) => plan.map_err(|e| bad(format!("{e:#}"))),
+        Err(_) => Err(bad("the ONNX reader failed on its graph".into())),
     }
+}
+
+/// The first graph output that is neither a node's output, a graph input
+/// nor an initializer.
+fn unproduced_output(g: &tract_onnx::pb::GraphProto) -> Option<&str> {
+    let made: std::collections::HashSet<&str> = g
+        .node
+        .iter()
+        .flat_map(|n| n.output.iter().map(String::as_str))
+        .chain(g.input.iter().map(|v| v.name.as_str()))
+        .chain(g.initializer.iter().map(|t| t.name.as_str()))
+        .collect();
+    g.output.iter().map(|v| v.name.as_str()).find(|n| !made.contains(n))
 }
 
 /// A run's first output (a graph with none is a bad file).
