@@ -1,5 +1,6 @@
 //! numpy in, numpy out: checked conversions between array-likes and
 //! nalgebra types. Errors name the argument and say what shape it has.
+//! Arrays are copied in, so that nothing reads a numpy buffer without the GIL.
 
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion};
 use numpy::ndarray::{Array2, ArrayViewD};
@@ -9,7 +10,7 @@ use pyo3::prelude::*;
 use crate::errors::invalid;
 
 /// An array-like as a float64 array of any shape (lists and other dtypes
-/// are converted; contiguous float64 arrays are read in place).
+/// are converted; contiguous float64 arrays are viewed, with the GIL held).
 fn as_f64<'py>(obj: &Bound<'py, PyAny>, what: &str) -> PyResult<PyArrayLikeDyn<'py, f64, AllowTypeChange>> {
     obj.extract().map_err(|_| invalid(format!("{what} must be an array of numbers")))
 }
@@ -25,9 +26,12 @@ fn non_finite(what: &str, i: usize, p: &[f64; 3]) -> PyErr {
     invalid(format!("{what}: point {i} is not finite ({}, {}, {})", p[0], p[1], p[2]))
 }
 
-/// Calls `f` with the rows of an (N, 3) array of points: in place (no
-/// copy) when it is a C-contiguous float64 array, else converted once.
-/// With `finite`, a NaN or infinite point is an error naming its row.
+/// Calls `f` with the rows of an (N, 3) array of points, copied out of the
+/// array. Always copied: the callers release the GIL while they read the
+/// points, and another Python thread could write the array meanwhile (a
+/// data race, were they read in place); the copy costs a few per cent of
+/// the work done with it. With `finite`, a NaN or infinite point is an
+/// error naming its row.
 pub fn with_points<R>(
     obj: &Bound<'_, PyAny>,
     what: &str,
@@ -39,20 +43,16 @@ pub fn with_points<R>(
     if a.ndim() != 2 || a.shape()[1] != 3 {
         return Err(invalid(format!("{what} must have shape (N, 3), got {}", shape_of(&a))));
     }
-    let copied: Vec<[f64; 3]>;
     // ndarray's `as_slice` is for C (row-major) order only; numpy's would
     // also hand out a Fortran-ordered buffer, whose triples are not points.
-    let rows: &[[f64; 3]] = match a.as_slice() {
-        Some(flat) => flat.as_chunks::<3>().0,
-        None => {
-            copied = a.rows().into_iter().map(|r| [r[0], r[1], r[2]]).collect();
-            &copied
-        }
+    let rows: Vec<[f64; 3]> = match a.as_slice() {
+        Some(flat) => flat.as_chunks::<3>().0.to_vec(),
+        None => a.rows().into_iter().map(|r| [r[0], r[1], r[2]]).collect(),
     };
     if finite && let Some(i) = rows.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
         return Err(non_finite(what, i, &rows[i]));
     }
-    Ok(f(rows))
+    Ok(f(&rows))
 }
 
 /// An (N, 3) array of points, copied; with `finite`, a NaN or infinite

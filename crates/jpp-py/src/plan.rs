@@ -16,12 +16,25 @@ use jpp_core::planner as core;
 #[pyclass(module = "jpp._jpp", frozen)]
 pub struct Plan {
     inner: core::Plan,
+    /// The arm's joints, for the shape of an empty `joint_trajectory`.
+    dof: usize,
 }
 
 impl Plan {
-    /// Wraps a core plan.
-    pub fn new(inner: core::Plan) -> Self {
-        Self { inner }
+    /// Wraps a core plan made for an arm of `dof` joints.
+    pub fn new(inner: core::Plan, dof: usize) -> Self {
+        Self { inner, dof }
+    }
+
+    /// Wraps a core plan that came without its robot: the joints are
+    /// counted from its configurations (0 when it has none).
+    fn counted(inner: core::Plan) -> Self {
+        let dof = [inner.q_grasp.len(), inner.q_place.len()]
+            .into_iter()
+            .chain(inner.trajectory.iter().flat_map(|s| s.positions.first().map(Vec::len)))
+            .max()
+            .unwrap_or(0);
+        Self { inner, dof }
     }
 }
 
@@ -231,7 +244,8 @@ impl Plan {
     }
 
     /// The whole trajectory as one array of (time, q…) rows, (T, 1 + dof),
-    /// segments joined end to end.
+    /// segments joined end to end; (0, 1 + dof) for a plan without one (a
+    /// plan read with `from_protobuf` counts dof from its joint vectors).
     fn joint_trajectory<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let rows: Vec<Vec<f64>> = self
             .inner
@@ -241,7 +255,9 @@ impl Plan {
                 s.times.iter().zip(&s.positions).map(|(t, q)| std::iter::once(*t).chain(q.iter().copied()).collect())
             })
             .collect();
-        arrays::rows_array(py, &rows, 1 + self.inner.q_grasp.len())
+        // A failed plan has no trajectory, and may have no configurations to
+        // count the joints by: then the robot's.
+        arrays::rows_array(py, &rows, 1 + self.dof)
     }
 
     /// The plan as JSON text (the format `jpp plan` writes).
@@ -258,7 +274,7 @@ impl Plan {
     #[staticmethod]
     fn from_protobuf(data: &[u8]) -> PyResult<Self> {
         let msg = jpp_api::pb::Plan::decode(data).map_err(|e| invalid(format!("not a jpp.v1.Plan message: {e}")))?;
-        Ok(Self::new(jpp_api::plan_from(&msg).map_err(|e| invalid(e.message))?))
+        Ok(Self::counted(jpp_api::plan_from(&msg).map_err(|e| invalid(e.message))?))
     }
 
     /// Plans are equal when every field is, the timings aside (the same

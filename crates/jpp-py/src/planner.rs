@@ -410,10 +410,13 @@ pub struct PlaceScene {
 }
 
 struct SceneState {
-    /// The clouds, the table and the cameras; the place cloud grows with
-    /// the placements.
+    /// The clouds, the table and the cameras, as the place cloud was seen.
     side: PlaceSide,
-    placed: usize,
+    /// The placements' points (world), in order. They join the model by
+    /// `add_placed`, whether it is built before them or after (then by
+    /// `build_with_placed`), so the order of plans and placements does not
+    /// change it.
+    placed: Vec<Vec<Point3<f64>>>,
     /// The planner's model of the scene, once built (its pick side is replaced per plan).
     model: Option<core::SceneModel>,
 }
@@ -442,7 +445,7 @@ impl PlaceScene {
         place_labels: Option<Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let side = place_side(place_cloud, grasp_cloud, table, camera, grasp_camera, place_labels)?;
-        let state = SceneState { side, placed: 0, model: None };
+        let state = SceneState { side, placed: Vec::new(), model: None };
         Ok(Self { state: Mutex::new(state) })
     }
 
@@ -463,9 +466,7 @@ impl PlaceScene {
             if let Some(m) = &mut st.model {
                 m.add_placed(&moved)?;
             }
-            let side = &mut st.side;
-            core::add_place_object(&mut side.place, &mut side.place_labels, &moved);
-            st.placed += 1;
+            st.placed.push(moved);
             Ok(())
         })
         .map_err(to_py)
@@ -474,13 +475,14 @@ impl PlaceScene {
     /// Points of the place cloud, placed objects included.
     #[getter]
     fn place_points(&self) -> usize {
-        self.lock().side.place.len()
+        let st = self.lock();
+        st.side.place.len() + st.placed.iter().map(Vec::len).sum::<usize>()
     }
 
     /// Placements added with `placed`.
     #[getter]
     fn placed_objects(&self) -> usize {
-        self.lock().placed
+        self.lock().placed.len()
     }
 
     /// Whether the place SDF is built (at the first plan).
@@ -512,15 +514,41 @@ pub struct Planner {
 /// it installed its SIGINT handler: a process that a non-interactive shell
 /// starts in the background (`python3 x.py &`) inherits SIGINT ignored, and
 /// there no signal reaches this loop.
-fn interruptible<T: Send + 'static>(py: Python<'_>, work: impl FnOnce() -> T + Send + 'static) -> PyResult<T> {
+///
+/// With `own_pool` (a plan whose cost is Python code), the work's parallel
+/// parts run on a rayon pool of their own, not the process's global one:
+/// each call of the cost waits for the GIL on a worker thread, and with
+/// every global worker waiting so, a call that holds the GIL and needs the
+/// global pool (`Sdf.occupied_voxels`, another `Sdf`'s build) would never
+/// finish, nor would the cost.
+fn interruptible<T: Send + 'static>(
+    py: Python<'_>,
+    own_pool: bool,
+    work: impl FnOnce() -> T + Send + 'static,
+) -> PyResult<T> {
+    let cannot = |what: &str, e: &dyn std::fmt::Display| {
+        crate::errors::JppError::new_err(format!("cannot start the planning {what}: {e}"))
+    };
+    let pool = own_pool
+        .then(|| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(rayon::current_num_threads())
+                .thread_name(|i| format!("jpp-plan-{i}"))
+                .build()
+                .map_err(|e| cannot("threads", &e))
+        })
+        .transpose()?;
     // flume's receiver can be waited on from the detached closure (std's is not Sync).
     let (tx, rx) = flume::bounded(1);
     std::thread::Builder::new()
         .name("jpp-plan".into())
         .spawn(move || {
-            let _ = tx.send(work());
+            let _ = tx.send(match pool {
+                Some(pool) => pool.install(work),
+                None => work(),
+            });
         })
-        .map_err(|e| crate::errors::JppError::new_err(format!("cannot start the planning thread: {e}")))?;
+        .map_err(|e| cannot("thread", &e))?;
     loop {
         match py.detach(|| rx.recv_timeout(Duration::from_millis(100))) {
             Ok(v) => return Ok(v),
@@ -594,7 +622,7 @@ impl Planner {
             err.set_cause(py, Some(e));
             return Err(err);
         }
-        Ok(Plan::new(result.map_err(to_py)?))
+        Ok(Plan::new(result.map_err(to_py)?, self.inner.robot().dof()))
     }
 }
 
@@ -704,7 +732,7 @@ impl Planner {
         let object = arrays::points(object_cloud, "object_cloud", true)?;
         let scene = place_side(place_cloud, grasp_cloud, table, camera, grasp_camera, place_labels)?.scene(object);
         let planner = self.inner.clone();
-        let result = interruptible(py, move || planner.plan(&scene, &task, kind, &opts))?;
+        let result = interruptible(py, py_cost.is_some(), move || planner.plan(&scene, &task, kind, &opts))?;
         self.finish(py, result, py_cost)
     }
 
@@ -733,7 +761,7 @@ impl Planner {
         let object = arrays::points(object_cloud, "object_cloud", true)?;
         let scene = scene.clone().unbind();
         let planner = self.inner.clone();
-        let result = interruptible(py, move || -> jpp_core::Result<core::Plan> {
+        let result = interruptible(py, py_cost.is_some(), move || -> jpp_core::Result<core::Plan> {
             let started = std::time::Instant::now();
             let scene = scene.get();
             // The scene's lock is held for the model only, not the plan.
@@ -747,7 +775,7 @@ impl Planner {
                         m
                     }
                     None => {
-                        let m = core::SceneModel::build(&request, &opts.scene)?;
+                        let m = core::SceneModel::build_with_placed(&request, &st.placed, &opts.scene)?;
                         st.model = Some(m.clone());
                         m
                     }

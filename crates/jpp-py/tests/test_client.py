@@ -132,6 +132,10 @@ def test_pose_message_round_trips() -> None:
         m = pose_message(t)
         got = np.array([m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w])
         assert min(np.abs(got - q).max(), np.abs(got + q).max()) < 1e-12
+    # Not rigid: a scaled rotation, a mirror, a projective last row.
+    for bad in (np.eye(4) * 2, np.diag([1.0, 1.0, -1.0, 1.0]), np.vstack([np.eye(4)[:3], [0.0, 0.0, 0.1, 1.0]])):
+        with pytest.raises(jpp.InvalidInputError, match="not a rigid transform"):
+            pose_message(bad)
 
 
 def test_a_plan_is_waited_for_until_its_deadline_or_the_daemons_default(client: PlannerClient) -> None:

@@ -6,6 +6,7 @@ import json
 import os
 import signal
 import subprocess
+import sys
 import threading
 
 import numpy as np
@@ -261,6 +262,9 @@ def test_bad_input_raises_and_infeasible_does_not(planner: jpp.Planner, scene: B
     far = jpp.Table((2.5, 2.5), (3.0, 3.0), 0.0)
     p = planner.plan(scene.object, scene.place, table=far, task=jpp.TargetPose((2.75, 2.75, 0.1)), plan_motion=False)
     assert p.status in ("unreachable", "infeasible") and p.reason, p
+    # No trajectory: no rows, but the columns of one (time and 7 joints).
+    assert p.joint_trajectory().shape == (0, 8)
+    assert jpp.Plan.from_protobuf(p.to_protobuf()).joint_trajectory().shape[0] == 0
 
 
 def test_place_labels_are_checked_and_reach_the_scene(planner: jpp.Planner, scene: BundledScene) -> None:
@@ -278,13 +282,19 @@ def test_place_labels_are_checked_and_reach_the_scene(planner: jpp.Planner, scen
     )
     plain = planner.plan(scene.object, scene.place, scene.grasp, table=scene.table, task=scene.task, plan_motion=False)
     assert labelled.status == "success" and labelled == plain
-    # A persistent scene labels what is placed in it as an object of its own:
-    # its cloud and labels still match at the next (fresh) build.
+    # A labelled persistent scene: an object placed before its first plan
+    # joins the model as one placed after it does (not as clutter the camera
+    # saw), so both orders plan the same.
     s = jpp.Scene(scene.place, scene.table, scene.grasp, place_labels=one)
     s.placed(scene.object, labelled.place_transform)
-    assert s.place_points == n + len(scene.object)
-    again = planner.plan_in(s, scene.object, task=scene.task, plan_motion=False)
-    assert again.status in ("success", "infeasible", "unreachable") and (again.succeeded or again.reason)
+    assert s.place_points == n + len(scene.object) and not s.sdf_built
+    placed_first = planner.plan_in(s, scene.object, task=scene.task, plan_motion=False)
+    t = jpp.Scene(scene.place, scene.table, scene.grasp, place_labels=one)
+    assert planner.plan_in(t, scene.object, task=scene.task, plan_motion=False) == labelled
+    t.placed(scene.object, labelled.place_transform)
+    planned_first = planner.plan_in(t, scene.object, task=scene.task, plan_motion=False)
+    assert placed_first == planned_first
+    assert placed_first.succeeded or placed_first.reason
 
 
 def test_planning_releases_the_gil(planner: jpp.Planner, scene: BundledScene) -> None:
@@ -307,6 +317,52 @@ def test_planning_releases_the_gil(planner: jpp.Planner, scene: BundledScene) ->
     t.join()
     assert result and result[0].status == "success"
     assert spins > 1000, spins
+
+
+# A plan whose cost blocks on every worker thread that calls it, and, while
+# they block, a call that holds the GIL and needs rayon's global pool
+# (`Sdf.occupied_voxels`). Before the plan's parallel work ran on a pool of
+# its own, the call waited for the blocked workers, and the cost's release,
+# Python code, for the GIL the call held: a hang. In a child process, so a
+# hang fails the test instead of the suite.
+DEADLOCK_PROBE = """
+import os, sys, threading
+import numpy as np
+import jpp
+sys.path.insert(0, sys.argv[1])
+from conftest import BundledScene
+scene = BundledScene()
+planner = jpp.Planner()
+sdf = jpp.Sdf.from_cloud(scene.place, 0.01, [[0, -0.5, 0], [1, 0.5, 0.4]], truncation=0.05)
+workers = len(os.sched_getaffinity(0))
+lock, gate, all_in, calls = threading.Lock(), threading.Event(), threading.Event(), [0]
+
+def blocking(pose, points):
+    with lock:
+        calls[0] += 1
+        if calls[0] >= workers:
+            all_in.set()
+    gate.wait()
+    return 0.0, np.zeros(6)
+
+t = threading.Thread(target=lambda: planner.plan(
+    scene.object, scene.place, table=scene.table, task=jpp.CustomCost(blocking), plan_motion=False))
+t.start()
+assert all_in.wait(60), f"the cost was entered {calls[0]} times, not on {workers} threads at once"
+print("occupied", sdf.occupied_voxels, flush=True)
+gate.set()
+t.join()
+print("done", flush=True)
+"""
+
+
+def test_a_python_cost_does_not_starve_the_global_pool() -> None:
+    here = os.path.dirname(os.path.abspath(__file__))
+    out = subprocess.run(
+        [sys.executable, "-c", DEADLOCK_PROBE, here], capture_output=True, text=True, timeout=60
+    )
+    assert out.returncode == 0, out.stderr
+    assert "occupied" in out.stdout and out.stdout.strip().endswith("done"), out.stdout
 
 
 def test_a_persistent_scene_takes_placements_without_rebuilding(planner: jpp.Planner, scene: BundledScene) -> None:

@@ -84,10 +84,16 @@ proptest! {
         let before = sdf.clone();
         let all: Vec<Point3<f64>> = pa.iter().chain(&pb).copied().collect();
         match sdf.remove_points(&all, &Fill::Surface) {
-            Err(Error::NotPresent { .. }) => assert_same_field(&sdf, &before),
+            // The field holds a's points only, once each: removing b's too
+            // fails wherever one of b's lands in the grid, and only then.
+            Err(Error::NotPresent { .. }) => {
+                assert_same_field(&sdf, &before);
+                prop_assert!(pb.iter().any(|p| grid.voxel_of(p).is_some()));
+            }
             Ok(_) => {
-                // Only possible if every point of b shares a voxel with a point of a, twice over.
-                prop_assert!(pb.iter().all(|p| grid.voxel_of(p).is_none()) || !pa.is_empty());
+                prop_assert!(pb.iter().all(|p| grid.voxel_of(p).is_none()));
+                // Then a's points are all gone: the empty field.
+                assert_same_field(&sdf, &Sdf::new(grid.clone(), 3.0 * grid.voxel_size()).unwrap());
             }
             Err(e) => prop_assert!(false, "unexpected error {e}"),
         }

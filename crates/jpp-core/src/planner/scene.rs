@@ -639,6 +639,22 @@ impl SceneModel {
         })
     }
 
+    /// [`build`](Self::build), then each of `placed` (objects placed in the
+    /// scene since its place cloud was seen, in order) added with
+    /// [`add_placed`](Self::add_placed): the model that a model built
+    /// before those placements and updated by them is. A stored scene's
+    /// model is built so whether or not one was built before the
+    /// placements, so that the order of plans and placements does not
+    /// change it (a placed object folded into `scene.place` would be taken
+    /// for clutter the camera saw, and given the camera's fill).
+    pub fn build_with_placed(scene: &Scene, placed: &[Vec<Point3<f64>>], opts: &SceneOptions) -> Result<Self> {
+        let mut model = Self::build(scene, opts)?;
+        for points in placed {
+            model.add_placed(points)?;
+        }
+        Ok(model)
+    }
+
     /// Replaces the pick side (the object and the grasp scene) from
     /// `scene`, keeping the place scene and its SDF as they are: for a
     /// sequence of picks into one place scene, updated by

@@ -142,8 +142,9 @@ def pose_message(pose: npt.ArrayLike) -> Any:
     if t.shape != (4, 4) or not np.all(np.isfinite(t)):
         raise InvalidInputError(f"pose must be a finite 4x4 matrix, got shape {t.shape}")
     r = t[:3, :3]
-    if np.abs(r.T @ r - np.eye(3)).max() > 1e-6 or np.linalg.det(r) < 0:
-        raise InvalidInputError("pose is not a rigid transform")
+    # The same test as the in-process bindings' (jpp.Planner, jpp.Scene).
+    if np.abs(r.T @ r - np.eye(3)).max() > 1e-6 or np.linalg.det(r) < 0 or not np.array_equal(t[3], [0, 0, 0, 1]):
+        raise InvalidInputError(f"pose is not a rigid transform (last row {t[3].tolist()})")
     # Shepperd's method: the largest of w, x, y, z first, for accuracy.
     w2, x2, y2, z2 = (
         1 + r[0, 0] + r[1, 1] + r[2, 2],

@@ -88,9 +88,11 @@ impl StoredScene {
         }
     }
 
+    /// The scene as its place cloud was seen, for `object`: the placed
+    /// objects are not in it (they join the model by `add_placed`).
     fn scene(&self, object: Vec<Point3<f64>>, object_camera: Option<Point3<f64>>) -> Result<Scene, ApiError> {
         let table = self.table.ok_or_else(|| ApiError::invalid("the scene has no table: send a set_table op first"))?;
-        let mut scene = Scene {
+        Ok(Scene {
             object,
             place: self.place.clone(),
             grasp: self.grasp.clone(),
@@ -99,11 +101,7 @@ impl StoredScene {
             grasp_camera: self.grasp_camera,
             object_camera,
             place_labels: self.place_labels.clone(),
-        };
-        for p in &self.placed {
-            scene.add_place_object(p);
-        }
-        Ok(scene)
+        })
     }
 }
 
@@ -385,7 +383,8 @@ impl Service {
             m.replace_pick(&scene)?;
             return Ok((m, true));
         }
-        let model = SceneModel::build(&scene, &opts.scene)?;
+        // The placements join as they would have joined a model built before them.
+        let model = SceneModel::build_with_placed(&scene, &stored.placed, &opts.scene)?;
         let mut scenes = lock(&self.scenes);
         if let Some(s) = scenes.get_mut(id)
             && s.version == version
@@ -710,8 +709,10 @@ mod tests {
         assert_eq!(e.code, pb::Code::InvalidArgument);
         assert!(e.message.contains("bytes of labels"), "{}", e.message);
 
-        // Stored, with an object placed before the first plan: the model is
-        // built from the place cloud and the placed points, labelled.
+        // Stored, with an object placed before the first plan: the placed
+        // points join the model as they join one built before them (the
+        // support fill, not the camera's), so the order of the first plan
+        // and the placement does not change the model.
         let op = |op| pb::SceneOp { op: Some(op) };
         let placed: Vec<Point3<f64>> = grid([0.15, 0.1, 0.05], [0.05, 0.0, 0.0], [0.0, 0.05, 0.0], 10).collect();
         let set = pb::SceneUpdate {
@@ -731,7 +732,28 @@ mod tests {
         assert_eq!(s.update_scene(&set).status.unwrap().code, pb::Code::Ok as i32);
         let (m, cached) = s.request_model(&request(pb::plan_request::Scene::SceneId("p".into())), &opts).unwrap();
         assert!(!cached);
-        assert_eq!(m.seen_clutter, apart.seen_clutter + placed.len());
-        assert_eq!(m.clutter.len(), m.seen_clutter);
+        assert_eq!(m.seen_clutter, apart.seen_clutter);
+        assert_eq!(m.clutter.len(), m.seen_clutter + placed.len());
+        // The other order: a first plan, then the placement.
+        let mut later = set.clone();
+        later.scene_id = "q".into();
+        let placement = later.ops.pop().unwrap();
+        assert_eq!(s.update_scene(&later).status.unwrap().code, pb::Code::Ok as i32);
+        let q = || request(pb::plan_request::Scene::SceneId("q".into()));
+        assert!(!s.request_model(&q(), &opts).unwrap().1);
+        let placement = pb::SceneUpdate { scene_id: "q".into(), ops: vec![placement] };
+        assert_eq!(s.update_scene(&placement).status.unwrap().code, pb::Code::Ok as i32);
+        let (after, cached) = s.request_model(&q(), &opts).unwrap();
+        assert!(cached);
+        assert_eq!((after.seen_clutter, after.clutter.len()), (m.seen_clutter, m.clutter.len()));
+        let sdf = |m: &SceneModel| m.place_sdf.as_ref().unwrap().distances().to_vec();
+        assert_eq!(sdf(&after), sdf(&m));
+        // The placement, before any plan, added to a model that is then
+        // rebuilt (a new table drops it): the same model again.
+        let table_again = pb::SceneUpdate { scene_id: "q".into(), ops: vec![op(pb::scene_op::Op::SetTable(table))] };
+        assert_eq!(s.update_scene(&table_again).status.unwrap().code, pb::Code::Ok as i32);
+        let (rebuilt, cached) = s.request_model(&q(), &opts).unwrap();
+        assert!(!cached);
+        assert_eq!(sdf(&rebuilt), sdf(&m));
     }
 }
