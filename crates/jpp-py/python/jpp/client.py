@@ -319,6 +319,11 @@ class PlannerClient:
                 (s for s in self.statuses() if not s.shutting_down),
                 key=lambda s: (s.queued + s.busy_workers, s.daemon_id),
             )
+            # A plan in a stored scene: only the daemons that hold it, where
+            # any does (one started after the scene was sent holds none).
+            if request.WhichOneof("scene") == "scene_id":
+                holding = [s for s in daemons if any(i.scene_id == request.scene_id for i in s.scenes)]
+                daemons = holding or daemons
             busy = None
             for s in daemons:
                 key = f"{self._prefix}/daemon/{s.daemon_id}/plan"

@@ -42,6 +42,14 @@ pub enum ClientError {
     Zenoh(String),
 }
 
+/// The daemons of `daemons` that hold the stored scene `req` plans in,
+/// where any does; else (an inline scene, or no daemon has it) all of them.
+fn holding_the_scene(daemons: Vec<pb::ServiceStatus>, req: &pb::PlanRequest) -> Vec<pb::ServiceStatus> {
+    let Some(pb::plan_request::Scene::SceneId(id)) = &req.scene else { return daemons };
+    let holds = |s: &pb::ServiceStatus| s.scenes.iter().any(|i| &i.scene_id == id);
+    if daemons.iter().any(holds) { daemons.into_iter().filter(holds).collect() } else { daemons }
+}
+
 /// A client of the daemons of one namespace.
 pub struct Client {
     session: zenoh::Session,
@@ -144,7 +152,9 @@ impl Client {
 
     /// `Plan`: to the least loaded daemon that answers the status query,
     /// then the next ones while they answer busy or shutting down; if none
-    /// answers, again until `retry_for` has passed. Each daemon gets
+    /// answers, again until `retry_for` has passed. A plan in a stored
+    /// scene goes only to the daemons that hold it, where any does (one
+    /// started after the scene was sent holds none). Each daemon gets
     /// [`plan_wait`]: `timeout`, or the plan's deadline and 5 s if longer.
     pub fn plan(&self, req: &pb::PlanRequest) -> Result<pb::PlanResponse, ClientError> {
         let code = |r: &pb::PlanResponse| r.status.as_ref().map_or(pb::Code::Ok as i32, |s| s.code);
@@ -153,6 +163,7 @@ impl Client {
         loop {
             let mut daemons: Vec<pb::ServiceStatus> =
                 self.statuses()?.into_iter().filter(|s| !s.shutting_down).collect();
+            daemons = holding_the_scene(daemons, req);
             daemons.sort_by_key(|s| (s.queued + s.busy_workers, s.daemon_id.clone()));
             let mut busy = None;
             for s in daemons {
@@ -179,7 +190,10 @@ impl Client {
 
     /// `UpdateScene` on every daemon; the first reply that is not OK, else
     /// the first reply (a daemon shutting down, UNAVAILABLE, is passed over
-    /// where another one answered).
+    /// where another one answered). Not atomic across daemons: where one
+    /// refuses an update that another applied, the reply is the refusal,
+    /// and the daemons' scenes differ until the scene is sent again (a
+    /// `placed` op sent twice is two placements).
     pub fn update_scene(&self, req: &pb::SceneUpdate) -> Result<pb::SceneUpdateResponse, ClientError> {
         let key = &self.keys.scene_update;
         // Every daemon answers at once; a short wait bounds the cost of one
@@ -255,6 +269,30 @@ mod tests {
             status: Some(pb::RpcStatus { code: code as i32, message: String::new() }),
             ..Default::default()
         }
+    }
+
+    #[test]
+    fn a_plan_in_a_stored_scene_goes_to_the_daemons_that_hold_it() {
+        let daemon = |id: &str, scenes: &[&str]| pb::ServiceStatus {
+            daemon_id: id.into(),
+            scenes: scenes.iter().map(|s| pb::SceneInfo { scene_id: s.to_string(), ..Default::default() }).collect(),
+            ..Default::default()
+        };
+        let all = vec![daemon("new", &[]), daemon("a", &["s"]), daemon("b", &["s", "t"])];
+        let ids = |d: Vec<pb::ServiceStatus>| d.into_iter().map(|s| s.daemon_id).collect::<Vec<_>>();
+        let in_scene = |id: &str| pb::PlanRequest {
+            scene: Some(pb::plan_request::Scene::SceneId(id.into())),
+            ..Default::default()
+        };
+        assert_eq!(ids(holding_the_scene(all.clone(), &in_scene("s"))), ["a", "b"]);
+        assert_eq!(ids(holding_the_scene(all.clone(), &in_scene("t"))), ["b"]);
+        // Held by none: every daemon (each answers NOT_FOUND, as it should).
+        assert_eq!(ids(holding_the_scene(all.clone(), &in_scene("u"))), ["new", "a", "b"]);
+        let inline = pb::PlanRequest {
+            scene: Some(pb::plan_request::Scene::InlineScene(pb::InlineScene::default())),
+            ..Default::default()
+        };
+        assert_eq!(ids(holding_the_scene(all, &inline)), ["new", "a", "b"]);
     }
 
     #[test]

@@ -42,7 +42,10 @@ pub struct ZenohConfig {
     /// machine.
     pub multicast_scouting: bool,
     /// A full Zenoh configuration file (json5) used instead of the keys
-    /// above, for routers, TLS or access control.
+    /// above, for routers, TLS or access control: `mode`, `listen`,
+    /// `connect` and `multicast_scouting` (and the flags that set them) are
+    /// then not used, and `jpp serve` names the file, not them, as its
+    /// endpoints.
     pub config_file: Option<PathBuf>,
 }
 

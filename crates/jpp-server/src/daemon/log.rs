@@ -43,8 +43,6 @@ pub mod topic {
     /// A query payload that is not the protobuf it should be (raw bytes,
     /// no schema); the error reply is on the response topic.
     pub const MALFORMED: &str = "/jpp/malformed";
-    /// `jpp.v1.PointCloud` streamed to a scene.
-    pub const STREAMED_CLOUD: &str = "/jpp/scene/cloud";
     /// `foxglove.PointCloud` of each request's object.
     pub const OBJECT_CLOUD: &str = "/jpp/cloud/object";
     /// `foxglove.PointCloud` of each place cloud received.
@@ -168,7 +166,15 @@ impl McapLog {
             st.0 = Some(Open { writer, len, path, channels: HashMap::new() });
         }
         let open = st.0.as_mut().ok_or_else(|| anyhow::anyhow!("log closed"))?;
-        f(open)?;
+        if let Err(e) = f(open) {
+            // mcap's writer refuses every write after a failed one (a full
+            // disk, say): the file is finished as far as it will go, and the
+            // next message starts a new one.
+            if let Some(broken) = st.0.take() {
+                let _ = finish(broken);
+            }
+            return Err(e);
+        }
         // The chunk being built is in memory: the file holds what came before.
         let full = open.len.load(Ordering::Relaxed) > self.max_bytes;
         if full && let Some(done) = st.0.take() {
@@ -250,8 +256,15 @@ impl McapLog {
     /// Closes the current chunk and writes it out.
     pub fn flush(&self) -> Result<()> {
         let mut st = self.state.lock().unwrap_or_else(|p| p.into_inner());
-        if let Some(open) = st.0.as_mut() {
-            open.writer.flush().with_context(|| format!("{}", open.path.display()))?;
+        if let Some(open) = st.0.as_mut()
+            && let Err(e) = open.writer.flush()
+        {
+            let path = open.path.display().to_string();
+            // As for a failed write (`with`): the next message starts a new file.
+            if let Some(broken) = st.0.take() {
+                let _ = finish(broken);
+            }
+            return Err(e).context(path);
         }
         Ok(())
     }
@@ -506,6 +519,26 @@ mod tests {
         assert!(!clean, "a crashed file ends early");
         assert_eq!(m.iter().map(|(_, s)| *s).collect::<Vec<_>>(), vec![0, 1, 2, 3, 4]);
         assert_eq!(daemon_metadata(&path).unwrap(), Some(meta()));
+    }
+
+    #[test]
+    fn after_a_failed_write_the_next_message_starts_a_new_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let log = McapLog::open(&config(dir.path(), 256.0), "full", meta()).unwrap().unwrap();
+        log.proto(topic::PLAN_REQUEST, 1, &pb::PlanRequest::default()).unwrap();
+        // A write that fails as on a full disk, after which mcap's writer
+        // would refuse every other.
+        assert!(log.with(|_| Err(anyhow::anyhow!("no space left on device"))).is_err());
+        log.proto(topic::PLAN_REQUEST, 2, &pb::PlanRequest::default()).unwrap();
+        log.close().unwrap();
+        let files = log.files();
+        assert_eq!(files.len(), 2, "{files:?}");
+        for (f, seq) in files.iter().zip([1, 2]) {
+            let (m, clean) = messages(f);
+            assert!(clean);
+            assert_eq!(m, vec![(topic::PLAN_REQUEST.to_string(), seq)]);
+            assert_eq!(daemon_metadata(f).unwrap(), Some(meta()));
+        }
     }
 
     #[test]

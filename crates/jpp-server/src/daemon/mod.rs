@@ -154,6 +154,9 @@ pub fn replay(args: &ReplayArgs) -> Result<String> {
         r.mismatches(),
         r.skipped
     );
+    for (f, why) in &r.cut_short {
+        text.push_str(&format!("\n  {} ends early (read to its last whole record: {why})", f.display()));
+    }
     for c in r.plans.iter().filter(|c| !c.matches) {
         text.push_str(&format!("\n  #{} '{}': {}", c.sequence, c.request_id, c.difference));
     }

@@ -44,6 +44,10 @@ pub struct Replay {
     /// Requests not replayed: the daemon refused them (busy, shutting down,
     /// deadline passed in the queue) or their response is missing.
     pub skipped: usize,
+    /// Files that end early (a daemon that crashed, or is still writing
+    /// them): read up to their last whole record, each with what stopped
+    /// the reading there.
+    pub cut_short: Vec<(PathBuf, String)>,
 }
 
 impl Replay {
@@ -53,12 +57,24 @@ impl Replay {
     }
 }
 
-fn reads(files: &[PathBuf]) -> Result<(BTreeMap<u32, Logged>, BTreeMap<u32, pb::PlanResponse>)> {
-    let (mut requests, mut responses) = (BTreeMap::new(), BTreeMap::new());
+/// The requests and responses of `files`, by sequence, and the files cut
+/// short (read to their last whole record).
+type Read = (BTreeMap<u32, Logged>, BTreeMap<u32, pb::PlanResponse>, Vec<(PathBuf, String)>);
+
+fn reads(files: &[PathBuf]) -> Result<Read> {
+    let (mut requests, mut responses, mut cut_short) = (BTreeMap::new(), BTreeMap::new(), Vec::new());
     for f in files {
         let bytes = std::fs::read(f).with_context(|| format!("reading {}", f.display()))?;
         for m in mcap::MessageStream::new(&bytes).with_context(|| format!("{}", f.display()))? {
-            let m = m.with_context(|| format!("{}", f.display()))?;
+            // A crashed daemon's file ends inside a record, without its
+            // summary and footer: everything before that is replayed.
+            let m = match m {
+                Ok(m) => m,
+                Err(e) => {
+                    cut_short.push((f.clone(), e.to_string()));
+                    break;
+                }
+            };
             let bad =
                 |e: prost::DecodeError| anyhow::anyhow!("{}: {} #{}: {e}", f.display(), m.channel.topic, m.sequence);
             match m.channel.topic.as_str() {
@@ -76,7 +92,7 @@ fn reads(files: &[PathBuf]) -> Result<(BTreeMap<u32, Logged>, BTreeMap<u32, pb::
             }
         }
     }
-    Ok((requests, responses))
+    Ok((requests, responses, cut_short))
 }
 
 fn compare(logged: &pb::PlanResponse, now: &pb::PlanResponse, tol: f64) -> String {
@@ -103,9 +119,9 @@ pub fn replay(files: &[PathBuf], planner: Arc<Planner>, opts: ServiceOptions, to
     if files.is_empty() {
         bail!("no log files given");
     }
-    let (requests, responses) = reads(files)?;
+    let (requests, responses, cut_short) = reads(files)?;
     let service = Service::new(planner, opts, "replay");
-    let mut out = Replay::default();
+    let mut out = Replay { cut_short, ..Replay::default() };
     for (seq, req) in requests {
         match req {
             Logged::Update(u) => {
@@ -135,4 +151,42 @@ pub fn replay(files: &[PathBuf], planner: Arc<Planner>, opts: ServiceOptions, to
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::daemon::config::LogConfig;
+    use crate::daemon::log::McapLog;
+
+    /// A crashed daemon's log (no summary, no footer, the last chunk cut)
+    /// replays up to its last whole record, and says that it ends early.
+    #[test]
+    fn the_log_of_a_crashed_daemon_replays_to_where_it_ends() {
+        let dir = tempfile::tempdir().unwrap();
+        let cfg =
+            LogConfig { dir: dir.path().to_path_buf(), max_file_mb: 256.0, chunk_kb: 64, compression: "zstd".into() };
+        let log = McapLog::open(&cfg, "crash", BTreeMap::new()).unwrap().unwrap();
+        let table = pb::Table { min_x: 0.3, min_y: -0.3, max_x: 0.7, max_y: 0.3, z: 0.0 };
+        let update = |id: &str| pb::SceneUpdate {
+            scene_id: id.into(),
+            ops: vec![pb::SceneOp { op: Some(pb::scene_op::Op::SetTable(table)) }],
+        };
+        log.proto(topic::SCENE_UPDATE, 1, &update("a")).unwrap();
+        log.flush().unwrap();
+        log.proto(topic::SCENE_UPDATE, 2, &update("b")).unwrap();
+        log.flush().unwrap();
+        // Written, not flushed, when the process dies.
+        log.proto(topic::SCENE_UPDATE, 3, &update("c")).unwrap();
+        let path = log.files()[0].clone();
+        std::mem::forget(log);
+        // And the last record cut in the middle, as a crash mid-write leaves it.
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::write(&path, &bytes[..bytes.len() - 7]).unwrap();
+        let planner = Arc::new(Planner::bundled().unwrap());
+        let r = replay(std::slice::from_ref(&path), planner, ServiceOptions::default(), 1e-6).unwrap();
+        assert_eq!(r.updates, 2);
+        assert_eq!(r.cut_short.len(), 1, "{:?}", r.cut_short);
+        assert_eq!(r.cut_short[0].0, path);
+    }
 }

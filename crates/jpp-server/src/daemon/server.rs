@@ -38,7 +38,8 @@ pub struct Keys {
     pub status: String,
     /// `jpp/<ns>/scene/*/cloud/*`: streamed clouds (`…/scene/<id>/cloud/place|grasp`).
     pub clouds: String,
-    /// `jpp/<ns>/plans`: every finished plan, published.
+    /// `jpp/<ns>/plans`: the response to every request taken up (not to
+    /// one refused before planning), published.
     pub plans: String,
     ns: String,
 }
@@ -151,6 +152,8 @@ impl Shared {
                 return self.plan_error(&query, seq, String::new(), &e);
             }
         };
+        // Flushed at once: a crash while planning keeps the request that
+        // caused it.
         self.log(|l| {
             l.proto(topic::PLAN_REQUEST, seq, &req)?;
             if let Some(o) = &req.object
@@ -158,7 +161,7 @@ impl Shared {
             {
                 l.cloud(topic::OBJECT_CLOUD, seq, &points)?;
             }
-            Ok(())
+            l.flush()
         });
         let unavailable = || ApiError { code: pb::Code::Unavailable, message: "the daemon is shutting down".into() };
         let Some(open) = self.gate.enter() else {
@@ -341,9 +344,19 @@ impl Shared {
                         l.cloud(t, seq, &points)?;
                     }
                 }
-                Ok(())
+                l.flush()
             });
-            let resp = self.service.update_scene(&req);
+            // A panic (a bug) answers this update INTERNAL and leaves the
+            // scene thread serving the next.
+            let resp = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.service.update_scene(&req)))
+                .unwrap_or_else(|_| pb::SceneUpdateResponse {
+                    status: Some(pb::RpcStatus {
+                        code: pb::Code::Internal as i32,
+                        message: "the scene update panicked (a bug: please report it with the log)".into(),
+                    }),
+                    scene: None,
+                    daemon_id: self.service.daemon_id().to_string(),
+                });
             if let Some(q) = &query {
                 self.reply(q, &resp);
             } else if let Some(s) = &resp.status
@@ -474,11 +487,10 @@ impl Daemon {
         if let Some(s) = self.subscriber.take() {
             s.undeclare().wait().map_err(|e| anyhow::anyhow!("undeclaring the subscriber: {e}"))?;
         }
-        if let Some(log) = &self.shared.log {
-            log.close().context("closing the MCAP log")?;
-        }
+        // The session is closed whether or not the log closes cleanly.
+        let logged = self.shared.log.as_ref().map_or(Ok(()), |log| log.close().context("closing the MCAP log"));
         self.shared.session.close().wait().map_err(|e| anyhow::anyhow!("closing Zenoh: {e}"))?;
-        Ok(())
+        logged
     }
 }
 
@@ -502,10 +514,14 @@ pub fn serve(cfg: &Config) -> Result<String> {
         }
     })
     .context("installing the SIGINT/SIGTERM handler")?;
+    // A Zenoh configuration file replaces the listen and connect keys.
+    let endpoints = match &cfg.zenoh.config_file {
+        Some(f) => format!("the endpoints of {}", f.display()),
+        None => format!("{:?}", cfg.zenoh.listen),
+    };
     eprintln!(
-        "jpp serve: daemon {} on {:?}, namespace '{}' ({}, {}, {}); log {}",
+        "jpp serve: daemon {} on {endpoints}, namespace '{}' ({}, {}, {}); log {}",
         daemon.id(),
-        cfg.zenoh.listen,
         cfg.namespace,
         daemon.keys().plan,
         daemon.keys().scene_update,

@@ -48,8 +48,9 @@ struct StoredScene {
     grasp: Option<Vec<Point3<f64>>>,
     /// Placed objects' points (world), in the order they were reported.
     placed: Vec<Vec<Point3<f64>>>,
-    /// The scene model with its place SDF, once a plan has built it.
-    model: Option<SceneModel>,
+    /// The scene model with its place SDF, once a plan has built it
+    /// (shared: a copy of the scene taken under the lock copies no SDF).
+    model: Option<Arc<SceneModel>>,
     /// Set from the service's clock by every change (never reused, not
     /// even by a scene deleted and made again under the same id), so a
     /// model built outside the lock is kept only if the scene did not
@@ -105,6 +106,28 @@ impl StoredScene {
     }
 }
 
+/// Drops the points of `cloud` within `r` of a point of `object`: each
+/// point is compared with the object's points in its own and the 26
+/// neighbouring cells of side `r` only (a hash of the object's points), not
+/// with all of them.
+fn keep_farther_than(cloud: &mut Vec<Point3<f64>>, object: &[Point3<f64>], r: f64) {
+    // Saturating casts: far-out points share the last cell, which only
+    // costs comparisons.
+    let cell = |p: &Point3<f64>| [p.x, p.y, p.z].map(|v| (v / r).floor() as i64);
+    let mut cells: HashMap<[i64; 3], Vec<Point3<f64>>> = HashMap::new();
+    for o in object {
+        cells.entry(cell(o)).or_default().push(*o);
+    }
+    cloud.retain(|q| {
+        let c = cell(q);
+        let near = (-1..=1).flat_map(|i| (-1..=1).flat_map(move |j| (-1..=1).map(move |k| [i, j, k])));
+        !near.into_iter().any(|[i, j, k]| {
+            let key = [c[0].saturating_add(i), c[1].saturating_add(j), c[2].saturating_add(k)];
+            cells.get(&key).is_some_and(|os| os.iter().any(|o| (o - q).norm_squared() <= r * r))
+        })
+    });
+}
+
 /// Requests answered, for the status.
 #[derive(Default)]
 struct Counters {
@@ -117,7 +140,12 @@ pub struct Service {
     planner: Arc<Planner>,
     opts: ServiceOptions,
     daemon_id: String,
+    /// Held only to read or swap a scene, never while one is worked on, so
+    /// that a status query or a plan does not wait for a slow update.
     scenes: Mutex<HashMap<String, StoredScene>>,
+    /// Held for a whole update: updates apply one at a time, each to the
+    /// scene the one before left.
+    updating: Mutex<()>,
     clock: std::sync::atomic::AtomicU64,
     counters: Mutex<Counters>,
 }
@@ -143,6 +171,7 @@ impl Service {
             opts,
             daemon_id: daemon_id.into(),
             scenes: Mutex::new(HashMap::new()),
+            updating: Mutex::new(()),
             clock: 0.into(),
             counters: Mutex::new(Counters::default()),
         }
@@ -186,8 +215,19 @@ impl Service {
         if id.is_empty() {
             return Err(ApiError::invalid("scene_id is empty"));
         }
-        let mut scenes = lock(&self.scenes);
-        let mut s = scenes.get(id).cloned().unwrap_or_default();
+        // The ops work on a copy, outside the scenes' lock; the result is
+        // swapped in at the end (or nothing, on an error).
+        let _one_at_a_time = lock(&self.updating);
+        let stored = lock(&self.scenes).get(id).cloned();
+        // An update without ops reads a scene's info; it makes no scene
+        // (a mistyped id would otherwise name an empty one).
+        if stored.is_none() && req.ops.is_empty() {
+            return Err(ApiError {
+                code: pb::Code::NotFound,
+                message: format!("no scene '{id}' (and no ops to make it)"),
+            });
+        }
+        let mut s = stored.unwrap_or_default();
         let mut deleted = false;
         for (i, op) in req.ops.iter().enumerate() {
             let at = |e: ApiError| ApiError { message: format!("op {i}: {}", e.message), ..e };
@@ -224,7 +264,7 @@ impl Service {
                     let x = api::pose_from(p.place_transform.as_ref(), "place_transform").map_err(at)?;
                     let moved: Vec<Point3<f64>> = object.iter().map(|q| x * q).collect();
                     if let Some(m) = &mut s.model {
-                        m.add_placed(&moved).map_err(|e| at(e.into()))?;
+                        Arc::make_mut(m).add_placed(&moved).map_err(|e| at(e.into()))?;
                     }
                     s.placed.push(moved);
                 }
@@ -236,7 +276,7 @@ impl Service {
                         return Err(at(ApiError::invalid(format!("picked: radius must be ≥ 0 and finite, got {r}"))));
                     }
                     if let Some(g) = &mut s.grasp {
-                        g.retain(|q| object.iter().all(|o| (o - q).norm_squared() > r * r));
+                        keep_farther_than(g, &object, r);
                     }
                 }
                 // What follows a delete in the same update starts a new scene.
@@ -250,6 +290,7 @@ impl Service {
                 deleted = false;
             }
         }
+        let mut scenes = lock(&self.scenes);
         if deleted {
             let mut info = s.info(id);
             info.deleted = true;
@@ -379,7 +420,8 @@ impl Service {
             (s.clone(), s.version)
         };
         let scene = stored.scene(object, object_camera)?;
-        if let Some(mut m) = stored.model {
+        if let Some(m) = stored.model {
+            let mut m = Arc::unwrap_or_clone(m);
             m.replace_pick(&scene)?;
             return Ok((m, true));
         }
@@ -389,7 +431,7 @@ impl Service {
         if let Some(s) = scenes.get_mut(id)
             && s.version == version
         {
-            s.model = Some(model.clone());
+            s.model = Some(Arc::new(model.clone()));
         }
         self.evict(&mut scenes, id);
         Ok((model, false))
@@ -461,6 +503,10 @@ mod tests {
         assert!(r.scene.unwrap().deleted);
         let ids: Vec<String> = s.status().scenes.into_iter().map(|i| i.scene_id).collect();
         assert_eq!(ids, ["c"]);
+        // No ops for a scene that is not there: NOT_FOUND, and no scene made.
+        let r = s.update_scene(&pb::SceneUpdate { scene_id: "a".into(), ops: vec![] });
+        assert_eq!(r.status.unwrap().code, pb::Code::NotFound as i32);
+        assert_eq!(s.status().scenes.len(), 1);
         // An empty id or an empty op is refused.
         assert_eq!(s.update_scene(&update("", 10)).status.unwrap().code, pb::Code::InvalidArgument as i32);
         let empty = pb::SceneUpdate { scene_id: "c".into(), ops: vec![pb::SceneOp { op: None }] };
@@ -506,6 +552,38 @@ mod tests {
             assert!(r.status.unwrap().message.contains("radius"));
         }
         assert_eq!(s.status().scenes[0].grasp_points, 15 - 4, "a refused update changes nothing");
+    }
+
+    /// The cell hash of `Picked` against every pair: random points, some on
+    /// the cells' boundaries and some far out, at three radii.
+    #[test]
+    fn a_picks_cell_hash_drops_what_brute_force_drops() {
+        let mut state = 0x2545_f491_4f6c_dd1d_u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for r in [0.005, 0.01, 0.05] {
+            let mut point = |scale: f64| {
+                let on_grid = next() < 0.2;
+                let mut v = [0.0; 3].map(|_| (next() - 0.5) * scale);
+                if on_grid {
+                    v = v.map(|x| (x / r).round() * r);
+                }
+                Point3::from(v)
+            };
+            let object: Vec<Point3<f64>> = (0..300).map(|_| point(0.2)).chain([Point3::new(1e300, 0.0, 0.0)]).collect();
+            let cloud: Vec<Point3<f64>> =
+                (0..3000).map(|_| point(0.25)).chain([Point3::new(1e300, 0.0, 0.0)]).collect();
+            let brute: Vec<Point3<f64>> =
+                cloud.iter().filter(|q| object.iter().all(|o| (*o - **q).norm_squared() > r * r)).copied().collect();
+            let mut hashed = cloud.clone();
+            keep_farther_than(&mut hashed, &object, r);
+            assert_eq!(hashed, brute, "r = {r}");
+            assert!(brute.len() < cloud.len() && !brute.is_empty(), "r = {r}: {} of {}", brute.len(), cloud.len());
+        }
     }
 
     #[test]
