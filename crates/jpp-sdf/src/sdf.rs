@@ -1,5 +1,7 @@
 //! The signed distance field of a scene, kept up to date as points come and go.
 
+use std::sync::atomic::{AtomicU32, Ordering};
+
 use rayon::prelude::*;
 
 use crate::edt::{self, Truncation};
@@ -185,8 +187,8 @@ impl Sdf {
         Ok(self.refresh(stats, changed))
     }
 
-    /// `(voxel, multiplicity)` of every voxel the points mark, merged per
-    /// surface voxel so each distinct voxel's fill is traced once.
+    /// `(voxel, multiplicity)` of every voxel the points mark, each voxel
+    /// once (the fill of each distinct surface voxel traced once).
     fn contributions<P: ToPoint3>(&self, points: &[P], fill: &Fill) -> Result<(Vec<(u32, u32)>, PointStats)> {
         fill.validate()?;
         let grid = self.grid();
@@ -231,17 +233,29 @@ impl Sdf {
         if matches!(fill, Fill::Surface) {
             return Ok((surface, stats));
         }
-        let contrib = surface
-            .par_chunks(1024)
-            .flat_map_iter(|chunk| {
-                let mut out = Vec::new();
-                let mut buf = Vec::new();
-                for &(v, m) in chunk {
-                    buf.clear();
-                    fill.voxels_of(grid, grid.coords(v as usize), &mut buf);
-                    out.extend(buf.iter().map(|&w| (w, m)));
+        // A surface voxel's fill covers many voxels (a ray, the columns
+        // under it), and its neighbours' cover the same ones: added up per
+        // voxel in a buffer of the grid's size, so that the memory is the
+        // grid's (4 bytes a voxel, and 8 per voxel filled), not the surface
+        // times the fill's length. A total cannot wrap: it is at most the
+        // number of points (2^32 of them would need 100 GB).
+        let total: Vec<AtomicU32> = (0..grid.len()).map(|_| AtomicU32::new(0)).collect();
+        surface.par_chunks(1024).for_each(|chunk| {
+            let mut buf = Vec::new();
+            for &(v, m) in chunk {
+                buf.clear();
+                fill.voxels_of(grid, grid.coords(v as usize), &mut buf);
+                for &w in &buf {
+                    total[w as usize].fetch_add(m, Ordering::Relaxed);
                 }
-                out
+            }
+        });
+        let contrib = total
+            .par_iter()
+            .enumerate()
+            .filter_map(|(w, m)| {
+                let m = m.load(Ordering::Relaxed);
+                (m > 0).then_some((w as u32, m))
             })
             .collect();
         Ok((contrib, stats))
