@@ -267,19 +267,19 @@ impl Sdf {
         self.fill.name()
     }
 
-    /// Occupied voxels.
+    /// Occupied voxels (counted on all cores, without the GIL).
     #[getter]
-    fn occupied_voxels(&self) -> usize {
-        self.read().sdf.occupied_voxels()
+    fn occupied_voxels(&self, py: Python<'_>) -> usize {
+        py.detach(|| self.read().sdf.occupied_voxels())
     }
 
-    fn __repr__(&self) -> String {
+    fn __repr__(&self, py: Python<'_>) -> String {
         format!(
             "Sdf(dims={:?}, voxel_size={}, fill='{}', occupied={})",
             self.dims(),
             self.voxel_size(),
             self.fill(),
-            self.occupied_voxels()
+            self.occupied_voxels(py)
         )
     }
 }
