@@ -463,8 +463,16 @@ impl PlaceScene {
             arrays::points(object_cloud, "object_cloud", true)?.iter().map(|p| x * p).collect();
         py.detach(|| {
             let mut st = self.lock();
-            if let Some(m) = &mut st.model {
-                m.add_placed(&moved)?;
+            match &mut st.model {
+                Some(m) => m.add_placed(&moved)?,
+                // No model yet: checked now, as a model would check it, not
+                // at the first plan (where a placement in the wrong units
+                // would fail every plan in the scene).
+                None => {
+                    let placed: Vec<&[Point3<f64>]> =
+                        st.placed.iter().map(Vec::as_slice).chain([moved.as_slice()]).collect();
+                    core::check_place_span(&st.side.scene(vec![]), &placed, &PlannerOptions::default().scene)?;
+                }
             }
             st.placed.push(moved);
             Ok(())

@@ -295,6 +295,16 @@ def test_place_labels_are_checked_and_reach_the_scene(planner: jpp.Planner, scen
     planned_first = planner.plan_in(t, scene.object, task=scene.task, plan_motion=False)
     assert placed_first == planned_first
     assert placed_first.succeeded or placed_first.reason
+    # A placement in millimetres, before any plan: refused at once, as
+    # after one, and the scene keeps what it had.
+    mm = labelled.place_transform.copy()
+    mm[:2, 3] *= 1000  # (x and y: points under the table top are the table's, and dropped)
+    for fresh_scene in (True, False):
+        u = jpp.Scene(scene.place, scene.table, scene.grasp) if fresh_scene else t
+        before = u.placed_objects
+        with pytest.raises(jpp.InvalidInputError, match="max_voxels"):
+            u.placed(scene.object, mm)
+        assert u.placed_objects == before
 
 
 def test_planning_releases_the_gil(planner: jpp.Planner, scene: BundledScene) -> None:

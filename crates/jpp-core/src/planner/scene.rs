@@ -274,6 +274,18 @@ fn scene_sdf(points: &[Point3<f64>], fill: Fill, opts: &SceneOptions) -> Result<
 /// The SDF of several point sets, each with its fill, on a grid around all
 /// of them (None for no points).
 fn scene_sdf_of(parts: &[(&[Point3<f64>], Fill)], opts: &SceneOptions) -> Result<Option<Sdf>> {
+    let Some(grid) = scene_grid(parts, opts)? else { return Ok(None) };
+    let Some(((first, fill), rest)) = parts.split_first() else { return Ok(None) };
+    let mut sdf = Sdf::from_points(grid, opts.truncation, first, fill)?.0;
+    for (points, fill) in rest {
+        sdf.add_points(points, fill)?;
+    }
+    Ok(Some(sdf))
+}
+
+/// The grid of [`scene_sdf_of`] for `parts` (None for no points), or why
+/// there is none: one over [`SceneOptions::max_voxels`].
+fn scene_grid(parts: &[(&[Point3<f64>], Fill)], opts: &SceneOptions) -> Result<Option<Grid>> {
     let mut lo = Vector3::repeat(f64::INFINITY);
     let mut hi = Vector3::repeat(f64::NEG_INFINITY);
     for (points, fill) in parts {
@@ -314,13 +326,28 @@ fn scene_sdf_of(parts: &[(&[Point3<f64>], Fill)], opts: &SceneOptions) -> Result
             opts.max_voxels
         )));
     }
-    let grid = Grid::from_bounds(Point3::from(lo - pad), Point3::from(hi + pad), opts.voxel_size)?;
-    let Some(((first, fill), rest)) = parts.split_first() else { return Ok(None) };
-    let mut sdf = Sdf::from_points(grid, opts.truncation, first, fill)?.0;
-    for (points, fill) in rest {
-        sdf.add_points(points, fill)?;
-    }
-    Ok(Some(sdf))
+    Ok(Some(Grid::from_bounds(Point3::from(lo - pad), Point3::from(hi + pad), opts.voxel_size)?))
+}
+
+/// Refuses `placed` (objects placed in `scene` since its place cloud was
+/// seen) if the place SDF of the scene with them would span more than
+/// [`SceneOptions::max_voxels`], with the build's message: a placement
+/// given in the wrong units or frame, say. For a stored scene without a
+/// model yet, where nothing else checks a placement before the first plan.
+/// The grid is judged on the seen clutter and the placed points, which the
+/// grid of [`SceneModel::build_with_placed`] covers (and may exceed, by the
+/// hidden parts it fills), so what this refuses the build would refuse too.
+pub fn check_place_span(scene: &Scene, placed: &[&[Point3<f64>]], opts: &SceneOptions) -> Result<()> {
+    let above = |points: &[Point3<f64>]| -> Vec<Point3<f64>> {
+        points.iter().filter(|p| p.z > scene.table.z + opts.plane_band).copied().collect()
+    };
+    let seen = above(&scene.place);
+    let placed: Vec<Point3<f64>> = placed.iter().flat_map(|p| above(p)).collect();
+    let fills = [
+        (seen.as_slice(), fill_for(scene.camera, scene.table.z, opts)),
+        (&placed, Fill::Support { table_z: scene.table.z }),
+    ];
+    scene_grid(&fills, opts).map(|_| ())
 }
 
 /// The nearest depth a camera saw in each direction: a depth image of the
@@ -861,6 +888,21 @@ mod tests {
             assert!(seen.add_placed(&with).is_err(), "{bad:?}");
             assert_eq!((seen.clutter.len(), seen.place_sdf.as_ref().unwrap().grid().dims()), before);
         }
+        // The same, judged before any model (a stored scene's first plan
+        // builds it with the placements): the one a grid cannot hold is
+        // refused by the check and by the build alike, the others by neither.
+        let sc = scene(Some(Point3::new(0.0, 0.35, 0.6)));
+        let far = {
+            let mut with = placed.clone();
+            with.push(Point3::new(1e9, 0.2, 0.05));
+            with
+        };
+        let opts = SceneOptions::default();
+        assert!(check_place_span(&sc, &[&placed], &opts).is_ok());
+        assert!(SceneModel::build_with_placed(&sc, std::slice::from_ref(&placed), &opts).is_ok());
+        let e = check_place_span(&sc, &[&placed, &far], &opts).unwrap_err();
+        assert!(e.to_string().contains("max_voxels"), "{e}");
+        assert!(SceneModel::build_with_placed(&sc, &[placed.clone(), far], &opts).is_err());
         seen.add_placed(&placed).unwrap();
         assert_eq!(seen.seen_clutter, unseen.clutter.len());
         assert!(at(&seen, &behind) <= 0.0, "after the rebuild: {}", at(&seen, &behind));

@@ -6,7 +6,7 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
-use jpp_core::planner::{Plan, Planner, PlannerKind, PlannerOptions, Scene, SceneModel, Table};
+use jpp_core::planner::{Plan, Planner, PlannerKind, PlannerOptions, Scene, SceneModel, Table, check_place_span};
 use nalgebra::Point3;
 
 use crate::api::{self, ApiError, pb};
@@ -263,8 +263,18 @@ impl Service {
                     let object = api::cloud_points(cloud, "placed object").map_err(at)?;
                     let x = api::pose_from(p.place_transform.as_ref(), "place_transform").map_err(at)?;
                     let moved: Vec<Point3<f64>> = object.iter().map(|q| x * q).collect();
-                    if let Some(m) = &mut s.model {
-                        Arc::make_mut(m).add_placed(&moved).map_err(|e| at(e.into()))?;
+                    match (&mut s.model, s.table) {
+                        (Some(m), _) => Arc::make_mut(m).add_placed(&moved).map_err(|e| at(e.into()))?,
+                        // No model yet: checked now, as a model would check
+                        // it, not at the first plan (where a placement in
+                        // the wrong units would fail every plan in the scene).
+                        (None, Some(_)) => {
+                            let placed: Vec<&[Point3<f64>]> =
+                                s.placed.iter().map(Vec::as_slice).chain([moved.as_slice()]).collect();
+                            let scene = s.scene(vec![], None)?;
+                            check_place_span(&scene, &placed, &self.opts.planner.scene).map_err(|e| at(e.into()))?;
+                        }
+                        (None, None) => {}
                     }
                     s.placed.push(moved);
                 }
@@ -584,6 +594,43 @@ mod tests {
             assert_eq!(hashed, brute, "r = {r}");
             assert!(brute.len() < cloud.len() && !brute.is_empty(), "r = {r}: {} of {}", brute.len(), cloud.len());
         }
+    }
+
+    /// A placement the place SDF could not hold (a transform in
+    /// millimetres), before any plan has built the model: refused at once,
+    /// as it is after one, and the scene keeps what it had.
+    #[test]
+    fn a_placement_out_of_any_grid_is_refused_before_the_first_plan_too() {
+        let planner = Arc::new(Planner::bundled().unwrap());
+        let s = Service::new(planner, ServiceOptions::default(), "t");
+        let op = |op| pb::SceneOp { op: Some(op) };
+        let table = pb::Table { min_x: 0.3, min_y: -0.3, max_x: 0.7, max_y: 0.3, z: 0.0 };
+        let place: Vec<Point3<f64>> = (0..200).map(|i| Point3::new(0.5, -0.1 + 0.001 * i as f64, 0.05)).collect();
+        let set = pb::SceneUpdate {
+            scene_id: "mm".into(),
+            ops: vec![
+                op(pb::scene_op::Op::SetTable(table)),
+                op(pb::scene_op::Op::SetCloud(pb::SetCloud {
+                    role: pb::CloudRole::Place as i32,
+                    cloud: Some(api::cloud_message(&place, None)),
+                })),
+            ],
+        };
+        assert_eq!(s.update_scene(&set).status.unwrap().code, pb::Code::Ok as i32);
+        let object: Vec<Point3<f64>> = (0..50).map(|i| Point3::new(0.0, 0.0, 0.001 * i as f64)).collect();
+        let placed = |x: f64| pb::SceneUpdate {
+            scene_id: "mm".into(),
+            ops: vec![op(pb::scene_op::Op::Placed(pb::Placed {
+                object: Some(api::cloud_message(&object, None)),
+                place_transform: Some(api::pose_message(&nalgebra::Isometry3::translation(x, 0.1, 0.02))),
+            }))],
+        };
+        let r = s.update_scene(&placed(550.0));
+        let status = r.status.unwrap();
+        assert_eq!(status.code, pb::Code::InvalidArgument as i32);
+        assert!(status.message.contains("max_voxels"), "{}", status.message);
+        assert_eq!(s.status().scenes[0].placed_objects, 0);
+        assert_eq!(s.update_scene(&placed(0.55)).scene.unwrap().placed_objects, 1);
     }
 
     #[test]
