@@ -41,6 +41,11 @@ fn endpoint(port: u16) -> String {
 fn daemon(ns: &str, log: Option<&Path>, workers: usize, queue: usize) -> (Daemon, u16) {
     let mut cfg = Config { namespace: ns.into(), workers, queue, ..Config::default() };
     cfg.log.dir = log.map(Path::to_path_buf).unwrap_or_default();
+    daemon_with(cfg)
+}
+
+/// A daemon of `cfg` on a free loopback port (as [`daemon`]).
+fn daemon_with(mut cfg: Config) -> (Daemon, u16) {
     for _ in 0..4 {
         let port = free_port();
         cfg.zenoh.listen = vec![endpoint(port)];
@@ -340,6 +345,38 @@ fn bad_requests_are_answered_with_errors_and_the_daemon_keeps_serving() {
     assert_eq!(s.default_deadline_s, Config::default().default_deadline_s);
     c.close().unwrap();
     d.shutdown().unwrap();
+}
+
+#[test]
+fn requests_over_max_request_mb_are_refused_before_they_are_decoded() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = Config { namespace: "big".into(), max_request_mb: 0.02, ..Config::default() };
+    cfg.log.dir = dir.path().to_path_buf();
+    let (d, port) = daemon_with(cfg);
+    let c = client("big", &[port]);
+    // The bundled scene's place cloud is well over 20 KiB; a table is not.
+    let r = c.update_scene(&bundled_scene("s")).unwrap();
+    assert_eq!(code(&r.status), pb::Code::InvalidArgument, "{:?}", r.status);
+    assert!(r.status.unwrap().message.contains("over the daemon's max_request_mb"));
+    let small = pb::SceneUpdate {
+        scene_id: "s".into(),
+        ops: vec![pb::SceneOp { op: Some(pb::scene_op::Op::SetTable(table())) }],
+    };
+    assert_eq!(code(&c.update_scene(&small).unwrap().status), pb::Code::Ok);
+    let r = c.plan(&plan_request("inline", inline_scene(), true)).unwrap();
+    assert_eq!(code(&r.status), pb::Code::InvalidArgument, "{:?}", r.status);
+    assert!(r.status.unwrap().message.contains("plan request"));
+    let s = c.status().unwrap();
+    assert_eq!((s.requests_served, s.requests_rejected), (1, 2), "the small update served, two refused");
+    c.close().unwrap();
+    let files = d.log_files();
+    d.shutdown().unwrap();
+    // Neither refused request was logged: only the small update and the replies.
+    let bytes = std::fs::read(files.last().unwrap()).unwrap();
+    let topics: Vec<String> =
+        mcap::MessageStream::new(&bytes).unwrap().map(|m| m.unwrap().channel.topic.clone()).collect();
+    assert_eq!(topics.iter().filter(|t| *t == topic::SCENE_UPDATE).count(), 1, "{topics:?}");
+    assert!(!topics.iter().any(|t| t == topic::PLAN_REQUEST), "{topics:?}");
 }
 
 #[test]

@@ -22,6 +22,10 @@ pub struct Config {
     pub default_planner: String,
     /// Persistent scenes are evicted, least recently used first, above this.
     pub scene_memory_mb: f64,
+    /// The largest request, scene update or streamed cloud taken (MiB of
+    /// its encoding): a larger one is answered INVALID_ARGUMENT (a stream's
+    /// is dropped) before it is copied, decoded or logged.
+    pub max_request_mb: f64,
     /// Zenoh transport.
     pub zenoh: ZenohConfig,
     /// MCAP logging.
@@ -72,6 +76,7 @@ impl Default for Config {
             default_deadline_s: 30.0,
             default_planner: "joint".into(),
             scene_memory_mb: 1024.0,
+            max_request_mb: 256.0,
             zenoh: ZenohConfig::default(),
             log: LogConfig::default(),
         }
@@ -148,6 +153,9 @@ impl Config {
         }
         if !(self.scene_memory_mb.is_finite() && self.scene_memory_mb > 0.0) {
             bail!("scene_memory_mb must be > 0, got {}", self.scene_memory_mb);
+        }
+        if !(self.max_request_mb.is_finite() && self.max_request_mb > 0.0) {
+            bail!("max_request_mb must be > 0 and finite, got {}", self.max_request_mb);
         }
         self.default_planner.parse::<jpp_core::planner::PlannerKind>().map_err(anyhow::Error::msg)?;
         if !["peer", "client"].contains(&self.zenoh.mode.as_str()) {

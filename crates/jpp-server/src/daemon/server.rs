@@ -80,6 +80,8 @@ struct Shared {
     session: zenoh::Session,
     workers: usize,
     queue: usize,
+    /// `max_request_mb` in bytes.
+    max_request: usize,
     busy: AtomicUsize,
     /// Plan requests taken and not yet answered (queued + planning).
     taken: AtomicUsize,
@@ -90,6 +92,19 @@ struct Shared {
 }
 
 impl Shared {
+    /// Refuses a payload over `max_request` bytes, before it is copied.
+    fn too_large(&self, what: &str, len: usize) -> Option<ApiError> {
+        (len > self.max_request).then(|| {
+            self.service.count_rejected();
+            ApiError::invalid(format!(
+                "the {what} is {:.1} MiB, over the daemon's max_request_mb ({:.1}); crop the clouds to the table, \
+                 or raise max_request_mb",
+                len as f64 / 1048576.0,
+                self.max_request as f64 / 1048576.0
+            ))
+        })
+    }
+
     fn next_seq(&self) -> u32 {
         self.seq.fetch_add(1, Ordering::Relaxed) + 1
     }
@@ -142,6 +157,9 @@ impl Shared {
     fn on_plan(self: &Arc<Self>, query: Query, tx: &flume::Sender<Job>) {
         let received = Instant::now();
         let seq = self.next_seq();
+        if let Some(e) = self.too_large("plan request", query.payload().map_or(0, |p| p.len())) {
+            return self.plan_error(&query, seq, String::new(), &e);
+        }
         let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
         let req = match pb::PlanRequest::decode(bytes.as_slice()) {
             Ok(r) => r,
@@ -191,7 +209,7 @@ impl Shared {
 
     fn on_update(self: &Arc<Self>, query: Query, tx: &flume::Sender<Job>) {
         let seq = self.next_seq();
-        let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+        let len = query.payload().map_or(0, |p| p.len());
         let reply_err = |e: ApiError| {
             let resp = pb::SceneUpdateResponse {
                 status: Some(e.status()),
@@ -201,6 +219,10 @@ impl Shared {
             self.log(|l| l.proto(topic::SCENE_RESPONSE, seq, &resp));
             self.reply(&query, &resp);
         };
+        if let Some(e) = self.too_large("scene update", len) {
+            return reply_err(e);
+        }
+        let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
         match pb::SceneUpdate::decode(bytes.as_slice()) {
             Err(e) => {
                 self.log(|l| l.malformed(seq, &bytes));
@@ -243,6 +265,9 @@ impl Shared {
             r => return eprintln!("warning: {key}: unknown cloud role '{r}' (place or grasp)"),
         };
         let seq = self.next_seq();
+        if let Some(e) = self.too_large("streamed cloud", sample.payload().len()) {
+            return eprintln!("warning: {key}: dropped: {}", e.message);
+        }
         let cloud = match pb::PointCloud::decode(sample.payload().to_bytes().as_ref()) {
             Ok(c) => c,
             Err(e) => {
@@ -403,6 +428,7 @@ impl Daemon {
             session: session.clone(),
             workers: cfg.workers,
             queue: cfg.queue,
+            max_request: (cfg.max_request_mb * 1024.0 * 1024.0) as usize,
             busy: AtomicUsize::new(0),
             taken: AtomicUsize::new(0),
             gate: Gate::default(),
