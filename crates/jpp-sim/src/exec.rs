@@ -1033,8 +1033,11 @@ pub fn execute(
         record(&sim, "open", &mut phases);
         watch.phase = "retreat";
         let reach = |x: &Isometry3<f64>, q: &[f64]| arm.ik(&(base.inverse() * x), q);
-        let retreat = backed_off(&place, reachable_retreat(&place, th.retreat_distance, &watch.q, reach));
-        drive(&mut sim, &retreat, th.retreat_distance / th.approach_speed, every, &mut watch);
+        // At the approach speed over the distance it goes (the reach may
+        // cut it short; a tenth of a second at least).
+        let distance = reachable_retreat(&place, th.retreat_distance, &watch.q, reach);
+        let retreat = backed_off(&place, distance);
+        drive(&mut sim, &retreat, (distance / th.approach_speed).max(0.1), every, &mut watch);
         record(&sim, "retreat", &mut phases);
         hold(&mut sim, th.settle_seconds, every, &mut NoWatch);
         record(&sim, "settle", &mut phases);

@@ -1,11 +1,12 @@
-//! `jpp replay LOG.mcap…`: re-runs the logged scene updates and plan
-//! requests in their logged order, in process, and reports whether the
+//! `jpp replay LOG.mcap…`: re-runs the logged scene updates in their
+//! logged order and each plan request after the updates it saw (as its
+//! response's diagnostics count them), in process, and reports whether the
 //! plans match the logged ones.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use jpp_core::planner::Planner;
@@ -122,12 +123,16 @@ pub fn replay(files: &[PathBuf], planner: Arc<Planner>, opts: ServiceOptions, to
     let (requests, responses, cut_short) = reads(files)?;
     let service = Service::new(planner, opts, "replay");
     let mut out = Replay { cut_short, ..Replay::default() };
+    // Updates in their logged order (the daemon's scene thread applied them
+    // so); each plan after as many of them as the daemon had processed when
+    // the plan took its scene (a plan queued behind an update may have run
+    // before or after it), or, in a log without that count, after those
+    // logged before it.
+    let mut updates = vec![];
+    let mut plans = vec![];
     for (seq, req) in requests {
         match req {
-            Logged::Update(u) => {
-                service.update_scene(&u);
-                out.updates += 1;
-            }
+            Logged::Update(u) => updates.push(u),
             Logged::Plan(p) => {
                 let Some(logged) = responses.get(&seq) else {
                     out.skipped += 1;
@@ -139,17 +144,36 @@ pub fn replay(files: &[PathBuf], planner: Arc<Planner>, opts: ServiceOptions, to
                     out.skipped += 1;
                     continue;
                 }
-                let now = service.plan(&p, Instant::now());
-                let difference = compare(logged, &now, tol);
-                out.plans.push(Comparison {
-                    sequence: seq,
-                    request_id: p.request_id.clone(),
-                    matches: difference.is_empty(),
-                    difference,
-                });
+                let diag = logged.diagnostics.as_ref();
+                let after = diag.and_then(|d| d.scene_updates).map_or(updates.len(), |n| n as usize);
+                // The time it waited in the queue comes off its deadline, as it did.
+                let waited = diag.map_or(0.0, |d| d.queue_seconds);
+                plans.push((after, seq, p, logged, waited));
             }
         }
     }
+    plans.sort_by_key(|(after, seq, ..)| (*after, *seq));
+    let mut applied = 0;
+    for (after, seq, p, logged, waited) in plans {
+        while applied < after.min(updates.len()) {
+            service.update_scene(&updates[applied]);
+            applied += 1;
+        }
+        let waited = Duration::try_from_secs_f64(waited).unwrap_or_default();
+        let received = Instant::now().checked_sub(waited).unwrap_or_else(Instant::now);
+        let now = service.plan(&p, received);
+        let difference = compare(logged, &now, tol);
+        out.plans.push(Comparison {
+            sequence: seq,
+            request_id: p.request_id.clone(),
+            matches: difference.is_empty(),
+            difference,
+        });
+    }
+    for u in &updates[applied..] {
+        service.update_scene(u);
+    }
+    out.updates = updates.len();
     Ok(out)
 }
 
@@ -188,5 +212,44 @@ mod tests {
         assert_eq!(r.updates, 2);
         assert_eq!(r.cut_short.len(), 1, "{:?}", r.cut_short);
         assert_eq!(r.cut_short[0].0, path);
+    }
+
+    /// A plan queued behind an update that made its scene, and run before
+    /// it (so NOT_FOUND): replayed before that update, as its response's
+    /// count of updates says, it matches; replayed in the log's order it
+    /// would find the scene.
+    #[test]
+    fn a_plan_is_replayed_after_the_updates_it_saw() {
+        let dir = tempfile::tempdir().unwrap();
+        let cfg =
+            LogConfig { dir: dir.path().to_path_buf(), max_file_mb: 256.0, chunk_kb: 64, compression: "zstd".into() };
+        let log = McapLog::open(&cfg, "order", BTreeMap::new()).unwrap().unwrap();
+        let table = pb::Table { min_x: 0.3, min_y: -0.3, max_x: 0.7, max_y: 0.3, z: 0.0 };
+        let update = pb::SceneUpdate {
+            scene_id: "s".into(),
+            ops: vec![pb::SceneOp { op: Some(pb::scene_op::Op::SetTable(table)) }],
+        };
+        let object: Vec<nalgebra::Point3<f64>> =
+            (0..20).map(|i| nalgebra::Point3::new(0.5, 0.0, 0.005 * i as f64)).collect();
+        let request = pb::PlanRequest {
+            request_id: "early".into(),
+            scene: Some(pb::plan_request::Scene::SceneId("s".into())),
+            object: Some(crate::api::cloud_message(&object, None)),
+            task: Some(pb::Task { kind: Some(pb::task::Kind::Pack(pb::Pack {})) }),
+            ..Default::default()
+        };
+        let response = |updates| pb::PlanResponse {
+            status: Some(pb::RpcStatus { code: pb::Code::NotFound as i32, message: "no scene 's'".into() }),
+            request_id: "early".into(),
+            diagnostics: Some(pb::Diagnostics { scene_updates: updates, ..Default::default() }),
+            ..Default::default()
+        };
+        log.proto(topic::SCENE_UPDATE, 1, &update).unwrap();
+        log.proto(topic::PLAN_REQUEST, 2, &request).unwrap();
+        log.proto(topic::PLAN_RESPONSE, 2, &response(Some(0))).unwrap();
+        log.close().unwrap();
+        let planner = Arc::new(Planner::bundled().unwrap());
+        let r = replay(&log.files(), planner, ServiceOptions::default(), 1e-6).unwrap();
+        assert_eq!((r.updates, r.plans.len(), r.mismatches()), (1, 1, 0), "{:?}", r.plans);
     }
 }

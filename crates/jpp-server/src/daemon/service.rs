@@ -146,6 +146,10 @@ pub struct Service {
     /// Held for a whole update: updates apply one at a time, each to the
     /// scene the one before left.
     updating: Mutex<()>,
+    /// Updates processed (applied or refused), counted under the scenes'
+    /// lock when one is swapped in, so that a plan reads, with its scene,
+    /// how many it saw (`Diagnostics::scene_updates`).
+    updates: std::sync::atomic::AtomicU64,
     clock: std::sync::atomic::AtomicU64,
     counters: Mutex<Counters>,
 }
@@ -172,6 +176,7 @@ impl Service {
             daemon_id: daemon_id.into(),
             scenes: Mutex::new(HashMap::new()),
             updating: Mutex::new(()),
+            updates: 0.into(),
             clock: 0.into(),
             counters: Mutex::new(Counters::default()),
         }
@@ -210,6 +215,17 @@ impl Service {
     }
 
     fn try_update(&self, req: &pb::SceneUpdate) -> Result<pb::SceneInfo, ApiError> {
+        let _one_at_a_time = lock(&self.updating);
+        let r = self.apply_update(req);
+        // A refused update changed nothing: when it is counted does not
+        // matter. An applied one was counted as it was swapped in.
+        if r.is_err() {
+            self.updates.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        }
+        r
+    }
+
+    fn apply_update(&self, req: &pb::SceneUpdate) -> Result<pb::SceneInfo, ApiError> {
         use pb::scene_op::Op;
         let id = req.scene_id.as_str();
         if id.is_empty() {
@@ -217,7 +233,6 @@ impl Service {
         }
         // The ops work on a copy, outside the scenes' lock; the result is
         // swapped in at the end (or nothing, on an error).
-        let _one_at_a_time = lock(&self.updating);
         let stored = lock(&self.scenes).get(id).cloned();
         // An update without ops reads a scene's info; it makes no scene
         // (a mistyped id would otherwise name an empty one).
@@ -301,6 +316,7 @@ impl Service {
             }
         }
         let mut scenes = lock(&self.scenes);
+        self.updates.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
         if deleted {
             let mut info = s.info(id);
             info.deleted = true;
@@ -373,8 +389,9 @@ impl Service {
             }
         }
         let t_scene = Instant::now();
-        let (model, cached) = self.request_model(req, &opts)?;
+        let (model, cached, updates) = self.counted_model(req, &opts)?;
         diag.scene_cached = cached;
+        diag.scene_updates = Some(updates);
         diag.scene_seconds = t_scene.elapsed().as_secs_f64();
         let t_plan = Instant::now();
         let plan = self.planner.plan_in(model, &task, kind, &opts, received)?;
@@ -387,7 +404,14 @@ impl Service {
     /// the pick side. The object cloud's `camera_origin` becomes
     /// [`Scene::object_camera`], which carves the object's mirrored back.
     /// `true` with a cached model.
+    #[cfg(test)]
     fn request_model(&self, req: &pb::PlanRequest, opts: &PlannerOptions) -> Result<(SceneModel, bool), ApiError> {
+        self.counted_model(req, opts).map(|(m, cached, _)| (m, cached))
+    }
+
+    /// [`request_model`](Self::request_model), and the scene updates
+    /// processed when it took its scene.
+    fn counted_model(&self, req: &pb::PlanRequest, opts: &PlannerOptions) -> Result<(SceneModel, bool, u64), ApiError> {
         use pb::plan_request::Scene as Src;
         let object = req.object.as_ref().ok_or_else(|| ApiError::invalid("the request has no object cloud"))?;
         let object_camera = api::camera_origin(object)?;
@@ -406,7 +430,8 @@ impl Service {
                     place_labels: api::cloud_labels(place, "place")?,
                     object_camera,
                 };
-                Ok((SceneModel::build(&scene, &opts.scene)?, false))
+                let updates = self.updates.load(std::sync::atomic::Ordering::SeqCst);
+                Ok((SceneModel::build(&scene, &opts.scene)?, false, updates))
             }
             Src::SceneId(id) => self.scene_model(id, object, object_camera, opts),
         }
@@ -420,20 +445,20 @@ impl Service {
         object: Vec<Point3<f64>>,
         object_camera: Option<Point3<f64>>,
         opts: &PlannerOptions,
-    ) -> Result<(SceneModel, bool), ApiError> {
-        let (stored, version) = {
+    ) -> Result<(SceneModel, bool, u64), ApiError> {
+        let (stored, version, updates) = {
             let mut scenes = lock(&self.scenes);
             let s = scenes
                 .get_mut(id)
                 .ok_or_else(|| ApiError { code: pb::Code::NotFound, message: format!("no scene '{id}'") })?;
             s.used = self.tick();
-            (s.clone(), s.version)
+            (s.clone(), s.version, self.updates.load(std::sync::atomic::Ordering::SeqCst))
         };
         let scene = stored.scene(object, object_camera)?;
         if let Some(m) = stored.model {
             let mut m = Arc::unwrap_or_clone(m);
             m.replace_pick(&scene)?;
-            return Ok((m, true));
+            return Ok((m, true, updates));
         }
         // The placements join as they would have joined a model built before them.
         let model = SceneModel::build_with_placed(&scene, &stored.placed, &opts.scene)?;
@@ -444,7 +469,7 @@ impl Service {
             s.model = Some(Arc::new(model.clone()));
         }
         self.evict(&mut scenes, id);
-        Ok((model, false))
+        Ok((model, false, updates))
     }
 
     /// `GetStatus`, less the transport's fields (workers, queue, log).
