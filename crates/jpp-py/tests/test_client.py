@@ -79,7 +79,10 @@ def test_persistent_scene_and_placement(client: PlannerClient, scene: BundledSce
     assert again.status in ("success", "infeasible", "unreachable"), again.reason
     if again.succeeded:
         assert np.linalg.norm(again.object_pose[:2, 3] - plan.object_pose[:2, 3]) > 0.03
+    assert client.update_scene("shelf").placed_objects == 1  # no ops: the info
     assert client.update_scene("shelf", delete=True).deleted
+    with pytest.raises(DaemonError, match="CODE_NOT_FOUND"):
+        client.update_scene("shelf")
 
 
 def test_streamed_clouds_update_the_scene(client: PlannerClient, scene: BundledScene) -> None:

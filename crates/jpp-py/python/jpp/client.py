@@ -423,7 +423,12 @@ class PlannerClient:
         the table, an executed placement ``placed=(object_cloud,
         place_transform)`` (its SDF is updated, not rebuilt), an executed pick
         ``picked=(object_cloud, radius)``, or ``delete``. The operations apply
-        in that order, all or none. Returns the ``jpp.v1.SceneInfo``."""
+        in that order, all or none, on each daemon; across daemons the update
+        is not atomic: where one refuses what another applied, the refusal is
+        raised, and the scenes differ until it is sent again (a ``placed``
+        sent twice is two placements). With no operation it reads the
+        scene's info (a ``DaemonError`` with code ``CODE_NOT_FOUND`` if there
+        is none). Returns the ``jpp.v1.SceneInfo``."""
         msg = proto.SceneUpdate(scene_id=scene_id)
         if place_labels is not None and place_cloud is None:
             raise InvalidInputError("place_labels without place_cloud")

@@ -183,18 +183,23 @@ mod tests {
     use crate::daemon::config::LogConfig;
     use crate::daemon::log::McapLog;
 
+    const TABLE: pb::Table = pb::Table { min_x: 0.3, min_y: -0.3, max_x: 0.7, max_y: 0.3, z: 0.0 };
+
+    /// A log in `dir`, its files named after `stem`.
+    fn log_in(dir: &std::path::Path, stem: &str) -> McapLog {
+        let cfg = LogConfig { dir: dir.to_path_buf(), max_file_mb: 256.0, chunk_kb: 64, compression: "zstd".into() };
+        McapLog::open(&cfg, stem, BTreeMap::new()).unwrap().unwrap()
+    }
+
     /// A crashed daemon's log (no summary, no footer, the last chunk cut)
     /// replays up to its last whole record, and says that it ends early.
     #[test]
     fn the_log_of_a_crashed_daemon_replays_to_where_it_ends() {
         let dir = tempfile::tempdir().unwrap();
-        let cfg =
-            LogConfig { dir: dir.path().to_path_buf(), max_file_mb: 256.0, chunk_kb: 64, compression: "zstd".into() };
-        let log = McapLog::open(&cfg, "crash", BTreeMap::new()).unwrap().unwrap();
-        let table = pb::Table { min_x: 0.3, min_y: -0.3, max_x: 0.7, max_y: 0.3, z: 0.0 };
+        let log = log_in(dir.path(), "crash");
         let update = |id: &str| pb::SceneUpdate {
             scene_id: id.into(),
-            ops: vec![pb::SceneOp { op: Some(pb::scene_op::Op::SetTable(table)) }],
+            ops: vec![pb::SceneOp { op: Some(pb::scene_op::Op::SetTable(TABLE)) }],
         };
         log.proto(topic::SCENE_UPDATE, 1, &update("a")).unwrap();
         log.flush().unwrap();
@@ -221,13 +226,10 @@ mod tests {
     #[test]
     fn a_plan_is_replayed_after_the_updates_it_saw() {
         let dir = tempfile::tempdir().unwrap();
-        let cfg =
-            LogConfig { dir: dir.path().to_path_buf(), max_file_mb: 256.0, chunk_kb: 64, compression: "zstd".into() };
-        let log = McapLog::open(&cfg, "order", BTreeMap::new()).unwrap().unwrap();
-        let table = pb::Table { min_x: 0.3, min_y: -0.3, max_x: 0.7, max_y: 0.3, z: 0.0 };
+        let log = log_in(dir.path(), "order");
         let update = pb::SceneUpdate {
             scene_id: "s".into(),
-            ops: vec![pb::SceneOp { op: Some(pb::scene_op::Op::SetTable(table)) }],
+            ops: vec![pb::SceneOp { op: Some(pb::scene_op::Op::SetTable(TABLE)) }],
         };
         let object: Vec<nalgebra::Point3<f64>> =
             (0..20).map(|i| nalgebra::Point3::new(0.5, 0.0, 0.005 * i as f64)).collect();

@@ -593,13 +593,9 @@ mod tests {
     /// the cells' boundaries and some far out, at three radii.
     #[test]
     fn a_picks_cell_hash_drops_what_brute_force_drops() {
-        let mut state = 0x2545_f491_4f6c_dd1d_u64;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(7);
+        let mut next = move || rng.random_range(0.0..1.0);
         for r in [0.005, 0.01, 0.05] {
             let mut point = |scale: f64| {
                 let on_grid = next() < 0.2;
