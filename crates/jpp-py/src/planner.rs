@@ -525,10 +525,11 @@ pub struct Planner {
 ///
 /// With `own_pool` (a plan whose cost is Python code), the work's parallel
 /// parts run on a rayon pool of their own, not the process's global one:
-/// each call of the cost waits for the GIL on a worker thread, and with
-/// every global worker waiting so, a call that holds the GIL and needs the
-/// global pool (`Sdf.occupied_voxels`, another `Sdf`'s build) would never
-/// finish, nor would the cost.
+/// each call of the cost takes the GIL on a worker thread, and with every
+/// global worker waiting for it (or in Python code that waits on another
+/// thread), any other call that needs the global pool (`Sdf.occupied_voxels`,
+/// another `Sdf`'s build) would wait for them, and would never finish if it
+/// held the GIL, nor would the cost.
 fn interruptible<T: Send + 'static>(
     py: Python<'_>,
     own_pool: bool,

@@ -163,6 +163,9 @@ def test_a_daemon_shutting_down_does_not_fail_a_scene_update_the_others_applied(
     assert _update_reply([ok, leaving, bad]) == 2
     assert _update_reply([ok, ok]) == 0
     assert _update_reply([leaving, leaving]) == 0
+    missing = proto.Code.Value("CODE_NOT_FOUND")
+    assert _update_reply([missing, ok], reading=True) == 1
+    assert _update_reply([missing, ok]) == 0
 
 
 def test_errors(client: PlannerClient, daemon: Daemon, scene: BundledScene) -> None:

@@ -329,12 +329,15 @@ def test_planning_releases_the_gil(planner: jpp.Planner, scene: BundledScene) ->
     assert spins > 1000, spins
 
 
-# A plan whose cost blocks on every worker thread that calls it, and, while
-# they block, a call that holds the GIL and needs rayon's global pool
-# (`Sdf.occupied_voxels`). Before the plan's parallel work ran on a pool of
-# its own, the call waited for the blocked workers, and the cost's release,
-# Python code, for the GIL the call held: a hang. In a child process, so a
-# hang fails the test instead of the suite.
+# A plan whose Python cost blocks every worker thread that calls it, and,
+# while they block, another call that needs rayon's global pool
+# (`Sdf.occupied_voxels`). Before a plan with a Python cost ran on a pool of
+# its own, the call waited for the blocked workers, and they for the cost's
+# release, which this thread sends after the call: a hang (and, with a call
+# that held the GIL, one whatever the cost did, since each call of the cost
+# waits for the GIL). In a child process with a pool of 2 threads, so that
+# the cost is entered on every worker, and so that a hang fails the test
+# instead of the suite.
 DEADLOCK_PROBE = """
 import os, sys, threading
 import numpy as np
@@ -344,7 +347,7 @@ from conftest import BundledScene
 scene = BundledScene()
 planner = jpp.Planner()
 sdf = jpp.Sdf.from_cloud(scene.place, 0.01, [[0, -0.5, 0], [1, 0.5, 0.4]], truncation=0.05)
-workers = len(os.sched_getaffinity(0))
+workers = int(os.environ["RAYON_NUM_THREADS"])
 lock, gate, all_in, calls = threading.Lock(), threading.Event(), threading.Event(), [0]
 
 def blocking(pose, points):
@@ -358,7 +361,7 @@ def blocking(pose, points):
 t = threading.Thread(target=lambda: planner.plan(
     scene.object, scene.place, table=scene.table, task=jpp.CustomCost(blocking), plan_motion=False))
 t.start()
-assert all_in.wait(60), f"the cost was entered {calls[0]} times, not on {workers} threads at once"
+assert all_in.wait(30), f"the cost was entered {calls[0]} times, not on {workers} threads at once"
 print("occupied", sdf.occupied_voxels, flush=True)
 gate.set()
 t.join()
@@ -369,7 +372,8 @@ print("done", flush=True)
 def test_a_python_cost_does_not_starve_the_global_pool() -> None:
     here = os.path.dirname(os.path.abspath(__file__))
     out = subprocess.run(
-        [sys.executable, "-c", DEADLOCK_PROBE, here], capture_output=True, text=True, timeout=60
+        [sys.executable, "-c", DEADLOCK_PROBE, here],
+        capture_output=True, text=True, timeout=60, env={**os.environ, "RAYON_NUM_THREADS": "2"},
     )
     assert out.returncode == 0, out.stderr
     assert "occupied" in out.stdout and out.stdout.strip().endswith("done"), out.stdout

@@ -151,8 +151,15 @@ fn incremental(c: &mut Criterion) {
             )
         });
     }
-    // Baseline: rebuild everything with the object in it.
+    // As the planner adds a placed object (`SceneModel::add_placed`): its
+    // points filled down to the table.
     let fill = Fill::Occlusion { camera: scene.camera, thickness: 0.03 };
+    let (sdf, _) = Sdf::from_points(grid.clone(), TRUNCATION, &scene.points, &fill).unwrap();
+    let support = Fill::Support { table_z: scene.table_z };
+    g.bench_function(format!("jpp_add_support_T{TRUNCATION}"), |b| {
+        b.iter_batched_ref(|| sdf.clone(), |s| s.add_points(black_box(&obj), &support).unwrap(), BatchSize::LargeInput)
+    });
+    // Baseline: rebuild everything with the object in it.
     g.bench_function(format!("baseline_full_rebuild_T{TRUNCATION}"), |b| {
         b.iter(|| {
             let (mut s, _) = Sdf::from_points(grid.clone(), TRUNCATION, &scene.points, &fill).unwrap();

@@ -235,27 +235,55 @@ impl Sdf {
         }
         // A surface voxel's fill covers many voxels (a ray, the columns
         // under it), and its neighbours' cover the same ones: added up per
-        // voxel in a buffer of the grid's size, so that the memory is the
-        // grid's (4 bytes a voxel, and 8 per voxel filled), not the surface
-        // times the fill's length. A total cannot wrap: it is at most the
-        // number of points (2^32 of them would need 100 GB).
-        let total: Vec<AtomicU32> = (0..grid.len()).map(|_| AtomicU32::new(0)).collect();
+        // voxel in a buffer over the box the fills can reach (the surface's
+        // box grown by a ray's length, and down to the grid's floor for
+        // columns), so that the memory is that box's (4 bytes a voxel, and
+        // 8 per voxel filled), never more than the grid's, and not the
+        // surface times the fill's length. A total cannot wrap: a voxel
+        // gets at most each surface voxel's count once, and those add up to
+        // the number of points (2^32 of them would need 100 GB).
+        let dims = grid.dims();
+        let Some(&(first, _)) = surface.first() else { return Ok((surface, stats)) };
+        let mut reach = VoxelBox::voxel(grid.coords(first as usize));
+        for &(v, _) in &surface {
+            reach.include(grid.coords(v as usize));
+        }
+        let (ray, column) = match *fill {
+            Fill::Surface => (0.0, false),
+            Fill::Occlusion { thickness, .. } => (thickness, false),
+            Fill::Support { .. } => (0.0, true),
+            Fill::Tabletop { thickness, .. } => (thickness, true),
+        };
+        // (A ray stops `thickness` from the voxel's centre: that many voxel
+        // sizes, and one for the voxel it ends in.)
+        let mut reach = reach.dilate(
+            (ray / grid.voxel_size()).ceil().min(dims.iter().copied().max().unwrap_or(0) as f64) as usize + 1,
+            dims,
+        );
+        if column {
+            reach.lo[2] = 0;
+        }
+        let [sy, sz] = [reach.size()[1], reach.size()[2]];
+        let local = |c: [usize; 3]| ((c[0] - reach.lo[0]) * sy + (c[1] - reach.lo[1])) * sz + (c[2] - reach.lo[2]);
+        let total: Vec<AtomicU32> = (0..reach.len()).map(|_| AtomicU32::new(0)).collect();
         surface.par_chunks(1024).for_each(|chunk| {
             let mut buf = Vec::new();
             for &(v, m) in chunk {
                 buf.clear();
                 fill.voxels_of(grid, grid.coords(v as usize), &mut buf);
                 for &w in &buf {
-                    total[w as usize].fetch_add(m, Ordering::Relaxed);
+                    total[local(grid.coords(w as usize))].fetch_add(m, Ordering::Relaxed);
                 }
             }
         });
+        // In the box's order, which is the grid's: the voxels come sorted.
         let contrib = total
             .par_iter()
             .enumerate()
-            .filter_map(|(w, m)| {
+            .filter_map(|(n, m)| {
                 let m = m.load(Ordering::Relaxed);
-                (m > 0).then_some((w as u32, m))
+                let c = [n / (sy * sz) + reach.lo[0], (n / sz) % sy + reach.lo[1], n % sz + reach.lo[2]];
+                (m > 0).then(|| (grid.index(c) as u32, m))
             })
             .collect();
         Ok((contrib, stats))

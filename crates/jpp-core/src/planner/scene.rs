@@ -334,9 +334,11 @@ fn scene_grid(parts: &[(&[Point3<f64>], Fill)], opts: &SceneOptions) -> Result<O
 /// [`SceneOptions::max_voxels`], with the build's message: a placement
 /// given in the wrong units or frame, say. For a stored scene without a
 /// model yet, where nothing else checks a placement before the first plan.
-/// The grid is judged on the seen clutter and the placed points, which the
-/// grid of [`SceneModel::build_with_placed`] covers (and may exceed, by the
-/// hidden parts it fills), so what this refuses the build would refuse too.
+/// The grid is judged as a rebuild around the seen clutter and the placed
+/// points would make it: the grid of [`SceneModel::build_with_placed`]
+/// covers as much, and more by the hidden parts it fills, unless the placed
+/// points all fall in the pad of the grid it first builds (it then keeps
+/// that grid): only within a pad's width of the limit is this the stricter.
 pub fn check_place_span(scene: &Scene, placed: &[&[Point3<f64>]], opts: &SceneOptions) -> Result<()> {
     let above = |points: &[Point3<f64>]| -> Vec<Point3<f64>> {
         points.iter().filter(|p| p.z > scene.table.z + opts.plane_band).copied().collect()

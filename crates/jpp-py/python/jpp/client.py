@@ -93,14 +93,18 @@ def _plan_wait(timeout: float, deadline_s: float, default_s: float) -> float:
     return max(timeout, min(d, 1e9) + 5.0)
 
 
-def _update_reply(codes: Sequence[int]) -> int:
+def _update_reply(codes: Sequence[int], reading: bool = False) -> int:
     """Which of the daemons' answers to a scene update counts: the first
-    error, else the first answer. A daemon shutting down (UNAVAILABLE) is
-    passed over where another one answered: the update is theirs to apply."""
+    error, else the first answer; for an update without ops (``reading`` a
+    scene's info), the first that found the scene, if one did (a daemon
+    started after the scene was sent holds none). A daemon shutting down
+    (UNAVAILABLE) is passed over where another one answered: the update is
+    theirs to apply."""
     ok, leaving = proto.Code.Value("CODE_OK"), proto.Code.Value("CODE_UNAVAILABLE")
+    found = [i for i, c in enumerate(codes) if c == ok] if reading else []
     errors = [i for i, c in enumerate(codes) if c not in (ok, leaving)]
     staying = [i for i, c in enumerate(codes) if c != leaving]
-    return (errors or staying or [0])[0]
+    return (found or errors or staying or [0])[0]
 
 
 def _points(points: npt.ArrayLike, what: str) -> np.ndarray:
@@ -457,7 +461,7 @@ class PlannerClient:
         if not replies:
             raise self._no_daemon(key, 5 * self.status_timeout)
         answers = [self._decode(proto.SceneUpdateResponse, b, key) for b in replies]
-        a = answers[_update_reply([a.status.code for a in answers])]
+        a = answers[_update_reply([a.status.code for a in answers], reading=not msg.ops)]
         _raise_for(a.status, a.daemon_id)
         return a.scene
 

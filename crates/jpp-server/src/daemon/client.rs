@@ -204,7 +204,7 @@ impl Client {
         if decoded.is_empty() {
             return Err(ClientError::NoDaemon { key: key.clone(), timeout: self.timeout });
         }
-        Ok(decoded.swap_remove(update_reply(&decoded)))
+        Ok(decoded.swap_remove(update_reply(&decoded, req.ops.is_empty())))
     }
 
     /// `GetStatus` of one daemon.
@@ -249,15 +249,18 @@ fn plan_wait(timeout: Duration, deadline_s: f64, default_s: f64) -> Duration {
 }
 
 /// Which of the daemons' answers to a scene update the caller gets: the
-/// first error, else the first answer. A daemon that is shutting down
-/// (UNAVAILABLE) is passed over where another one answered: the update is
-/// the others' to apply.
-fn update_reply(replies: &[pb::SceneUpdateResponse]) -> usize {
+/// first error, else the first answer; for an update without ops (`reading`
+/// a scene's info), the first answer that found the scene, if one did (a
+/// daemon started after the scene was sent holds none). A daemon that is
+/// shutting down (UNAVAILABLE) is passed over where another one answered:
+/// the update is the others' to apply.
+fn update_reply(replies: &[pb::SceneUpdateResponse], reading: bool) -> usize {
     let code = |r: &pb::SceneUpdateResponse| r.status.as_ref().map_or(pb::Code::Ok as i32, |s| s.code);
     let leaving = |r: &pb::SceneUpdateResponse| code(r) == pb::Code::Unavailable as i32;
+    let first_ok = replies.iter().position(|r| code(r) == pb::Code::Ok as i32).filter(|_| reading);
     let first_error = replies.iter().position(|r| code(r) != pb::Code::Ok as i32 && !leaving(r));
     let first_staying = replies.iter().position(|r| !leaving(r));
-    first_error.or(first_staying).unwrap_or(0)
+    first_ok.or(first_error).or(first_staying).unwrap_or(0)
 }
 
 #[cfg(test)]
@@ -311,12 +314,19 @@ mod tests {
 
     #[test]
     fn a_daemon_shutting_down_does_not_fail_a_scene_update_the_others_applied() {
-        use pb::Code::{InvalidArgument, Ok, Unavailable};
-        let pick = |codes: &[pb::Code]| update_reply(&codes.iter().map(|c| answer(*c)).collect::<Vec<_>>());
+        use pb::Code::{InvalidArgument, NotFound, Ok, Unavailable};
+        let replies = |codes: &[pb::Code]| codes.iter().map(|c| answer(*c)).collect::<Vec<_>>();
+        let pick = |codes: &[pb::Code]| update_reply(&replies(codes), false);
         assert_eq!(pick(&[Unavailable, Ok]), 1);
         assert_eq!(pick(&[Ok, Unavailable, InvalidArgument]), 2);
         assert_eq!(pick(&[Ok, Ok]), 0);
         // Only daemons that are leaving: that is the answer.
         assert_eq!(pick(&[Unavailable, Unavailable]), 0);
+        // Reading a scene's info (no ops): a daemon that holds it answers,
+        // though another (started later) has none.
+        let read = |codes: &[pb::Code]| update_reply(&replies(codes), true);
+        assert_eq!(read(&[NotFound, Ok]), 1);
+        assert_eq!(read(&[NotFound, Unavailable]), 0);
+        assert_eq!(pick(&[NotFound, Ok]), 0);
     }
 }

@@ -58,12 +58,20 @@ impl Replay {
     }
 }
 
-/// The requests and responses of `files`, by sequence, and the files cut
-/// short (read to their last whole record).
-type Read = (BTreeMap<u32, Logged>, BTreeMap<u32, pb::PlanResponse>, Vec<(PathBuf, String)>);
+/// What `files` hold, by sequence.
+#[derive(Default)]
+struct Read {
+    requests: BTreeMap<u32, Logged>,
+    responses: BTreeMap<u32, pb::PlanResponse>,
+    /// Each processed update's number (`SceneUpdateResponse::scene_updates`).
+    numbers: BTreeMap<u32, u64>,
+    /// The files cut short (read to their last whole record), and why.
+    cut_short: Vec<(PathBuf, String)>,
+}
 
 fn reads(files: &[PathBuf]) -> Result<Read> {
-    let (mut requests, mut responses, mut cut_short) = (BTreeMap::new(), BTreeMap::new(), Vec::new());
+    let mut read = Read::default();
+    let Read { requests, responses, numbers, cut_short } = &mut read;
     for f in files {
         let bytes = std::fs::read(f).with_context(|| format!("reading {}", f.display()))?;
         for m in mcap::MessageStream::new(&bytes).with_context(|| format!("{}", f.display()))? {
@@ -89,11 +97,16 @@ fn reads(files: &[PathBuf]) -> Result<Read> {
                 topic::PLAN_RESPONSE => {
                     responses.insert(m.sequence, pb::PlanResponse::decode(&m.data[..]).map_err(bad)?);
                 }
+                topic::SCENE_RESPONSE => {
+                    if let Some(n) = pb::SceneUpdateResponse::decode(&m.data[..]).map_err(bad)?.scene_updates {
+                        numbers.insert(m.sequence, n);
+                    }
+                }
                 _ => {}
             }
         }
     }
-    Ok((requests, responses, cut_short))
+    Ok(read)
 }
 
 fn compare(logged: &pb::PlanResponse, now: &pb::PlanResponse, tol: f64) -> String {
@@ -120,19 +133,20 @@ pub fn replay(files: &[PathBuf], planner: Arc<Planner>, opts: ServiceOptions, to
     if files.is_empty() {
         bail!("no log files given");
     }
-    let (requests, responses, cut_short) = reads(files)?;
+    let Read { requests, responses, numbers, cut_short } = reads(files)?;
     let service = Service::new(planner, opts, "replay");
     let mut out = Replay { cut_short, ..Replay::default() };
-    // Updates in their logged order (the daemon's scene thread applied them
-    // so); each plan after as many of them as the daemon had processed when
-    // the plan took its scene (a plan queued behind an update may have run
-    // before or after it), or, in a log without that count, after those
-    // logged before it.
+    // Updates in the order the daemon applied them (their responses number
+    // them; one without a number, as in an older log or one the daemon died
+    // applying, after those with one, in log order), and each plan after
+    // those numbered up to the count it saw (its response's diagnostics; a
+    // plan queued behind an update may have run before or after it), or,
+    // in a log without that count, after the updates logged before it.
     let mut updates = vec![];
     let mut plans = vec![];
     for (seq, req) in requests {
         match req {
-            Logged::Update(u) => updates.push(u),
+            Logged::Update(u) => updates.push((numbers.get(&seq).copied(), seq, u)),
             Logged::Plan(p) => {
                 let Some(logged) = responses.get(&seq) else {
                     out.skipped += 1;
@@ -145,18 +159,30 @@ pub fn replay(files: &[PathBuf], planner: Arc<Planner>, opts: ServiceOptions, to
                     continue;
                 }
                 let diag = logged.diagnostics.as_ref();
-                let after = diag.and_then(|d| d.scene_updates).map_or(updates.len(), |n| n as usize);
+                let saw = diag.and_then(|d| d.scene_updates);
+                let logged_before = updates.len();
                 // The time it waited in the queue comes off its deadline, as it did.
                 let waited = diag.map_or(0.0, |d| d.queue_seconds);
-                plans.push((after, seq, p, logged, waited));
+                plans.push((saw, logged_before, seq, p, logged, waited));
             }
         }
     }
+    updates.sort_by_key(|(number, seq, _)| (number.unwrap_or(u64::MAX), *seq));
+    let mut plans: Vec<_> = plans
+        .into_iter()
+        .map(|(saw, logged_before, seq, p, logged, waited)| {
+            let after = match saw {
+                Some(n) => updates.iter().take_while(|(number, ..)| number.is_some_and(|m| m <= n)).count(),
+                None => logged_before,
+            };
+            (after, seq, p, logged, waited)
+        })
+        .collect();
     plans.sort_by_key(|(after, seq, ..)| (*after, *seq));
     let mut applied = 0;
     for (after, seq, p, logged, waited) in plans {
         while applied < after.min(updates.len()) {
-            service.update_scene(&updates[applied]);
+            service.update_scene(&updates[applied].2);
             applied += 1;
         }
         let waited = Duration::try_from_secs_f64(waited).unwrap_or_default();
@@ -170,7 +196,7 @@ pub fn replay(files: &[PathBuf], planner: Arc<Planner>, opts: ServiceOptions, to
             difference,
         });
     }
-    for u in &updates[applied..] {
+    for (_, _, u) in &updates[applied..] {
         service.update_scene(u);
     }
     out.updates = updates.len();
@@ -240,17 +266,19 @@ mod tests {
             task: Some(pb::Task { kind: Some(pb::task::Kind::Pack(pb::Pack {})) }),
             ..Default::default()
         };
-        let response = |updates| pb::PlanResponse {
-            status: Some(pb::RpcStatus { code: pb::Code::NotFound as i32, message: "no scene 's'".into() }),
-            request_id: "early".into(),
-            diagnostics: Some(pb::Diagnostics { scene_updates: updates, ..Default::default() }),
-            ..Default::default()
-        };
-        log.proto(topic::SCENE_UPDATE, 1, &update).unwrap();
-        log.proto(topic::PLAN_REQUEST, 2, &request).unwrap();
-        log.proto(topic::PLAN_RESPONSE, 2, &response(Some(0))).unwrap();
-        log.close().unwrap();
+        // What a daemon answered: the plan ran before the update.
         let planner = Arc::new(Planner::bundled().unwrap());
+        let daemon = Service::new(planner.clone(), ServiceOptions::default(), "daemon");
+        let early = daemon.plan(&request, Instant::now());
+        assert_eq!(early.status.as_ref().unwrap().code, pb::Code::NotFound as i32);
+        assert_eq!(early.diagnostics.as_ref().unwrap().scene_updates, Some(0));
+        let applied = daemon.update_scene(&update);
+        assert_eq!(applied.scene_updates, Some(1));
+        log.proto(topic::SCENE_UPDATE, 1, &update).unwrap();
+        log.proto(topic::SCENE_RESPONSE, 1, &applied).unwrap();
+        log.proto(topic::PLAN_REQUEST, 2, &request).unwrap();
+        log.proto(topic::PLAN_RESPONSE, 2, &early).unwrap();
+        log.close().unwrap();
         let r = replay(&log.files(), planner, ServiceOptions::default(), 1e-6).unwrap();
         assert_eq!((r.updates, r.plans.len(), r.mismatches()), (1, 1, 0), "{:?}", r.plans);
     }

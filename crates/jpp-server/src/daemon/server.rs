@@ -215,6 +215,8 @@ impl Shared {
                 status: Some(e.status()),
                 scene: None,
                 daemon_id: self.service.daemon_id().to_string(),
+                // Not processed: no number.
+                scene_updates: None,
             };
             self.log(|l| l.proto(topic::SCENE_RESPONSE, seq, &resp));
             self.reply(&query, &resp);
@@ -371,17 +373,9 @@ impl Shared {
                 }
                 l.flush()
             });
-            // A panic (a bug) answers this update INTERNAL and leaves the
-            // scene thread serving the next.
-            let resp = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.service.update_scene(&req)))
-                .unwrap_or_else(|_| pb::SceneUpdateResponse {
-                    status: Some(pb::RpcStatus {
-                        code: pb::Code::Internal as i32,
-                        message: "the scene update panicked (a bug: please report it with the log)".into(),
-                    }),
-                    scene: None,
-                    daemon_id: self.service.daemon_id().to_string(),
-                });
+            // (A panic, a bug, is answered INTERNAL by the service, and the
+            // scene thread serves the next update.)
+            let resp = self.service.update_scene(&req);
             if let Some(q) = &query {
                 self.reply(q, &resp);
             } else if let Some(s) = &resp.status

@@ -111,9 +111,11 @@ impl StoredScene {
 /// neighbouring cells of side `r` only (a hash of the object's points), not
 /// with all of them.
 fn keep_farther_than(cloud: &mut Vec<Point3<f64>>, object: &[Point3<f64>], r: f64) {
-    // Saturating casts: far-out points share the last cell, which only
-    // costs comparisons.
-    let cell = |p: &Point3<f64>| [p.x, p.y, p.z].map(|v| (v / r).floor() as i64);
+    // Cells a little wider than `r`, so that rounding cannot put two points
+    // `r` apart two cells apart. Saturating casts: far-out points share the
+    // last cell, which only costs comparisons.
+    let side = r * (1.0 + 1e-9);
+    let cell = |p: &Point3<f64>| [p.x, p.y, p.z].map(|v| (v / side).floor() as i64);
     let mut cells: HashMap<[i64; 3], Vec<Point3<f64>>> = HashMap::new();
     for o in object {
         cells.entry(cell(o)).or_default().push(*o);
@@ -207,22 +209,31 @@ impl Service {
     }
 
     /// `UpdateScene`: every op is applied to a copy, which replaces the
-    /// stored scene only if all succeed.
+    /// stored scene only if all succeed. A panic (a bug) is answered
+    /// INTERNAL and changes nothing. Every update is counted, applied or
+    /// not, and the response says its number.
     pub fn update_scene(&self, req: &pb::SceneUpdate) -> pb::SceneUpdateResponse {
-        let r = self.try_update(req);
-        lock(&self.counters).served += 1;
-        pb::SceneUpdateResponse { status: Some(status_of(&r)), scene: r.ok(), daemon_id: self.daemon_id.clone() }
-    }
-
-    fn try_update(&self, req: &pb::SceneUpdate) -> Result<pb::SceneInfo, ApiError> {
         let _one_at_a_time = lock(&self.updating);
-        let r = self.apply_update(req);
+        let r =
+            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.apply_update(req))).unwrap_or_else(|_| {
+                Err(ApiError {
+                    code: pb::Code::Internal,
+                    message: "the scene update panicked (a bug: please report it with the log)".into(),
+                })
+            });
         // A refused update changed nothing: when it is counted does not
         // matter. An applied one was counted as it was swapped in.
         if r.is_err() {
             self.updates.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
         }
-        r
+        let number = self.updates.load(std::sync::atomic::Ordering::SeqCst);
+        lock(&self.counters).served += 1;
+        pb::SceneUpdateResponse {
+            status: Some(status_of(&r)),
+            scene: r.ok(),
+            daemon_id: self.daemon_id.clone(),
+            scene_updates: Some(number),
+        }
     }
 
     fn apply_update(&self, req: &pb::SceneUpdate) -> Result<pb::SceneInfo, ApiError> {
@@ -389,9 +400,8 @@ impl Service {
             }
         }
         let t_scene = Instant::now();
-        let (model, cached, updates) = self.counted_model(req, &opts)?;
+        let (model, cached) = self.counted_model(req, &opts, &mut diag.scene_updates)?;
         diag.scene_cached = cached;
-        diag.scene_updates = Some(updates);
         diag.scene_seconds = t_scene.elapsed().as_secs_f64();
         let t_plan = Instant::now();
         let plan = self.planner.plan_in(model, &task, kind, &opts, received)?;
@@ -406,12 +416,18 @@ impl Service {
     /// `true` with a cached model.
     #[cfg(test)]
     fn request_model(&self, req: &pb::PlanRequest, opts: &PlannerOptions) -> Result<(SceneModel, bool), ApiError> {
-        self.counted_model(req, opts).map(|(m, cached, _)| (m, cached))
+        self.counted_model(req, opts, &mut None)
     }
 
-    /// [`request_model`](Self::request_model), and the scene updates
-    /// processed when it took its scene.
-    fn counted_model(&self, req: &pb::PlanRequest, opts: &PlannerOptions) -> Result<(SceneModel, bool, u64), ApiError> {
+    /// [`request_model`](Self::request_model), with `seen` set to the
+    /// scene updates processed when it took its scene (also when it then
+    /// fails: a plan that found no scene saw that many).
+    fn counted_model(
+        &self,
+        req: &pb::PlanRequest,
+        opts: &PlannerOptions,
+        seen: &mut Option<u64>,
+    ) -> Result<(SceneModel, bool), ApiError> {
         use pb::plan_request::Scene as Src;
         let object = req.object.as_ref().ok_or_else(|| ApiError::invalid("the request has no object cloud"))?;
         let object_camera = api::camera_origin(object)?;
@@ -430,10 +446,10 @@ impl Service {
                     place_labels: api::cloud_labels(place, "place")?,
                     object_camera,
                 };
-                let updates = self.updates.load(std::sync::atomic::Ordering::SeqCst);
-                Ok((SceneModel::build(&scene, &opts.scene)?, false, updates))
+                *seen = Some(self.updates.load(std::sync::atomic::Ordering::SeqCst));
+                Ok((SceneModel::build(&scene, &opts.scene)?, false))
             }
-            Src::SceneId(id) => self.scene_model(id, object, object_camera, opts),
+            Src::SceneId(id) => self.scene_model(id, object, object_camera, opts, seen),
         }
     }
 
@@ -445,20 +461,22 @@ impl Service {
         object: Vec<Point3<f64>>,
         object_camera: Option<Point3<f64>>,
         opts: &PlannerOptions,
-    ) -> Result<(SceneModel, bool, u64), ApiError> {
-        let (stored, version, updates) = {
+        seen: &mut Option<u64>,
+    ) -> Result<(SceneModel, bool), ApiError> {
+        let (stored, version) = {
             let mut scenes = lock(&self.scenes);
+            *seen = Some(self.updates.load(std::sync::atomic::Ordering::SeqCst));
             let s = scenes
                 .get_mut(id)
                 .ok_or_else(|| ApiError { code: pb::Code::NotFound, message: format!("no scene '{id}'") })?;
             s.used = self.tick();
-            (s.clone(), s.version, self.updates.load(std::sync::atomic::Ordering::SeqCst))
+            (s.clone(), s.version)
         };
         let scene = stored.scene(object, object_camera)?;
         if let Some(m) = stored.model {
             let mut m = Arc::unwrap_or_clone(m);
             m.replace_pick(&scene)?;
-            return Ok((m, true, updates));
+            return Ok((m, true));
         }
         // The placements join as they would have joined a model built before them.
         let model = SceneModel::build_with_placed(&scene, &stored.placed, &opts.scene)?;
@@ -469,7 +487,7 @@ impl Service {
             s.model = Some(Arc::new(model.clone()));
         }
         self.evict(&mut scenes, id);
-        Ok((model, false, updates))
+        Ok((model, false))
     }
 
     /// `GetStatus`, less the transport's fields (workers, queue, log).
