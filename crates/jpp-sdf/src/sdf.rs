@@ -187,8 +187,9 @@ impl Sdf {
         Ok(self.refresh(stats, changed))
     }
 
-    /// `(voxel, multiplicity)` of every voxel the points mark, each voxel
-    /// once (the fill of each distinct surface voxel traced once).
+    /// `(voxel, multiplicity)` of the voxels the points mark (the fill of
+    /// each distinct surface voxel traced once); a voxel may come more than
+    /// once, each time with a share of its count.
     fn contributions<P: ToPoint3>(&self, points: &[P], fill: &Fill) -> Result<(Vec<(u32, u32)>, PointStats)> {
         fill.validate()?;
         let grid = self.grid();
@@ -234,56 +235,59 @@ impl Sdf {
             return Ok((surface, stats));
         }
         // A surface voxel's fill covers many voxels (a ray, the columns
-        // under it), and its neighbours' cover the same ones: added up per
-        // voxel in a buffer over the box the fills can reach (the surface's
-        // box grown by a ray's length, and down to the grid's floor for
-        // columns), so that the memory is that box's (4 bytes a voxel, and
-        // 8 per voxel filled), never more than the grid's, and not the
-        // surface times the fill's length. A total cannot wrap: a voxel
-        // gets at most each surface voxel's count once, and those add up to
-        // the number of points (2^32 of them would need 100 GB).
-        let dims = grid.dims();
-        let Some(&(first, _)) = surface.first() else { return Ok((surface, stats)) };
-        let mut reach = VoxelBox::voxel(grid.coords(first as usize));
-        for &(v, _) in &surface {
-            reach.include(grid.coords(v as usize));
-        }
-        let (ray, column) = match *fill {
-            Fill::Surface => (0.0, false),
-            Fill::Occlusion { thickness, .. } => (thickness, false),
-            Fill::Support { .. } => (0.0, true),
-            Fill::Tabletop { thickness, .. } => (thickness, true),
+        // under it), and its neighbours' cover the same ones. Where the
+        // list of them all could take more memory than a count per voxel
+        // of the grid (8 bytes an entry against 4 a voxel), they are added
+        // up per voxel in a buffer of the grid's size instead, so that the
+        // memory is bounded by the grid, not by the surface times the
+        // fill's length (gigabytes, on a fine grid with a camera far up).
+        // A total cannot wrap: a voxel gets at most each surface voxel's
+        // count once, and those add up to the number of points (2^32 of
+        // them would need 100 GB).
+        let [nx, ny, nz] = grid.dims();
+        let ray = match *fill {
+            Fill::Occlusion { thickness, .. } | Fill::Tabletop { thickness, .. } => {
+                // A ray's voxels: it steps one axis at a time, at most
+                // `thickness` (and the voxel it ends in) along each.
+                3.0 * ((thickness / grid.voxel_size()).ceil().min((nx + ny + nz) as f64) + 1.0)
+            }
+            Fill::Surface | Fill::Support { .. } => 0.0,
         };
-        // (A ray stops `thickness` from the voxel's centre: that many voxel
-        // sizes, and one for the voxel it ends in.)
-        let mut reach = reach.dilate(
-            (ray / grid.voxel_size()).ceil().min(dims.iter().copied().max().unwrap_or(0) as f64) as usize + 1,
-            dims,
-        );
-        if column {
-            reach.lo[2] = 0;
+        let column = if matches!(fill, Fill::Support { .. } | Fill::Tabletop { .. }) { nz as f64 } else { 0.0 };
+        let per_voxel = 1.0 + ray + (1.0 + ray) * column;
+        if surface.len() as f64 * per_voxel * 2.0 <= grid.len() as f64 {
+            let contrib = surface
+                .par_chunks(1024)
+                .flat_map_iter(|chunk| {
+                    let mut out = Vec::new();
+                    let mut buf = Vec::new();
+                    for &(v, m) in chunk {
+                        buf.clear();
+                        fill.voxels_of(grid, grid.coords(v as usize), &mut buf);
+                        out.extend(buf.iter().map(|&w| (w, m)));
+                    }
+                    out
+                })
+                .collect();
+            return Ok((contrib, stats));
         }
-        let [sy, sz] = [reach.size()[1], reach.size()[2]];
-        let local = |c: [usize; 3]| ((c[0] - reach.lo[0]) * sy + (c[1] - reach.lo[1])) * sz + (c[2] - reach.lo[2]);
-        let total: Vec<AtomicU32> = (0..reach.len()).map(|_| AtomicU32::new(0)).collect();
+        let total: Vec<AtomicU32> = (0..grid.len()).map(|_| AtomicU32::new(0)).collect();
         surface.par_chunks(1024).for_each(|chunk| {
             let mut buf = Vec::new();
             for &(v, m) in chunk {
                 buf.clear();
                 fill.voxels_of(grid, grid.coords(v as usize), &mut buf);
                 for &w in &buf {
-                    total[local(grid.coords(w as usize))].fetch_add(m, Ordering::Relaxed);
+                    total[w as usize].fetch_add(m, Ordering::Relaxed);
                 }
             }
         });
-        // In the box's order, which is the grid's: the voxels come sorted.
         let contrib = total
             .par_iter()
             .enumerate()
-            .filter_map(|(n, m)| {
+            .filter_map(|(w, m)| {
                 let m = m.load(Ordering::Relaxed);
-                let c = [n / (sy * sz) + reach.lo[0], (n / sz) % sy + reach.lo[1], n % sz + reach.lo[2]];
-                (m > 0).then(|| (grid.index(c) as u32, m))
+                (m > 0).then_some((w as u32, m))
             })
             .collect();
         Ok((contrib, stats))
