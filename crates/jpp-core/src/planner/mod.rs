@@ -41,7 +41,7 @@ pub use costs::{InlineCost, PackCost, PlaceCost, PoseGradient, StackCost, Target
 pub use plan::{Margin, Plan, PlanStatus, PlannerKind, Segment, Timings, pose_json};
 pub use prior::YAWS;
 pub use robot::{HandArm, RobotLinks, SpherePoses};
-pub use scene::{ObjectModel, Scene, SceneModel, SceneOptions, Table, add_place_object, check_place_span};
+pub use scene::{ObjectModel, Scene, SceneModel, SceneOptions, Table, check_place_span};
 
 use crate::grasp::{GraspConfig, GraspModel};
 use crate::motion::{MotionOptions, edge_is_valid, time_parametrize};

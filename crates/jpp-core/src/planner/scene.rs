@@ -235,24 +235,6 @@ pub struct SceneModel {
     pub options: SceneOptions,
 }
 
-impl Scene {
-    /// Adds one more object's `points` (a placed object, as seen at the
-    /// pick and moved to where it was placed) to the place cloud, under a
-    /// label of its own when the cloud is labelled.
-    pub fn add_place_object(&mut self, points: &[Point3<f64>]) {
-        add_place_object(&mut self.place, &mut self.place_labels, points);
-    }
-}
-
-/// [`Scene::add_place_object`] on a place cloud and its labels.
-pub fn add_place_object(place: &mut Vec<Point3<f64>>, labels: &mut Option<Vec<u32>>, points: &[Point3<f64>]) {
-    place.extend_from_slice(points);
-    if let Some(l) = labels {
-        let fresh = l.iter().max().map_or(0, |m| m.saturating_add(1));
-        l.extend(std::iter::repeat_n(fresh, points.len()));
-    }
-}
-
 fn check_cloud(name: &str, points: &[Point3<f64>], allow_empty: bool) -> Result<()> {
     if points.is_empty() && !allow_empty {
         return Err(Error::InvalidInput(format!("{name} cloud is empty")));

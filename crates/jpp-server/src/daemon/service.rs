@@ -3,6 +3,7 @@
 //! tests call.
 
 use std::collections::HashMap;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
@@ -151,8 +152,8 @@ pub struct Service {
     /// Updates processed (applied or refused), counted under the scenes'
     /// lock when one is swapped in, so that a plan reads, with its scene,
     /// how many it saw (`Diagnostics::scene_updates`).
-    updates: std::sync::atomic::AtomicU64,
-    clock: std::sync::atomic::AtomicU64,
+    updates: AtomicU64,
+    clock: AtomicU64,
     counters: Mutex<Counters>,
 }
 
@@ -200,7 +201,7 @@ impl Service {
     }
 
     fn tick(&self) -> u64 {
-        self.clock.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1
+        self.clock.fetch_add(1, Ordering::Relaxed) + 1
     }
 
     /// Counts a request answered without running it (busy, cancelled).
@@ -224,9 +225,9 @@ impl Service {
         // A refused update changed nothing: when it is counted does not
         // matter. An applied one was counted as it was swapped in.
         if r.is_err() {
-            self.updates.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+            self.updates.fetch_add(1, Ordering::SeqCst);
         }
-        let number = self.updates.load(std::sync::atomic::Ordering::SeqCst);
+        let number = self.updates.load(Ordering::SeqCst);
         lock(&self.counters).served += 1;
         pb::SceneUpdateResponse {
             status: Some(status_of(&r)),
@@ -327,7 +328,7 @@ impl Service {
             }
         }
         let mut scenes = lock(&self.scenes);
-        self.updates.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        self.updates.fetch_add(1, Ordering::SeqCst);
         if deleted {
             let mut info = s.info(id);
             info.deleted = true;
@@ -446,7 +447,7 @@ impl Service {
                     place_labels: api::cloud_labels(place, "place")?,
                     object_camera,
                 };
-                *seen = Some(self.updates.load(std::sync::atomic::Ordering::SeqCst));
+                *seen = Some(self.updates.load(Ordering::SeqCst));
                 Ok((SceneModel::build(&scene, &opts.scene)?, false))
             }
             Src::SceneId(id) => self.scene_model(id, object, object_camera, opts, seen),
@@ -465,7 +466,7 @@ impl Service {
     ) -> Result<(SceneModel, bool), ApiError> {
         let (stored, version) = {
             let mut scenes = lock(&self.scenes);
-            *seen = Some(self.updates.load(std::sync::atomic::Ordering::SeqCst));
+            *seen = Some(self.updates.load(Ordering::SeqCst));
             let s = scenes
                 .get_mut(id)
                 .ok_or_else(|| ApiError { code: pb::Code::NotFound, message: format!("no scene '{id}'") })?;
