@@ -517,6 +517,11 @@ mod tests {
     use super::*;
     use nalgebra::Vector3;
 
+    /// The op that sets the scene's `role` cloud.
+    fn set_cloud(role: pb::CloudRole, cloud: pb::PointCloud) -> pb::SceneOp {
+        pb::SceneOp { op: Some(pb::scene_op::Op::SetCloud(pb::SetCloud { role: role as i32, cloud: Some(cloud) })) }
+    }
+
     fn update(id: &str, n: usize) -> pb::SceneUpdate {
         let points: Vec<Point3<f64>> = (0..n).map(|i| Point3::new(0.3 + i as f64 * 1e-4, 0.3, 0.05)).collect();
         let op = |op| pb::SceneOp { op: Some(op) };
@@ -524,10 +529,7 @@ mod tests {
             scene_id: id.into(),
             ops: vec![
                 op(pb::scene_op::Op::SetTable(pb::Table { min_x: 0.2, min_y: 0.1, max_x: 0.8, max_y: 0.6, z: 0.0 })),
-                op(pb::scene_op::Op::SetCloud(pb::SetCloud {
-                    role: pb::CloudRole::Place as i32,
-                    cloud: Some(api::cloud_message(&points, None)),
-                })),
+                set_cloud(pb::CloudRole::Place, api::cloud_message(&points, None)),
             ],
         }
     }
@@ -577,10 +579,7 @@ mod tests {
         let op = |op| pb::SceneOp { op: Some(op) };
         let set = pb::SceneUpdate {
             scene_id: "g".into(),
-            ops: vec![op(pb::scene_op::Op::SetCloud(pb::SetCloud {
-                role: pb::CloudRole::Grasp as i32,
-                cloud: Some(api::cloud_message(&grasp, None)),
-            }))],
+            ops: vec![set_cloud(pb::CloudRole::Grasp, api::cloud_message(&grasp, None))],
         };
         assert_eq!(s.update_scene(&set).scene.unwrap().grasp_points, 15);
         let picked = pb::SceneUpdate {
@@ -650,10 +649,7 @@ mod tests {
             scene_id: "mm".into(),
             ops: vec![
                 op(pb::scene_op::Op::SetTable(table)),
-                op(pb::scene_op::Op::SetCloud(pb::SetCloud {
-                    role: pb::CloudRole::Place as i32,
-                    cloud: Some(api::cloud_message(&place, None)),
-                })),
+                set_cloud(pb::CloudRole::Place, api::cloud_message(&place, None)),
             ],
         };
         assert_eq!(s.update_scene(&set).status.unwrap().code, pb::Code::Ok as i32);
@@ -711,12 +707,7 @@ mod tests {
         let set = |camera: Option<Point3<f64>>| pb::SceneUpdate {
             scene_id: "c".into(),
             ops: [pb::CloudRole::Place, pb::CloudRole::Grasp]
-                .map(|role| pb::SceneOp {
-                    op: Some(pb::scene_op::Op::SetCloud(pb::SetCloud {
-                        role: role as i32,
-                        cloud: Some(api::cloud_message(&points, camera)),
-                    })),
-                })
+                .map(|role| set_cloud(role, api::cloud_message(&points, camera)))
                 .into(),
         };
         let cameras = || {
@@ -800,14 +791,8 @@ mod tests {
             scene_id: "l".into(),
             ops: vec![
                 op(pb::scene_op::Op::SetTable(table)),
-                op(pb::scene_op::Op::SetCloud(pb::SetCloud {
-                    role: pb::CloudRole::Place as i32,
-                    cloud: Some(api::cloud_message(&place, None)),
-                })),
-                op(pb::scene_op::Op::SetCloud(pb::SetCloud {
-                    role: pb::CloudRole::Grasp as i32,
-                    cloud: Some(api::cloud_message(&grasp, None)),
-                })),
+                set_cloud(pb::CloudRole::Place, api::cloud_message(&place, None)),
+                set_cloud(pb::CloudRole::Grasp, api::cloud_message(&grasp, None)),
             ],
         };
         assert_eq!(s.update_scene(&set).status.unwrap().code, pb::Code::Ok as i32);
@@ -884,10 +869,7 @@ mod tests {
             scene_id: "p".into(),
             ops: vec![
                 op(pb::scene_op::Op::SetTable(table)),
-                op(pb::scene_op::Op::SetCloud(pb::SetCloud {
-                    role: pb::CloudRole::Place as i32,
-                    cloud: Some(labelled),
-                })),
+                set_cloud(pb::CloudRole::Place, labelled),
                 op(pb::scene_op::Op::Placed(pb::Placed {
                     object: Some(api::cloud_message(&placed, None)),
                     place_transform: None,
