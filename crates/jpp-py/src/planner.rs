@@ -451,7 +451,9 @@ impl PlaceScene {
 
     /// An executed placement: `object_cloud` (as seen at the pick) moved by
     /// `place_transform` (4×4, e.g. `plan.place_transform`) joins the place
-    /// scene; a built SDF is updated, not rebuilt.
+    /// scene; a built SDF is updated, not rebuilt. Its points within 1 cm of
+    /// the table top are table (the planner's plane band); a placement with
+    /// no point above that raises InvalidInputError (another frame or units?).
     fn placed(
         &self,
         py: Python<'_>,

@@ -298,12 +298,18 @@ def test_place_labels_are_checked_and_reach_the_scene(planner: jpp.Planner, scen
     # A placement in millimetres, before any plan: refused at once, as
     # after one, and the scene keeps what it had.
     mm = labelled.place_transform.copy()
-    mm[:2, 3] *= 1000  # (x and y: points under the table top are the table's, and dropped)
+    mm[:2, 3] *= 1000  # (x and y: a placement under the table top has its own message, below)
+    # One a metre under the table top (another frame): none of it is above
+    # the table, so it would add nothing; refused too.
+    under = labelled.place_transform.copy()
+    under[2, 3] -= 1.0
     for fresh_scene in (True, False):
         u = jpp.Scene(scene.place, scene.table, scene.grasp) if fresh_scene else t
         before = u.placed_objects
         with pytest.raises(jpp.InvalidInputError, match="max_voxels"):
             u.placed(scene.object, mm)
+        with pytest.raises(jpp.InvalidInputError, match="above the table's plane band"):
+            u.placed(scene.object, under)
         assert u.placed_objects == before
 
 

@@ -248,6 +248,28 @@ fn check_cloud(name: &str, points: &[Point3<f64>], allow_empty: bool) -> Result<
     Ok(())
 }
 
+/// The points of a placed object above the table's plane band (those in
+/// it are table, as in a seen cloud). A placement with points but none
+/// above the band is refused: it would add nothing to the scene without a
+/// word, and is most likely given in another frame or in other units (an
+/// object thinner than `plane_band` would be missed in a seen cloud too).
+/// An empty placement adds nothing and is no error.
+fn placed_above_table(points: &[Point3<f64>], table_z: f64, plane_band: f64) -> Result<Vec<Point3<f64>>> {
+    check_cloud("placed object", points, true)?;
+    let above: Vec<Point3<f64>> = points.iter().filter(|p| p.z > table_z + plane_band).copied().collect();
+    if above.is_empty() && !points.is_empty() {
+        let top = points.iter().map(|p| p.z).fold(f64::NEG_INFINITY, f64::max);
+        return Err(Error::InvalidInput(format!(
+            "placed object: none of its {} points is above the table's plane band (its highest is at z {top:.4} m, \
+             the band ends at z {:.4} m = table z + plane_band), so it would add nothing to the scene; is the \
+             placement in the scene's frame and in metres?",
+            points.len(),
+            table_z + plane_band
+        )));
+    }
+    Ok(above)
+}
+
 /// The SDF of `points`, on a grid around them (None for no points).
 fn scene_sdf(points: &[Point3<f64>], fill: Fill, opts: &SceneOptions) -> Result<Option<Sdf>> {
     scene_sdf_of(&[(points, fill)], opts)
@@ -321,12 +343,16 @@ fn scene_grid(parts: &[(&[Point3<f64>], Fill)], opts: &SceneOptions) -> Result<O
 /// covers as much, and more by the hidden parts it fills, unless the placed
 /// points all fall in the pad of the grid it first builds (it then keeps
 /// that grid): only within a pad's width of the limit is this the stricter.
+/// A placed object with no point above the table's plane band is refused,
+/// as [`SceneModel::add_placed`] refuses it.
 pub fn check_place_span(scene: &Scene, placed: &[&[Point3<f64>]], opts: &SceneOptions) -> Result<()> {
-    let above = |points: &[Point3<f64>]| -> Vec<Point3<f64>> {
-        points.iter().filter(|p| p.z > scene.table.z + opts.plane_band).copied().collect()
-    };
-    let seen = above(&scene.place);
-    let placed: Vec<Point3<f64>> = placed.iter().flat_map(|p| above(p)).collect();
+    let seen: Vec<Point3<f64>> =
+        scene.place.iter().filter(|p| p.z > scene.table.z + opts.plane_band).copied().collect();
+    let mut all = Vec::new();
+    for points in placed {
+        all.extend(placed_above_table(points, scene.table.z, opts.plane_band)?);
+    }
+    let placed = all;
     let fills = [
         (seen.as_slice(), fill_for(scene.camera, scene.table.z, opts)),
         (&placed, Fill::Support { table_z: scene.table.z }),
@@ -691,13 +717,13 @@ impl SceneModel {
     }
 
     /// Adds a placed object's points to the place scene (incrementally).
-    /// On an error (a non-finite point, a grid that cannot hold them) the
-    /// model is as it was.
+    /// Points within [`SceneOptions::plane_band`] of the table top are
+    /// table, as in a seen cloud. On an error (a non-finite point, points
+    /// all in or below that band, a grid that cannot hold them) the model
+    /// is as it was.
     pub fn add_placed(&mut self, points: &[Point3<f64>]) -> Result<()> {
-        check_cloud("placed object", points, true)?;
         let table = self.table;
-        let above: Vec<Point3<f64>> =
-            points.iter().filter(|p| p.z > table.z + self.options.plane_band).copied().collect();
+        let above = placed_above_table(points, table.z, self.options.plane_band)?;
         match &mut self.place_sdf {
             Some(sdf) if above.iter().all(|p| sdf.grid().voxel_of(p).is_some()) => {
                 // (All or nothing: jpp-sdf rolls a failed update back.)
@@ -887,6 +913,19 @@ mod tests {
         let e = check_place_span(&sc, &[&placed, &far], &opts).unwrap_err();
         assert!(e.to_string().contains("max_voxels"), "{e}");
         assert!(SceneModel::build_with_placed(&sc, &[placed.clone(), far], &opts).is_err());
+        // A placement given in millimetres or a frame 1 m down: no point
+        // above the table's band, refused by name in both paths (it added
+        // nothing before), and the model as it was.
+        let below: Vec<Point3<f64>> = placed.iter().map(|p| Point3::new(p.x, p.y, p.z - 1.0)).collect();
+        let e = check_place_span(&sc, &[&placed, &below], &opts).unwrap_err();
+        assert!(e.to_string().contains(&format!("none of its {} points is above the table", below.len())), "{e}");
+        let e = seen.add_placed(&below).unwrap_err();
+        assert!(e.to_string().contains("is the placement in the scene's frame"), "{e}");
+        assert_eq!((seen.clutter.len(), seen.place_sdf.as_ref().unwrap().grid().dims()), before);
+        // One point above the band is enough, and an empty placement is no error.
+        let mut one_up = below.clone();
+        one_up.push(Point3::new(0.2, 0.2, 0.05));
+        assert!(check_place_span(&sc, &[&one_up, &[]], &opts).is_ok());
         seen.add_placed(&placed).unwrap();
         assert_eq!(seen.seen_clutter, unseen.clutter.len());
         assert!(at(&seen, &behind) <= 0.0, "after the rebuild: {}", at(&seen, &behind));

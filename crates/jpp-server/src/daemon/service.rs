@@ -636,8 +636,9 @@ mod tests {
     }
 
     /// A placement the place SDF could not hold (a transform in
-    /// millimetres), before any plan has built the model: refused at once,
-    /// as it is after one, and the scene keeps what it had.
+    /// millimetres), or one all under the table top, before any plan has
+    /// built the model: refused at once, as it is after one, and the scene
+    /// keeps what it had.
     #[test]
     fn a_placement_out_of_any_grid_is_refused_before_the_first_plan_too() {
         let planner = Arc::new(Planner::bundled().unwrap());
@@ -654,19 +655,22 @@ mod tests {
         };
         assert_eq!(s.update_scene(&set).status.unwrap().code, pb::Code::Ok as i32);
         let object: Vec<Point3<f64>> = (0..50).map(|i| Point3::new(0.0, 0.0, 0.001 * i as f64)).collect();
-        let placed = |x: f64| pb::SceneUpdate {
+        let placed = |x: f64, z: f64| pb::SceneUpdate {
             scene_id: "mm".into(),
             ops: vec![op(pb::scene_op::Op::Placed(pb::Placed {
                 object: Some(api::cloud_message(&object, None)),
-                place_transform: Some(api::pose_message(&nalgebra::Isometry3::translation(x, 0.1, 0.02))),
+                place_transform: Some(api::pose_message(&nalgebra::Isometry3::translation(x, 0.1, z))),
             }))],
         };
-        let r = s.update_scene(&placed(550.0));
-        let status = r.status.unwrap();
-        assert_eq!(status.code, pb::Code::InvalidArgument as i32);
-        assert!(status.message.contains("max_voxels"), "{}", status.message);
-        assert_eq!(s.status().scenes[0].placed_objects, 0);
-        assert_eq!(s.update_scene(&placed(0.55)).scene.unwrap().placed_objects, 1);
+        // In millimetres; and a metre under the table top (another frame),
+        // where none of it would be an obstacle.
+        for (bad, says) in [(placed(550.0, 0.02), "max_voxels"), (placed(0.55, -1.0), "above the table's plane band")] {
+            let status = s.update_scene(&bad).status.unwrap();
+            assert_eq!(status.code, pb::Code::InvalidArgument as i32);
+            assert!(status.message.contains(says), "{}", status.message);
+            assert_eq!(s.status().scenes[0].placed_objects, 0);
+        }
+        assert_eq!(s.update_scene(&placed(0.55, 0.02)).scene.unwrap().placed_objects, 1);
     }
 
     #[test]
