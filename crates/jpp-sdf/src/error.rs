@@ -42,6 +42,20 @@ pub enum Error {
         /// The most supported.
         max: usize,
     },
+    /// The memory a field of the grid needs cannot be allocated: the
+    /// allocator refused it, before anything was written (a grid of many
+    /// more voxels than the machine has memory for, say).
+    #[error(
+        "a field of {voxels} voxels needs about {:.1} GiB, and this machine would not allocate it; \
+         coarsen the voxel size or shrink the bounds",
+        *bytes as f64 / 1073741824.0
+    )]
+    OutOfMemory {
+        /// Voxels of the grid.
+        voxels: usize,
+        /// Bytes asked for.
+        bytes: usize,
+    },
     /// The truncation distance must be finite and positive (metres).
     #[error("truncation must be finite, > 0 and at most f32::MAX (it is stored as f32), got {0}")]
     InvalidTruncation(f64),

@@ -64,6 +64,8 @@ impl DistanceField {
         if distances.len() != grid.len() {
             return Err(Error::LengthMismatch { what: "distances", expected: grid.len(), got: distances.len() });
         }
+        // The cells and the clamped copy.
+        crate::sdf::probe_memory(grid.len(), std::mem::size_of::<[f32; 4]>() + 4)?;
         let t = truncation as f32;
         let dist: Vec<f32> = distances.iter().map(|d| d.clamp(-t, t)).collect();
         let mut field = Self { cells: vec![[0.0; 4]; grid.len()], grid, truncation };

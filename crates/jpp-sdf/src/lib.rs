@@ -47,4 +47,4 @@ pub use field::{DistanceField, Sample};
 pub use fill::Fill;
 pub use grid::{Grid, MAX_VOXELS, VoxelBox};
 pub use point::ToPoint3;
-pub use sdf::{MAX_AXIS, PointStats, Sdf, Update};
+pub use sdf::{BYTES_PER_VOXEL, MAX_AXIS, PointStats, Sdf, Update};

@@ -11,6 +11,25 @@ use crate::{DistanceField, Error, Fill, Result, ToPoint3};
 /// The longest grid axis supported (squared voxel distances stay in `i32`).
 pub const MAX_AXIS: usize = 16384;
 
+/// Bytes an [`Sdf`] takes per voxel of its grid: the occupancy counts, the
+/// distances, the queryable field's cells, and the distance transform's
+/// scratch over the whole grid (a fill's contributions can add 4 more
+/// while it is applied).
+pub const BYTES_PER_VOXEL: usize = 28;
+
+/// Refuses, as [`Error::OutOfMemory`], a field of `voxels` voxels of
+/// `per_voxel` bytes that the allocator will not give: the whole of it is
+/// asked for at once (and handed back untouched), so that a grid far
+/// larger than the machine is an error rather than an abort of the process
+/// halfway through the allocations. Where the system hands out memory it
+/// does not have (Linux with `vm.overcommit_memory = 1`), nothing is
+/// refused, and filling the field can still run out.
+pub(crate) fn probe_memory(voxels: usize, per_voxel: usize) -> Result<()> {
+    let bytes = voxels.saturating_mul(per_voxel);
+    let mut probe: Vec<u8> = Vec::new();
+    probe.try_reserve_exact(bytes).map_err(|_| Error::OutOfMemory { voxels, bytes })
+}
+
 /// What happened to the points given to [`Sdf::add_points`] or
 /// [`Sdf::remove_points`].
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -83,6 +102,8 @@ pub struct Sdf {
 
 impl Sdf {
     /// An empty field (`+truncation` everywhere); `truncation` in metres.
+    /// It takes about [`BYTES_PER_VOXEL`] bytes a voxel; a grid whose
+    /// field the allocator will not give is [`Error::OutOfMemory`].
     pub fn new(grid: Grid, truncation: f64) -> Result<Self> {
         Self::check(&grid, truncation)?;
         let n = grid.len();
@@ -123,7 +144,7 @@ impl Sdf {
         if let Some(axis) = (0..3).find(|&a| grid.dims()[a] > MAX_AXIS) {
             return Err(Error::AxisTooLong { axis, len: grid.dims()[axis], max: MAX_AXIS });
         }
-        Ok(())
+        probe_memory(grid.len(), BYTES_PER_VOXEL)
     }
 
     /// The queryable field.

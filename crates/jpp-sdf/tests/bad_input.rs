@@ -94,3 +94,46 @@ fn removing_what_was_never_added_is_an_error_that_changes_nothing() {
     sdf.remove_points(&[[0.015f64, 0.015, 0.015]], &Fill::Surface).unwrap();
     assert!(sdf.distances().iter().all(|&d| d == 0.05));
 }
+
+/// Whether this machine's allocator refuses `bytes` in one piece: Linux
+/// with heuristic overcommit (`vm.overcommit_memory` 0) refuses one larger
+/// than its memory and swap, with strict accounting (2) one over the
+/// commit limit; elsewhere, or with overcommit always on (1), it is not
+/// known (and the test below must not allocate that much).
+fn refuses(bytes: usize) -> bool {
+    let read = |p: &str| std::fs::read_to_string(p).unwrap_or_default();
+    let meminfo = read("/proc/meminfo");
+    let kb = |key: &str| -> Option<usize> {
+        let line = meminfo.lines().find(|l| l.starts_with(key))?;
+        line.split_whitespace().nth(1)?.parse::<usize>().ok().map(|k| k * 1024)
+    };
+    match read("/proc/sys/vm/overcommit_memory").trim() {
+        "0" => matches!((kb("MemTotal:"), kb("SwapTotal:")), (Some(m), Some(s)) if m + s < bytes),
+        "2" => matches!(kb("CommitLimit:"), Some(c) if c < bytes),
+        _ => false,
+    }
+}
+
+#[test]
+fn a_grid_larger_than_the_machine_is_an_error_not_an_abort() {
+    // 1600³ voxels (4.1e9, within MAX_VOXELS and MAX_AXIS): about 115 GB.
+    let grid = Grid::new(Point3::origin(), 0.001, [1600, 1600, 1600]).unwrap();
+    let bytes = grid.len() * jpp_sdf::BYTES_PER_VOXEL;
+    if !refuses(bytes) {
+        eprintln!("skipped: this machine's allocator may hand out {bytes} bytes it does not have");
+        return;
+    }
+    for e in [Sdf::new(grid.clone(), 0.1).err(), Sdf::from_points(grid.clone(), 0.1, &[[0.5; 3]], &Fill::Surface).err()]
+    {
+        match e {
+            Some(Error::OutOfMemory { voxels, bytes: b }) => {
+                assert_eq!((voxels, b), (grid.len(), bytes));
+                let msg = e.unwrap().to_string();
+                assert!(msg.contains("coarsen the voxel size"), "{msg}");
+            }
+            other => panic!("expected OutOfMemory, got {other:?}"),
+        }
+    }
+    // A grid the machine holds still builds.
+    assert!(Sdf::new(Grid::new(Point3::origin(), 0.01, [100, 100, 100]).unwrap(), 0.1).is_ok());
+}
