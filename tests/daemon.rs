@@ -381,7 +381,8 @@ fn requests_over_max_request_mb_are_refused_before_they_are_decoded() {
 
 #[test]
 fn eight_concurrent_requests_with_a_queue_of_four_are_all_answered() {
-    let (d, port) = daemon("queue", None, 1, 4);
+    let dir = tempfile::tempdir().unwrap();
+    let (d, port) = daemon("queue", Some(dir.path()), 1, 4);
     let c = Arc::new(client("queue", &[port]));
     let req = Arc::new(plan_request("", inline_scene(), true));
     let handles: Vec<_> = (0..8)
@@ -418,7 +419,20 @@ fn eight_concurrent_requests_with_a_queue_of_four_are_all_answered() {
     assert_eq!(ok + busy, 8);
     let s = c.status().unwrap();
     assert_eq!(s.requests_rejected, busy as u64);
+    drop(c);
+    let files = d.log_files();
     d.shutdown().unwrap();
+    // The busy ones were refused before they were decoded: the log holds
+    // the requests taken, and a response to all eight.
+    let mut count = std::collections::BTreeMap::<String, usize>::new();
+    for f in files {
+        let bytes = std::fs::read(f).unwrap();
+        for m in mcap::MessageStream::new(&bytes).unwrap() {
+            *count.entry(m.unwrap().channel.topic.clone()).or_default() += 1;
+        }
+    }
+    let n = |t: &str| count.get(t).copied().unwrap_or(0);
+    assert_eq!((n(topic::PLAN_REQUEST), n(topic::OBJECT_CLOUD), n(topic::PLAN_RESPONSE)), (ok, ok, 8), "{count:?}");
 }
 
 #[test]

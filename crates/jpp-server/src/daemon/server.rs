@@ -153,7 +153,10 @@ impl Shared {
         s
     }
 
-    /// The plan query's callback: decode, log, queue (or refuse).
+    /// The plan query's callback: admit (or refuse), decode, log, queue. A
+    /// request refused for the daemon's state (shutting down, busy) is
+    /// refused before it is decoded or logged, so that a flood of them
+    /// costs neither; its reply still echoes its `request_id`.
     fn on_plan(self: &Arc<Self>, query: Query, tx: &flume::Sender<Job>) {
         let received = Instant::now();
         let seq = self.next_seq();
@@ -161,9 +164,28 @@ impl Shared {
             return self.plan_error(&query, seq, String::new(), &e);
         }
         let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+        let unavailable = || ApiError { code: pb::Code::Unavailable, message: "the daemon is shutting down".into() };
+        if self.gate.is_closed() {
+            self.service.count_rejected();
+            return self.plan_error(&query, seq, request_id_of(&bytes), &unavailable());
+        }
+        // Admission: at most `workers + queue` requests taken at once.
+        let capacity = self.workers + self.queue;
+        let taken = self.taken.fetch_update(Ordering::AcqRel, Ordering::Acquire, |n| (n < capacity).then_some(n + 1));
+        if taken.is_err() {
+            self.service.count_rejected();
+            let e = ApiError {
+                code: pb::Code::ResourceExhausted,
+                message: format!("busy: {} workers planning and {} requests queued", self.workers, self.queue),
+            };
+            return self.plan_error(&query, seq, request_id_of(&bytes), &e);
+        }
+        // Taken from here on: every way out below gives the place back or
+        // hands it to a worker.
         let req = match pb::PlanRequest::decode(bytes.as_slice()) {
             Ok(r) => r,
             Err(e) => {
+                self.taken.fetch_sub(1, Ordering::AcqRel);
                 self.log(|l| l.malformed(seq, &bytes));
                 self.service.count_rejected();
                 let e = ApiError::invalid(format!("the payload is not a jpp.v1.PlanRequest: {e}"));
@@ -181,24 +203,13 @@ impl Shared {
             }
             l.flush()
         });
-        let unavailable = || ApiError { code: pb::Code::Unavailable, message: "the daemon is shutting down".into() };
-        let Some(open) = self.gate.enter() else {
-            self.service.count_rejected();
-            return self.plan_error(&query, seq, req.request_id.clone(), &unavailable());
-        };
-        // Admission: at most `workers + queue` requests taken at once.
-        let capacity = self.workers + self.queue;
-        let taken = self.taken.fetch_update(Ordering::AcqRel, Ordering::Acquire, |n| (n < capacity).then_some(n + 1));
-        if taken.is_err() {
-            drop(open);
-            self.service.count_rejected();
-            let e = ApiError {
-                code: pb::Code::ResourceExhausted,
-                message: format!("busy: {} workers planning and {} requests queued", self.workers, self.queue),
-            };
-            return self.plan_error(&query, seq, req.request_id.clone(), &e);
-        }
         let id = req.request_id.clone();
+        // (The gate closed since the look above: refused as then.)
+        let Some(open) = self.gate.enter() else {
+            self.taken.fetch_sub(1, Ordering::AcqRel);
+            self.service.count_rejected();
+            return self.plan_error(&query, seq, id, &unavailable());
+        };
         let sent = tx.send(Job::Plan { query, req: Box::new(req), received, seq });
         drop(open);
         if let Err(flume::SendError(Job::Plan { query, .. })) = sent {
@@ -224,6 +235,12 @@ impl Shared {
         if let Some(e) = self.too_large("scene update", len) {
             return reply_err(e);
         }
+        let busy =
+            || ApiError { code: pb::Code::ResourceExhausted, message: "busy: too many scene updates queued".into() };
+        // (Not decoded when the queue is full now; the send below decides.)
+        if tx.is_full() && !self.gate.is_closed() {
+            return reply_err(busy());
+        }
         let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
         match pb::SceneUpdate::decode(bytes.as_slice()) {
             Err(e) => {
@@ -243,10 +260,7 @@ impl Shared {
                 drop(open);
                 match sent {
                     Ok(()) => {}
-                    Err(flume::TrySendError::Full(_)) => reply_err(ApiError {
-                        code: pb::Code::ResourceExhausted,
-                        message: "busy: too many scene updates queued".into(),
-                    }),
+                    Err(flume::TrySendError::Full(_)) => reply_err(busy()),
                     Err(flume::TrySendError::Disconnected(_)) => reply_err(stopping()),
                 }
             }
@@ -557,4 +571,16 @@ pub fn serve(cfg: &Config) -> Result<String> {
         files.len(),
         files.last().map_or(String::new(), |p| format!(", last {}", p.display()))
     ))
+}
+
+/// The `request_id` of a `PlanRequest`'s bytes, read without decoding the
+/// rest (prost steps over the clouds' bytes); empty if the bytes are not one.
+fn request_id_of(bytes: &[u8]) -> String {
+    /// `PlanRequest`'s field 1 alone.
+    #[derive(Clone, PartialEq, prost::Message)]
+    struct RequestId {
+        #[prost(string, tag = "1")]
+        request_id: String,
+    }
+    RequestId::decode(bytes).map(|r| r.request_id).unwrap_or_default()
 }
