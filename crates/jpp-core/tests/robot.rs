@@ -194,6 +194,16 @@ fn unreachable_targets_are_reported_not_panicked() {
     assert_eq!(r.status, IkStatus::NotConverged);
     assert!(r.position_error > 1.5, "{}", r.position_error);
     assert!(matches!(solve_ik(&chain, &far, &[0.0; 3], &IkOptions::default()), Err(Error::SizeMismatch { .. })));
+    // A NaN seed or target: an error by name, not 30 restarts that all
+    // lose to a NaN error and a NaN joint vector "not converged".
+    let mut nan_seed = [0.0; 7];
+    nan_seed[2] = f64::NAN;
+    let e = solve_ik(&chain, &far, &nan_seed, &IkOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("IK seed joint 2 is NaN"), "{e}");
+    let nan_target = IkTarget::position(Point3::new(0.5, f64::NAN, 0.5));
+    assert!(matches!(solve_ik(&chain, &nan_target, &[0.0; 7], &IkOptions::default()), Err(Error::InvalidInput(_))));
+    let bad_weight = IkTarget { orientation_weight: -1.0, ..IkTarget::pose(&Isometry3::translation(0.5, 0.0, 0.5)) };
+    assert!(matches!(solve_ik(&chain, &bad_weight, &[0.0; 7], &IkOptions::default()), Err(Error::InvalidInput(_))));
 }
 
 fn features() -> RobotModel {
@@ -418,4 +428,49 @@ fn stl_meshes_are_covered_and_sidecars_override() {
     let m = RobotModel::from_urdf_str(urdf, Some(&dir), &[]).unwrap();
     let err = SphereSet::new(&m, "a", &["b"], &Default::default()).unwrap_err().to_string();
     assert!(err.contains("link.dae") && err.contains("link 'b'") && err.contains("sidecar"), "{err}");
+}
+
+#[test]
+fn mimics_before_their_joint_and_mimics_of_mimics_move_with_one_variable() {
+    // a →(m1, mimics m2)→ b →(m2, mimics j)→ c →(j)→ d, each about z
+    // with an arm of 0.1 m in x: the chain a → d has one variable, j, and
+    // m2 = 2j + 0.1, m1 = −0.5·m2 + 0.2 = −j + 0.15.
+    let joint = |n: &str, p: &str, c: &str, mimic: &str| {
+        format!(
+            "<joint name='{n}' type='revolute'><parent link='{p}'/><child link='{c}'/>\
+             <origin xyz='0.1 0 0'/><axis xyz='0 0 1'/><limit lower='-3' upper='3' effort='1' velocity='1'/>{mimic}</joint>"
+        )
+    };
+    let urdf = |mimics: [&str; 3]| {
+        format!(
+            "<robot name='x'><link name='a'/><link name='b'/><link name='c'/><link name='d'/>{}{}{}</robot>",
+            joint("m1", "a", "b", mimics[0]),
+            joint("m2", "b", "c", mimics[1]),
+            joint("j", "c", "d", mimics[2])
+        )
+    };
+    let m = RobotModel::from_urdf_str(
+        &urdf([
+            "<mimic joint='m2' multiplier='-0.5' offset='0.2'/>",
+            "<mimic joint='j' multiplier='2' offset='0.1'/>",
+            "",
+        ]),
+        None,
+        &[],
+    )
+    .unwrap();
+    let chain = Chain::new(&m, "a", "d").unwrap();
+    assert_eq!(chain.joint_names(), ["j"]);
+    let q: f64 = 0.4;
+    let (q1, q2) = (-q + 0.15, 2.0 * q + 0.1);
+    // Planar: the tip at the sum of the arms, each turned by the angles so far.
+    let (a1, a2, a3) = (q1, q1 + q2, q1 + q2 + q);
+    let want = Point3::new(0.1 + 0.1 * a1.cos() + 0.1 * a2.cos(), 0.1 * a1.sin() + 0.1 * a2.sin(), 0.0);
+    let x = chain.tip_pose(&[q]).unwrap();
+    assert!((Point3::from(x.translation.vector) - want).norm() < 1e-12, "{x:?} against {want:?}");
+    assert!((x.rotation.angle() - a3.abs()).abs() < 1e-12);
+    // Mimics in a cycle have no joint that moves by itself: refused.
+    let cyclic = urdf(["<mimic joint='m2'/>", "<mimic joint='m1'/>", ""]);
+    let err = RobotModel::from_urdf_str(&cyclic, None, &[]).unwrap_err().to_string();
+    assert!(err.contains("joint 'm1'") && err.contains("cycle"), "{err}");
 }

@@ -80,12 +80,15 @@ impl Chain {
                     });
                     Some((v, m.multiplier, m.offset))
                 }
+                // (A mimic before it on the chain may have made it one already.)
                 _ => {
-                    var_of[j] = Some(names.len());
-                    names.push(joint.name.clone());
-                    lower.push(joint.lower);
-                    upper.push(joint.upper);
-                    Some((names.len() - 1, 1.0, 0.0))
+                    let v = *var_of[j].get_or_insert_with(|| {
+                        names.push(joint.name.clone());
+                        lower.push(joint.lower);
+                        upper.push(joint.upper);
+                        names.len() - 1
+                    });
+                    Some((v, 1.0, 0.0))
                 }
             };
             steps.push(Step { origin: joint.origin, axis: joint.axis, kind: joint.kind, var });

@@ -88,7 +88,8 @@ pub struct IkResult {
     pub orientation_error: f64,
     /// Iterations over all starts.
     pub iterations: usize,
-    /// Starts used (1 = the seed alone).
+    /// The start that gave `q`: 1 for the seed, `k + 1` for the `k`-th
+    /// random restart.
     pub starts: usize,
 }
 
@@ -102,6 +103,20 @@ pub fn solve_ik(chain: &Chain, target: &IkTarget, seed: &[f64], opts: &IkOptions
     }
     if seed.len() != n {
         return Err(Error::SizeMismatch { what: "IK seed".into(), expected: n, got: seed.len() });
+    }
+    // (A NaN would make every error NaN and every restart lose to it.)
+    if let Some(i) = seed.iter().position(|q| !q.is_finite()) {
+        return Err(Error::InvalidInput(format!("IK seed joint {i} is {}", seed[i])));
+    }
+    let finite = target.position.coords.iter().all(|c| c.is_finite())
+        && target.orientation.is_none_or(|r| r.coords.iter().all(|c| c.is_finite()));
+    if !finite {
+        return Err(Error::InvalidInput(format!("IK target is not finite: {:?}", target.position)));
+    }
+    for (name, w) in [("position_weight", target.position_weight), ("orientation_weight", target.orientation_weight)] {
+        if !(w.is_finite() && w >= 0.0) {
+            return Err(Error::InvalidInput(format!("IK target {name} must be finite and >= 0, got {w}")));
+        }
     }
     let (lo, hi) = (chain.lower(), chain.upper());
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(opts.seed);
@@ -117,12 +132,7 @@ pub fn solve_ik(chain: &Chain, target: &IkTarget, seed: &[f64], opts: &IkOptions
         if within(best.position_error, best.orientation_error) {
             break;
         }
-        let q0: Vec<f64> = (0..n)
-            .map(|i| {
-                let (l, h) = (lo[i].max(-std::f64::consts::PI), hi[i].min(std::f64::consts::PI));
-                if h > l { rng.random_range(l..h) } else { l }
-            })
-            .collect();
+        let q0: Vec<f64> = (0..n).map(|i| restart_joint(lo[i], hi[i], &mut rng)).collect();
         let (q, pe, oe, its) = ws.descend(chain, target, q0, opts)?;
         iterations += its;
         if score(pe, oe) < score(best.position_error, best.orientation_error) {
@@ -134,6 +144,23 @@ pub fn solve_ik(chain: &Chain, target: &IkTarget, seed: &[f64], opts: &IkOptions
     }
     best.iterations = iterations;
     Ok(best)
+}
+
+/// A random joint value within `[lo, hi]`: uniform over its part in
+/// `[−π, π]` (one turn is every angle a revolute joint can take), or, for
+/// limits that lie wholly outside it, over their first turn from the end
+/// nearer to zero.
+fn restart_joint(lo: f64, hi: f64, rng: &mut Xoshiro256PlusPlus) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    let (l, h) = (lo.max(-PI), hi.min(PI));
+    let (l, h) = if h >= l {
+        (l, h)
+    } else if lo > PI {
+        (lo, hi.min(lo + TAU))
+    } else {
+        (lo.max(hi - TAU), hi)
+    };
+    if h > l { rng.random_range(l..h) } else { l }
 }
 
 struct Workspace {
@@ -211,5 +238,33 @@ impl Workspace {
             }
         }
         Ok((q, pe, oe, its))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn restarts_start_within_the_limits_even_outside_one_turn() {
+        use std::f64::consts::{PI, TAU};
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(3);
+        let inf = f64::INFINITY;
+        // Limits, and the range the draws should cover.
+        let cases = [
+            ((-1.0, 2.0), (-1.0, 2.0)),
+            ((-inf, inf), (-PI, PI)),
+            ((-5.0, -3.5), (-5.0, -3.5)),
+            ((3.5, 5.0), (3.5, 5.0)),
+            ((-inf, -4.0), (-4.0 - TAU, -4.0)),
+            ((4.0, inf), (4.0, 4.0 + TAU)),
+            ((4.0, 4.0), (4.0, 4.0)),
+        ];
+        for ((lo, hi), (l, h)) in cases {
+            let draws: Vec<f64> = (0..400).map(|_| restart_joint(lo, hi, &mut rng)).collect();
+            assert!(draws.iter().all(|q| (l..=h).contains(q)), "[{lo}, {hi}]: {draws:?}");
+            let (min, max) = draws.iter().fold((inf, -inf), |(a, b), &q| (a.min(q), b.max(q)));
+            assert!(max - min >= 0.95 * (h - l), "[{lo}, {hi}]: drawn over {min}..{max}");
+        }
     }
 }

@@ -232,6 +232,29 @@ impl RobotModel {
                     Some(Mimic { joint, multiplier: m.multiplier.unwrap_or(1.0), offset: m.offset.unwrap_or(0.0) });
             }
         }
+        // A mimic of a mimic follows the joint at the end of the line
+        // (q = a·(b·q₀ + c) + d): every mimic names a joint that moves by
+        // itself, as a chain's variables need.
+        for k in 0..joints.len() {
+            let Some(mut m) = joints[k].mimic else { continue };
+            let mut hops = 0;
+            while let Some(next) = joints[m.joint].mimic {
+                hops += 1;
+                if m.joint == k || hops > joints.len() {
+                    return Err(Error::urdf(source, &format!("joint '{}'", joints[k].name), "its mimics form a cycle"));
+                }
+                m = Mimic {
+                    joint: next.joint,
+                    multiplier: m.multiplier * next.multiplier,
+                    offset: m.multiplier * next.offset + m.offset,
+                };
+            }
+            if joints[m.joint].kind == JointKind::Fixed {
+                let msg = format!("mimics fixed joint '{}', which never moves", joints[m.joint].name);
+                return Err(Error::urdf(source, &format!("joint '{}'", joints[k].name), msg));
+            }
+            joints[k].mimic = Some(m);
+        }
         for (k, j) in joints.iter().enumerate() {
             if links[j.child].parent_joint.replace(k).is_some() {
                 return Err(Error::urdf(source, &format!("link '{}'", links[j.child].name), "has two parent joints"));
