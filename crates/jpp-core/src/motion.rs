@@ -209,6 +209,8 @@ pub fn shortcut(
 ) -> Result<Waypoints> {
     check_path(path)?;
     check_positive("edge_resolution", resolution)?;
+    let longest = path.windows(2).map(|w| inf_dist(&w[0], &w[1])).fold(0.0, f64::max);
+    check_fine_enough("edge_resolution", resolution, longest)?;
     let mut path = path.to_vec();
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
     for _ in 0..iterations {
@@ -393,6 +395,11 @@ impl Tree {
         let mut q = target.to_vec();
         if !reached {
             lerp_into(from, target, step / d, &mut q);
+            // (A step below the coordinates' rounding does not move: trapped,
+            // or the connect loop would add the same node for ever.)
+            if q == from {
+                return Extend::Trapped;
+            }
         }
         if !edge_is_valid(from, &q, res, valid) {
             return Extend::Trapped;
@@ -495,7 +502,26 @@ fn check_problem(start: &[f64], goal: &[f64], lower: &[f64], upper: &[f64], opts
         }
     }
     check_positive("step", opts.step)?;
-    check_positive("edge_resolution", opts.edge_resolution)
+    check_positive("edge_resolution", opts.edge_resolution)?;
+    let widest = lower.iter().zip(upper).map(|(l, u)| u - l).fold(0.0, f64::max);
+    check_fine_enough("edge_resolution", opts.edge_resolution, widest)?;
+    check_fine_enough("step", opts.step, widest * (n as f64).sqrt())
+}
+
+/// The most checks (or steps) one edge across the whole space may take:
+/// a resolution finer than that would run for hours, or for ever once
+/// `span / resolution` saturates `usize`.
+const MAX_EDGE_CHECKS: f64 = 1e7;
+
+fn check_fine_enough(name: &str, value: f64, span: f64) -> Result<()> {
+    // (An infinite span is refused by its own check.)
+    if span.is_finite() && span / value > MAX_EDGE_CHECKS {
+        return Err(Error::InvalidInput(format!(
+            "{name} {value} is too fine: crossing {span} takes {:.1e} of them, more than {MAX_EDGE_CHECKS:.0e}",
+            span / value
+        )));
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -780,6 +806,25 @@ mod tests {
             err(rrt_connect(&[0.1, 0.1], &[0.9, 0.9], &LO, &HI, &valid, &bad)),
             Error::InvalidOption { .. }
         ));
+
+        // A step or resolution so fine that one edge takes more than 10⁷
+        // of them: refused (at 1e-300, `n` saturated usize).
+        for fine in [
+            MotionOptions { step: 1e-9, ..MotionOptions::default() },
+            MotionOptions { edge_resolution: 1e-300, ..MotionOptions::default() },
+        ] {
+            let e = err(rrt_connect(&[0.1, 0.1], &[0.9, 0.9], &LO, &HI, &valid, &fine));
+            assert!(e.to_string().contains("too fine"), "{e}");
+        }
+        assert!(shortcut(&[vec![0.0], vec![1.0], vec![0.0]], &valid, 1e-300, 10, 0).is_err());
+        // Joint values around 1e10, where a step of 1e-6 is below their
+        // rounding: the trees cannot grow, a failure after the iterations
+        // (the connect loop added the same node for ever).
+        let (lo, hi) = ([1e10, 1e10], [1e10 + 1.0, 1e10 + 1.0]);
+        let wall = |q: &[f64]| (q[0] - 1e10 - 0.5).abs() > 0.1;
+        let stuck = MotionOptions { step: 1e-6, max_iterations: 50, ..MotionOptions::default() };
+        let r = rrt_connect(&[lo[0] + 0.1, lo[1] + 0.1], &[lo[0] + 0.9, lo[1] + 0.9], &lo, &hi, &wall, &stuck);
+        assert!(matches!(r, Ok(Err(_))), "{r:?}");
 
         // Limits of ±f64::MAX are finite, but their width is not: rand
         // panicked drawing in them.

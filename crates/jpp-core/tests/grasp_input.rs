@@ -103,7 +103,12 @@ fn configurations_round_trip_and_orthonormalise() {
     let g2 = GraspConfig::from_vector(&w).unwrap();
     let r = g2.palm.rotation.to_rotation_matrix();
     assert!((r.matrix().column(0) - g.palm.rotation.to_rotation_matrix().matrix().column(0)).norm() < 1e-12);
-    assert!((r.matrix().determinant() - 1.0).abs() < 1e-12);
+    // +z is the pinch axis w[6..9] with its part along the approach taken
+    // out, written out here independently (a quaternion's matrix is a
+    // rotation whatever it is, so its determinant would tell nothing).
+    let (approach, pinch) = (Vector3::new(w[3], w[4], w[5]).normalize(), Vector3::new(w[6], w[7], w[8]));
+    let across = (pinch - approach * approach.dot(&pinch)).normalize();
+    assert!((r.matrix().column(2) - across).norm() < 1e-12, "{:?} against {across:?}", r.matrix().column(2));
     for bad in [
         vec![0.0; 9],
         {

@@ -110,11 +110,24 @@ fn head_gradients_match_central_differences() {
     println!("{checked} of 160 entries smooth, worst relative error {worst:.2e}");
     assert!(checked >= 150, "only {checked} of 160 entries were smooth");
     assert!(worst < 1e-2, "worst relative error {worst}");
-    // ln P(success) and its gradient follow from the logit's.
-    let o = base[0];
-    let s = o.probability();
-    assert!((o.log_success() - s.ln()).abs() < 1e-12);
-    assert!((o.log_success_grad()[0] - (1.0 - s) * o.grad[0]).abs() < 1e-12);
+    // ln P(success) and its gradient: against central differences of
+    // ln P itself over the same perturbations (the smooth entries).
+    let (mut worst_ln, mut checked_ln) = (0.0f64, 0);
+    for (i, b) in base.iter().enumerate() {
+        assert!((b.log_success() - b.probability().ln()).abs() < 1e-12);
+        for k in 0..CONFIG_DIM {
+            let (p, q) = (out[(i * CONFIG_DIM + k) * 2], out[(i * CONFIG_DIM + k) * 2 + 1]);
+            let (right, left) = ((p.logit - b.logit) / h, (b.logit - q.logit) / h);
+            if (right - left).abs() > 1e-2 * (1.0 + right.abs()) {
+                continue;
+            }
+            let fd = (p.log_success() - q.log_success()) / (2.0 * h);
+            let g = b.log_success_grad()[k];
+            worst_ln = worst_ln.max((fd - g).abs() / (1.0 + g.abs()));
+            checked_ln += 1;
+        }
+    }
+    assert!(checked_ln >= 150 && worst_ln < 1e-2, "ln P: {checked_ln} checked, worst relative error {worst_ln}");
 }
 
 #[test]
@@ -237,6 +250,10 @@ fn a_mixture_built_by_hand_is_checked() {
     let x = mix.means()[0].as_slice().try_into().unwrap();
     assert_eq!(again.log_density(&x), mix.log_density(&x));
     let short = nalgebra::DVector::zeros(CONFIG_DIM - 1);
+    // An entry above the diagonal: the density (which solves with the lower
+    // triangle) and the sampler (which multiplies by the whole) would differ.
+    let mut upper = l.clone();
+    upper[0][(0, 2)] = 0.5;
     let mut halved = w.clone();
     halved[0] *= 0.5;
     for (bad, what) in [
@@ -248,6 +265,7 @@ fn a_mixture_built_by_hand_is_checked() {
             Mixture::new(w.clone(), mu.clone(), vec![nalgebra::DMatrix::zeros(CONFIG_DIM, CONFIG_DIM); w.len()]),
             "factor 0",
         ),
+        (Mixture::new(w.clone(), mu.clone(), upper.clone()), "lower-triangular"),
     ] {
         let e = bad.unwrap_err();
         assert!(e.to_string().contains(what), "{what}: {e}");

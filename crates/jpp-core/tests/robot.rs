@@ -350,12 +350,23 @@ fn sphere_and_hand_point_jacobians_match_central_differences() {
     let mut tips = vec!["reflex_palm"];
     tips.extend(HAND_TIPS);
     let spheres = SphereSet::new(&model, "iiwa_link_0", &tips, &Default::default()).unwrap();
-    let hand = TreePoints::new(&model, "iiwa_link_0", &HAND_TIPS, |l| Ok(surface_points(&l.collision, 0.01))).unwrap();
+    let hand = TreePoints::new(&model, "iiwa_link_0", &HAND_TIPS, |l| surface_points(&l.collision, 0.01)).unwrap();
     // One variable vector: 7 arm joints, the preshape, three flexions.
     assert_eq!(spheres.centers.joint_names().len(), 11);
     assert_eq!(&hand.joint_names()[7..], ["reflex_preshape", "reflex_flex_1", "reflex_flex_2", "reflex_flex_3"]);
     assert_eq!(spheres.radii.len(), spheres.centers.len());
     assert!(hand.len() > 200, "{} hand points", hand.len());
+    // A spacing of 0 (or NaN, or one a nanometre fine) is an error, not a
+    // loop of usize::MAX steps.
+    let palm = &model.links[model.link("reflex_palm").unwrap()].collision;
+    for bad in [0.0, -0.01, f64::NAN, 1e-9] {
+        assert!(matches!(surface_points(palm, bad), Err(Error::InvalidInput(_))), "{bad}");
+    }
+    // Outputs of the wrong size say which, with their sizes.
+    let n = hand.joint_names().len();
+    let mut p = vec![Point3::origin(); hand.len()];
+    let e = hand.eval(&vec![0.0; n], &mut p, &mut [0.0; 5]).unwrap_err().to_string();
+    assert!(e.contains("point Jacobians") && e.contains(&format!("{}", hand.len() * 3 * n)), "{e}");
     let mut rng = Lcg(12);
     for set in [&spheres.centers, &hand] {
         let n = set.joint_names().len();

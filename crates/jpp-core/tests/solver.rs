@@ -319,8 +319,23 @@ fn misuse_is_an_error() {
     assert!(matches!(p.set_bounds(&[0.0], &[1.0]), Err(Error::SizeMismatch { .. })));
     assert!(matches!(p.add_cost("c", FnCost::new(1, |_, _| 0.0), &[2]), Err(Error::NoSuchVariable { index: 2, .. })));
     assert!(matches!(p.add_cost("c", FnCost::new(2, |_, _| 0.0), &[0]), Err(Error::SizeMismatch { .. })));
-    let c = FnConstraint::new(2, 1, |_, c, _| c[0] = 0.0);
-    assert!(matches!(p.add_constraint("c", c, &[0, 1], &[1.0], &[0.0]), Err(Error::InvalidBounds { .. })));
+    let c = || FnConstraint::new(2, 1, |_, c, _| c[0] = 0.0);
+    assert!(matches!(p.add_constraint("c", c(), &[0, 1], &[1.0], &[0.0]), Err(Error::InvalidBounds { .. })));
+    // Bounds no number meets: an equality at +∞ or −∞.
+    let inf = f64::INFINITY;
+    for (l, u) in [(inf, inf), (-inf, -inf)] {
+        let e = p.add_constraint("c", c(), &[0, 1], &[l], &[u]);
+        assert!(matches!(e, Err(Error::InvalidBounds { .. })), "[{l}, {u}]: {e:?}");
+    }
+    assert!(matches!(p.set_bounds(&[0.0, inf], &[1.0, inf]), Err(Error::InvalidBounds { index: 1, .. })));
+    // A constraint id of another, larger problem: an error, not a panic.
+    let mut other = Problem::new(2);
+    other.add_constraint("a", c(), &[0, 1], &[0.0], &[0.0]).unwrap();
+    let second = other.add_constraint("b", c(), &[0, 1], &[0.0], &[0.0]).unwrap();
+    let mut one = Problem::new(2);
+    one.add_constraint("a", c(), &[0, 1], &[0.0], &[0.0]).unwrap();
+    let e = one.set_constraint_bounds(second, &[0.0], &[1.0]).unwrap_err();
+    assert!(e.to_string().contains("not one of this problem's 1 constraints"), "{e}");
     assert!(matches!(solve(&p, &[0.0], &SolverOptions::default()), Err(Error::SizeMismatch { .. })));
     let bad = SolverOptions { penalty_growth: 1.0, ..SolverOptions::default() };
     assert!(matches!(solve(&p, &[0.0, 0.0], &bad), Err(Error::InvalidOption { .. })));
@@ -328,7 +343,7 @@ fn misuse_is_an_error() {
 
 #[test]
 fn multistart_is_deterministic_and_returns_the_best_feasible_start() {
-    // Two local minima of a double well under x0 + x1 = 0: the global one at x0 ≈ −1.
+    // Two local minima of a double well (no constraint): the global one at x0 ≈ −1.
     let mut p = Problem::new(2);
     p.set_bounds(&[-2.0, -2.0], &[2.0, 2.0]).unwrap();
     p.add_cost(

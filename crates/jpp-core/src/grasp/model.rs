@@ -92,12 +92,16 @@ impl Mixture {
             if m.len() != CONFIG_DIM || m.iter().any(|v| !v.is_finite()) {
                 return bad(format!("mean {i} must be {CONFIG_DIM} finite numbers"));
             }
+            // (Lower-triangular: the density solves with its lower triangle
+            // and sampling multiplies by the whole matrix, which would
+            // disagree about any entry above the diagonal.)
             if l.shape() != (CONFIG_DIM, CONFIG_DIM)
                 || l.iter().any(|v| !v.is_finite())
                 || (0..CONFIG_DIM).any(|d| l[(d, d)] == 0.0)
+                || (0..CONFIG_DIM).any(|r| (r + 1..CONFIG_DIM).any(|c| l[(r, c)] != 0.0))
             {
                 return bad(format!(
-                    "factor {i} must be {CONFIG_DIM} × {CONFIG_DIM}, finite, with a non-zero diagonal"
+                    "factor {i} must be {CONFIG_DIM} × {CONFIG_DIM}, finite, lower-triangular, with a non-zero diagonal"
                 ));
             }
         }

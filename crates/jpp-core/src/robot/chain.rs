@@ -205,6 +205,11 @@ impl Chain {
     /// at `p_B` (base frame), from frames computed by [`fk`](Self::fk):
     /// `linear` (3 × dof, row-major) is `∂p_B/∂q`, `angular` (3 × dof) the
     /// angular velocity of the link per unit joint velocity.
+    ///
+    /// # Panics
+    /// If `k` is not a frame of the chain (`k >= len()`), `frames` is
+    /// shorter than `k + 1`, or `linear` or `angular` is shorter than
+    /// `3 × dof`.
     pub fn jacobian(
         &self,
         frames: &[Isometry3<f64>],

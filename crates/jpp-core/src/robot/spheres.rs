@@ -209,11 +209,18 @@ impl TreePoints {
         if q.len() != n {
             return Err(Error::SizeMismatch { what: "joint vector".into(), expected: n, got: q.len() });
         }
-        if positions.len() != self.len() || jacobians.len() != self.len() * 3 * n {
+        if positions.len() != self.len() {
             return Err(Error::SizeMismatch {
-                what: "point outputs".into(),
+                what: "point positions".into(),
                 expected: self.len(),
                 got: positions.len(),
+            });
+        }
+        if jacobians.len() != self.len() * 3 * n {
+            return Err(Error::SizeMismatch {
+                what: "point Jacobians".into(),
+                expected: self.len() * 3 * n,
+                got: jacobians.len(),
             });
         }
         jacobians.fill(0.0);
@@ -281,8 +288,34 @@ impl SphereSet {
 
 /// Points sampled on the surfaces of a link's primitives, about `spacing`
 /// apart (metres), in the link frame: box faces on a grid, cylinder sides
-/// on rings and their end caps, spheres on latitude rings.
-pub fn surface_points(shapes: &[(Isometry3<f64>, Geometry)], spacing: f64) -> Vec<Point3<f64>> {
+/// on rings (and a point at the centre of each end), spheres on latitude
+/// rings. Meshes get none.
+///
+/// # Errors
+/// [`Error::InvalidInput`] for a `spacing` that is not finite and > 0, or
+/// so fine that a dimension of a shape would take more than 10⁴ points.
+pub fn surface_points(shapes: &[(Isometry3<f64>, Geometry)], spacing: f64) -> Result<Vec<Point3<f64>>> {
+    const MAX_STEPS: f64 = 1e4;
+    if !(spacing.is_finite() && spacing > 0.0) {
+        return Err(Error::InvalidInput(format!("surface point spacing must be finite and > 0, got {spacing}")));
+    }
+    let widest = shapes
+        .iter()
+        .map(|(_, g)| match *g {
+            Geometry::Box { half_extents: h } => 2.0 * h.max(),
+            Geometry::Cylinder { radius, length } | Geometry::Capsule { radius, length } => {
+                length.max(std::f64::consts::TAU * radius)
+            }
+            Geometry::Sphere { radius } => std::f64::consts::TAU * radius,
+            Geometry::Mesh { .. } => 0.0,
+        })
+        .fold(0.0, f64::max);
+    if widest / spacing > MAX_STEPS {
+        return Err(Error::InvalidInput(format!(
+            "surface point spacing {spacing} m is too fine for shapes {widest} m across (more than {MAX_STEPS:.0e} \
+             points along one of them)"
+        )));
+    }
     let steps = |len: f64| ((len / spacing).ceil() as usize).max(1);
     let mut out = Vec::new();
     for (x, g) in shapes {
@@ -337,5 +370,5 @@ pub fn surface_points(shapes: &[(Isometry3<f64>, Geometry)], spacing: f64) -> Ve
             Geometry::Mesh { .. } => {}
         }
     }
-    out
+    Ok(out)
 }

@@ -115,7 +115,11 @@ fn check_bounds(what: &str, lower: &[f64], upper: &[f64], expected: usize) -> Re
             return Err(Error::SizeMismatch { what: format!("{what}: {name}"), expected, got: v.len() });
         }
     }
-    match lower.iter().zip(upper).position(|(l, u)| l.is_nan() || u.is_nan() || l > u) {
+    // (A lower bound of +∞ or an upper of −∞ is met by no number: such an
+    // equality would read c − ∞ and make the solve NaN.)
+    let bad =
+        |(l, u): (&f64, &f64)| l.is_nan() || u.is_nan() || l > u || *l == f64::INFINITY || *u == f64::NEG_INFINITY;
+    match lower.iter().zip(upper).position(bad) {
         Some(index) => {
             Err(Error::InvalidBounds { what: what.to_string(), index, lower: lower[index], upper: upper[index] })
         }
@@ -186,7 +190,10 @@ impl Problem {
 
     /// Changes the bounds of a constraint.
     pub fn set_constraint_bounds(&mut self, id: ConstraintId, lower: &[f64], upper: &[f64]) -> Result<()> {
-        let b = &mut self.constraints[id.0];
+        let count = self.constraints.len();
+        let b = self.constraints.get_mut(id.0).ok_or_else(|| {
+            Error::InvalidInput(format!("constraint id {} is not one of this problem's {count} constraints", id.0))
+        })?;
         check_bounds(&b.name, lower, upper, b.lower.len())?;
         b.lower = lower.to_vec();
         b.upper = upper.to_vec();

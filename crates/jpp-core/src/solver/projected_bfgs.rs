@@ -149,6 +149,9 @@ fn finite(f: f64, g: &[f64]) -> bool {
 /// Minimises `f` over `lower ≤ x ≤ upper` from `x0` (projected into the box).
 /// `f(x, grad)` returns the value and writes the gradient. Bounds must be
 /// checked by the caller (`lower ≤ upper`, no NaN).
+///
+/// # Panics
+/// If `lower` or `upper` is not as long as `x0`.
 pub fn minimize_box(
     mut f: impl FnMut(&[f64], &mut [f64]) -> f64,
     x0: &[f64],
@@ -157,6 +160,12 @@ pub fn minimize_box(
     opts: &BoxOptions,
 ) -> BoxResult {
     let n = x0.len();
+    assert!(
+        lower.len() == n && upper.len() == n,
+        "minimize_box: {n} variables, {} lower and {} upper bounds",
+        lower.len(),
+        upper.len()
+    );
     let mut x: Vec<f64> = x0.iter().zip(lower.iter().zip(upper)).map(|(x, (&l, &u))| x.clamp(l, u)).collect();
     let mut g = vec![0.0; n];
     let mut fx = f(&x, &mut g);
