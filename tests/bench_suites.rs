@@ -196,3 +196,21 @@ fn a_bench_with_networks_from_a_directory_plans_as_the_bundled_ones_do() {
     let err = Bench::with_models(std::path::Path::new("no/such/models")).err().unwrap().to_string();
     assert!(err.contains("grasp_prior.json"), "{err}");
 }
+
+#[test]
+fn a_step_the_planner_refuses_with_an_error_fails_alone() {
+    // Clouds the planner cannot use (here: a voxel budget no scene fits;
+    // in the suites, a target hidden behind clutter) fail that step with
+    // the planner's message, instead of ending the whole benchmark.
+    let mut bench = Bench::bundled().unwrap();
+    bench.options.scene.max_voxels = 10;
+    let r = bench.run_trial(Suite::UnreachableTarget, 0, 11, PlannerKind::Joint).unwrap();
+    let [s] = &r.steps[..] else { panic!("{:?}", r.steps) };
+    assert_eq!((s.plan_status.as_str(), s.place_success, s.grasp_success), ("error", false, false), "{s:?}");
+    assert!(s.failure.starts_with("no plan (error): ") && s.failure.contains("max_voxels"), "{}", s.failure);
+    let (_, traces) = bench.trace_trial(Suite::UnreachableTarget, 0, 11, PlannerKind::Joint).unwrap();
+    assert!(traces.is_empty());
+    // The report counts it as a step without a plan.
+    let summaries = summarise(&[r]);
+    assert_eq!((summaries[0].attempted, summaries[0].grasps, summaries[0].places), (1, 0, 0), "{:?}", summaries[0]);
+}

@@ -116,8 +116,10 @@ pub struct StepRecord {
     /// How far the object moved in the hand between the lift and the end
     /// of the transfer (metres; None if it got no further than the grasp).
     pub in_hand_shift: Option<f64>,
-    /// How far the object's centre sat, after the lift, from where the plan
-    /// put it in the palm (metres; the closing fingers and the lift move it).
+    /// How far the object's frame sat, after the lift, from where the plan
+    /// put it in the palm (metres; the closing fingers and the lift move
+    /// it). The frame's origin is the library object's base centre, not
+    /// its centre: an object tipped in the hand moves the two differently.
     #[serde(default)]
     pub grasp_offset: Option<f64>,
     /// How far the object was from its planned position just before the
@@ -138,6 +140,29 @@ pub struct StepRecord {
     pub object_clearance: Option<f64>,
     /// Plan time per stage (seconds): sdf, priors, solve, motion, total.
     pub plan_seconds: [f64; 5],
+}
+
+impl StepRecord {
+    /// A step the planner refused with an error (clouds it cannot use):
+    /// `plan_status` `error`, the error as its failure, nothing executed.
+    fn refused(object: &str, e: &jpp_core::Error, start: Instant) -> Self {
+        Self {
+            object: object.into(),
+            plan_status: "error".into(),
+            grasp_success: false,
+            place_success: false,
+            likelihood: 0.0,
+            planned_likelihood: 0.0,
+            grasp_probability: f64::NAN,
+            failure: format!("no plan (error): {}", short(&e.to_string())),
+            in_hand_shift: None,
+            grasp_offset: None,
+            release_error: None,
+            com_in_palm: None,
+            object_clearance: None,
+            plan_seconds: [0.0, 0.0, 0.0, 0.0, start.elapsed().as_secs_f64()],
+        }
+    }
 }
 
 /// A number, or NaN for null: what serde_json writes for a NaN, read back.
@@ -434,7 +459,13 @@ fn likelihood(cost: &dyn PlaceCost, task: &Task, model: &SceneModel, t: &Isometr
         Task::Pack => cost.eval(&pose, &[], &mut PoseGradient::default()),
         _ => 0.0,
     };
-    (-cost.alpha() * (h - base).max(0.0)).exp()
+    likelihood_of(cost.alpha(), h - base)
+}
+
+/// `exp(−α · max(cost, 0))`, and 0 for a cost that is not a number (where
+/// `max` would make it 0, and the likelihood a perfect 1).
+fn likelihood_of(alpha: f64, cost: f64) -> f64 {
+    if cost.is_nan() { 0.0 } else { (-alpha * cost.max(0.0)).exp() }
 }
 
 /// The likelihood at the executed pose `moved` of `model`'s object, with
@@ -520,7 +551,9 @@ impl Bench {
 
     /// [`run_trial`](Self::run_trial), also handing back each step's plan
     /// and execution: what the `trace_trial` example prints, to find out
-    /// why one step ended as it did.
+    /// why one step ended as it did. A step the planner refused with an
+    /// error (recorded as `plan_status` `error`) has no plan, and no trace:
+    /// it is the last step, and the traces end before it.
     pub fn trace_trial(
         &self,
         suite: Suite,
@@ -554,17 +587,27 @@ impl Bench {
             // with the clouds (the scene's SDFs are built in it).
             let clouds = observe(&scene, id, "place", observe_seed(seed, k, step))?;
             let start = Instant::now();
-            let m = match model.take() {
-                None => SceneModel::build(&clouds, &self.options.scene)?,
-                Some(mut m) => {
-                    m.replace_pick(&clouds)?;
-                    m
+            let i = scene.object_index(id).ok_or_else(|| Error::Invalid(format!("no object {id}")))?;
+            // What the planner refuses (clouds it cannot use: the target
+            // hidden behind clutter, too few points of it) fails this step,
+            // as a robot's planner would, not the whole benchmark.
+            let built = match model.take() {
+                None => SceneModel::build(&clouds, &self.options.scene),
+                Some(mut m) => m.replace_pick(&clouds).map(|()| m),
+            };
+            let planned = built.and_then(|m| {
+                let plan = self.planner.plan_in(m.clone(), task, kind, &self.options, start)?;
+                Ok((m, plan))
+            });
+            let (m, plan) = match planned {
+                Ok(mp) => mp,
+                Err(e) => {
+                    record.steps.push(StepRecord::refused(&scene.objects[i].object.name, &e, start));
+                    break;
                 }
             };
             let cost = task.cost(&m);
             let seen_clutter = seen_clutter.get_or_insert_with(|| m.clutter.clone());
-            let plan = self.planner.plan_in(m.clone(), task, kind, &self.options, start)?;
-            let i = scene.object_index(id).ok_or_else(|| Error::Invalid(format!("no object {id}")))?;
             let mut rec = StepRecord {
                 object: scene.objects[i].object.name.clone(),
                 plan_status: plan.status.name().into(),
@@ -699,6 +742,14 @@ mod tests {
     /// judged against the same block 4 cm off, where a planner may have
     /// believed it was, it also pays the centring term, ½·k·(4 cm)² with
     /// k = 100, α = 10: a likelihood exp(−0.8) times as high.
+    #[test]
+    fn a_cost_that_is_not_a_number_has_likelihood_zero_not_one() {
+        assert_eq!(likelihood_of(2.0, f64::NAN), 0.0);
+        assert_eq!(likelihood_of(2.0, -0.3), 1.0);
+        assert!((likelihood_of(2.0, 0.5) - (-1.0f64).exp()).abs() < 1e-15);
+        assert_eq!(likelihood_of(2.0, f64::INFINITY), 0.0);
+    }
+
     #[test]
     fn a_stacked_block_is_judged_against_where_the_block_below_is() {
         let (scene, steps) = trial_scene(Suite::Stack, 0, 3).unwrap();

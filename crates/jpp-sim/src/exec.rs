@@ -517,9 +517,11 @@ fn grasp_motion(
         Some(limit) => {
             let felt = std::cell::Cell::new(0.0);
             let a = (sim.params().dt / FORCE_FILTER_SECONDS).min(1.0);
+            // (The palm on a table makes no force in rapier; a real one
+            // would push back at once.)
             drive_until(sim, &aim, seconds, every, w, &|s| {
                 felt.set(felt.get() + a * (s.hand_contact_force() - felt.get()));
-                felt.get() > limit
+                felt.get() > limit || s.palm_in_a_table().is_some()
             })
         }
         None => drive_until(sim, &aim, seconds, every, w, &|s| s.hand_in_contact()),
@@ -557,11 +559,12 @@ fn grasp_motion(
         _ => f64::INFINITY,
     };
     let in_hand = sim.hand_touches(obj);
-    let reason = if rise < th.min_lift_fraction * th.lift_height {
+    // (Each test is written so that a NaN, from a physics blow-up, fails.)
+    let reason = if !(rise >= th.min_lift_fraction * th.lift_height) {
         format!("object rose {:.3} m of the {:.3} m lift", rise, th.lift_height)
     } else if !in_hand || sim.on_a_table(obj) {
         "object is not held in the hand".to_string()
-    } else if slip > th.max_slip {
+    } else if !(slip <= th.max_slip) {
         format!("object slid {slip:.3} m in the hand")
     } else {
         String::new()
@@ -742,7 +745,19 @@ pub struct ArmReport {
     /// The phases (as in [`PhaseRecord`]) in which those checks were, in order.
     #[serde(default)]
     pub unreachable_in: Vec<String>,
+    /// The deepest the palm was in a table at a check (m; 0 if it never
+    /// touched one). Deeper than [`PALM_TABLE_DEPTH`] it is a collision,
+    /// `("palm", table)` in `collisions`.
+    #[serde(default)]
+    pub palm_in_table: f64,
 }
+
+/// How deep the palm may be in a table before that counts as a collision
+/// of the hand with it (m). The guarded motions stop at the palm's first
+/// touch, a fraction of a millimetre deep; deeper, the palm (kinematic in
+/// the simulation, which rapier lets pass through the fixed tables) has
+/// been driven into the table, where a real one would have hit it.
+pub const PALM_TABLE_DEPTH: f64 = 0.005;
 
 /// Where the palm and the moved object were at the end of a phase.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -804,6 +819,7 @@ pub fn judge_place(
             }
         })
         .collect();
+    // (Each test is written so that a NaN, from a physics blow-up, fails.)
     let reason = if !resting {
         let why = if !on_table {
             "it touches neither a table nor another object".to_string()
@@ -813,13 +829,13 @@ pub fn judge_place(
             format!("it still moves at {speed:.2} m/s")
         };
         format!("object is not resting: {why}")
-    } else if position_error > th.place_tolerance {
+    } else if !(position_error <= th.place_tolerance) {
         format!("object is {position_error:.3} m from its planned position")
-    } else if tilt_deg > th.max_tilt_deg {
+    } else if !(tilt_deg <= th.max_tilt_deg) {
         format!("object is tilted {tilt_deg:.1}° from its planned orientation")
-    } else if let Some(c) = clutter.iter().find(|c| c.tilt_deg > th.max_tilt_deg) {
+    } else if let Some(c) = clutter.iter().find(|c| !(c.tilt_deg <= th.max_tilt_deg)) {
         format!("clutter object {:?} tipped {:.1}°", c.id, c.tilt_deg)
-    } else if let Some(c) = clutter.iter().find(|c| c.shift > th.max_clutter_shift) {
+    } else if let Some(c) = clutter.iter().find(|c| !(c.shift <= th.max_clutter_shift)) {
         format!("clutter object {:?} moved {:.3} m", c.id, c.shift)
     } else {
         String::new()
@@ -851,6 +867,12 @@ impl Watch for ArmWatch<'_> {
 
     fn see(&mut self, sim: &SimWorld, palm: &Isometry3<f64>) {
         self.report.checks += 1;
+        if let Some((table, depth)) = sim.palm_in_a_table() {
+            self.report.palm_in_table = self.report.palm_in_table.max(depth);
+            if depth > PALM_TABLE_DEPTH {
+                self.pairs.insert(("palm".into(), self.scene.tables[table].name.clone()));
+            }
+        }
         let target = self.base.inverse() * palm;
         match self.arm.ik(&target, &self.q) {
             Some(q) => self.q = q,

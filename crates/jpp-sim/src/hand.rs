@@ -75,7 +75,9 @@ impl HandModel {
         let palm_name = format!("{prefix}palm");
         let palm = model.link(&palm_name)?;
         let mut fingers = Vec::new();
-        let mut preshape_limits = [0.0, 0.0];
+        // The preshape's limits: the first finger that has one (its joint,
+        // or the joint it mimics, is the chain's first variable).
+        let mut preshape_limits: Option<[f64; 2]> = None;
         for k in 1.. {
             let (pn, dn) = (format!("{prefix}proximal_{k}"), format!("{prefix}distal_{k}"));
             let Ok(p) = model.link(&pn) else { break };
@@ -89,8 +91,8 @@ impl HandModel {
             }
             let flex = joint_of(model, p)?;
             let dist = joint_of(model, d)?;
-            if chain.dof() == 2 && k == 1 {
-                preshape_limits = [chain.lower()[0], chain.upper()[0]];
+            if chain.dof() == 2 && preshape_limits.is_none() {
+                preshape_limits = Some([chain.lower()[0], chain.upper()[0]]);
             }
             let ratio = dist.mimic.map_or(1.0, |m| m.multiplier);
             fingers.push(FingerModel {
@@ -108,6 +110,7 @@ impl HandModel {
         if fingers.is_empty() {
             return Err(Error::Invalid(format!("robot {:?} has no links named {prefix}proximal_1", model.name)));
         }
+        let preshape_limits = preshape_limits.unwrap_or([0.0, 0.0]);
         Ok(Self { palm: model.links[palm].collision.clone(), fingers, preshape_limits })
     }
 }

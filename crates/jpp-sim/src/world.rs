@@ -15,7 +15,8 @@ use rapier3d::dynamics::{
     GenericJointBuilder, ImpulseJointHandle, JointAxesMask, JointAxis, MotorModel, RigidBodyBuilder, RigidBodyHandle,
 };
 use rapier3d::geometry::{
-    ColliderBuilder, ColliderHandle, ContactManifold, Group, InteractionGroups, InteractionTestMode,
+    ActiveCollisionTypes, ColliderBuilder, ColliderHandle, ContactManifold, Group, InteractionGroups,
+    InteractionTestMode,
 };
 use rapier3d::math::{Rotation as RRot, Vector as RVec};
 use rapier3d::pipeline::PhysicsWorld;
@@ -47,7 +48,8 @@ pub struct SimParams {
     /// Natural frequency of contacts (Hz; rapier's default is 30).
     pub contact_frequency: f64,
     /// Extra solver iterations for the finger links (their joints carry
-    /// the object's weight to the kinematic palm).
+    /// the object's weight to the kinematic palm), and for every object
+    /// body (a held one is in those contacts).
     pub finger_extra_iterations: usize,
     /// Solve friction in rapier's position-correction (bias) pass too.
     /// rapier 0.36 leaves it out by default, for tall stacks; then a held
@@ -136,7 +138,10 @@ struct FingerBodies {
 struct HandBodies {
     palm: RigidBodyHandle,
     fingers: Vec<FingerBodies>,
+    /// The palm's, then the fingers'.
     colliders: Vec<ColliderHandle>,
+    /// How many of `colliders` are the palm's.
+    palm_colliders: usize,
 }
 
 /// A scene in rapier, with an optional hand.
@@ -257,11 +262,18 @@ impl SimWorld {
         let w = &mut self.world;
         let palm_body = w.insert_body(RigidBodyBuilder::kinematic_position_based().pose(to_rapier(palm)));
         let mut colliders = Vec::new();
+        // rapier computes no contacts between a kinematic body and a fixed
+        // one by default: without these types the palm would pass through
+        // a table unseen. They add contacts to detect, not forces (neither
+        // body moves for the solver).
+        let palm_types = ActiveCollisionTypes::default() | ActiveCollisionTypes::KINEMATIC_FIXED;
         for (x, g) in &hand.palm {
             let c = geometry_collider(g)?;
             let local = to_rapier(x) * c.position;
-            colliders.push(w.insert_collider(c.position(local).collision_groups(hand_groups), Some(palm_body)));
+            let c = c.position(local).collision_groups(hand_groups).active_collision_types(palm_types);
+            colliders.push(w.insert_collider(c, Some(palm_body)));
         }
+        let palm_colliders = colliders.len();
         let mut fingers = Vec::new();
         for f in &hand.fingers {
             let links = [(&f.proximal, f.flex_axis, f.flex_limits), (&f.distal, f.distal_axis, f.distal_limits)];
@@ -315,7 +327,7 @@ impl SimWorld {
                 flex_frames: (x_pp * a, a),
             });
         }
-        self.hand = Some(HandBodies { palm: palm_body, fingers, colliders });
+        self.hand = Some(HandBodies { palm: palm_body, fingers, colliders, palm_colliders });
         Ok(())
     }
 
@@ -467,12 +479,44 @@ impl SimWorld {
         h.colliders.iter().any(|&c| self.world.narrow_phase.contact_pairs_with(c).any(touching))
     }
 
+    /// How deep the palm is in a table, and in which (its index in the
+    /// scene's tables), where it is deepest: `None` while it touches none
+    /// (see [`hand_touches_a_table`](Self::hand_touches_a_table)).
+    /// The depth is the shapes' penetration (parry's contact query: the
+    /// least distance that separates them). The narrow phase's own contact
+    /// points are not used for it: for the palm's cylinder in a table's
+    /// thin box they can give the depth out through the table's bottom.
+    pub fn palm_in_a_table(&self) -> Option<(usize, f64)> {
+        let h = self.hand.as_ref()?;
+        let colliders = &self.world.colliders;
+        let mut deepest: Option<(usize, f64)> = None;
+        for palm in h.colliders[..h.palm_colliders].iter().filter_map(|&c| colliders.get(c)) {
+            for (table, t) in self.tables.iter().enumerate().filter_map(|(i, &c)| Some((i, colliders.get(c)?))) {
+                let contact = rapier3d::parry::query::contact(
+                    palm.position(),
+                    palm.shape(),
+                    t.position(),
+                    t.shape(),
+                    TOUCH_DISTANCE as f32,
+                );
+                if let Ok(Some(c)) = contact {
+                    let depth = -(c.dist as f64);
+                    if deepest.is_none_or(|(_, d)| depth > d) {
+                        deepest = Some((table, depth));
+                    }
+                }
+            }
+        }
+        deepest
+    }
+
     /// The contact force on the hand from objects and tables in the last
     /// step (N): the sum of the magnitudes of its contacts' normal impulses
     /// over the time step. Unlike a wrist sensor's net force, a squeeze
     /// adds up instead of cancelling; on an approach, before the fingers
-    /// close, it is the push back. The kinematic palm has no contacts with
-    /// the fixed tables in rapier: only the fingers feel a table.
+    /// close, it is the push back. The kinematic palm meeting a fixed table
+    /// makes no impulse in rapier (neither moves): that contact is in
+    /// [`palm_in_a_table`](Self::palm_in_a_table), not in this force.
     pub fn hand_contact_force(&self) -> f64 {
         let Some(h) = &self.hand else { return 0.0 };
         let impulse: f64 = h

@@ -50,11 +50,12 @@ fn scene_render_label_execute_round_trip() {
     std::fs::write(
         &req,
         // Side grasps from +x, pinching along y: palm face 4 cm from the
-        // can's axis, and 22 cm (out of reach); then the first again.
+        // can's axis, and 22 cm (out of reach); then the first again. At
+        // 7 cm up the palm (6.2 cm in radius) clears the table.
         r#"{"object": "soup_can", "grasps": [
-            {"palm": {"position": [0.115, 0.0, 0.05], "orientation": [0.0, 0.7071067811865476, 0.7071067811865476, 0.0]}},
-            {"palm": {"position": [0.3, 0.0, 0.05], "orientation": [0.0, 0.7071067811865476, 0.7071067811865476, 0.0]}},
-            {"palm": {"position": [0.115, 0.0, 0.05], "orientation": [0.0, 0.7071067811865476, 0.7071067811865476, 0.0]}}]}"#,
+            {"palm": {"position": [0.115, 0.0, 0.07], "orientation": [0.0, 0.7071067811865476, 0.7071067811865476, 0.0]}},
+            {"palm": {"position": [0.3, 0.0, 0.07], "orientation": [0.0, 0.7071067811865476, 0.7071067811865476, 0.0]}},
+            {"palm": {"position": [0.115, 0.0, 0.07], "orientation": [0.0, 0.7071067811865476, 0.7071067811865476, 0.0]}}]}"#,
     )
     .unwrap();
     let (ok, out, err) = jpp_sim(&["label", req.to_str().unwrap()]);

@@ -70,10 +70,16 @@ fn grasp_across_the_widest_side_fails() {
 fn side_grasp_of_a_can_succeeds_and_a_far_one_fails() {
     let (hand, reach, opts) = setup();
     let can = ycb_like().into_iter().find(|o| o.name == "soup_can").unwrap();
-    let g = side_grasp(&reach, [0.0, 0.0], 0.05, 0.0, 0.04, 0.0);
+    // 7 cm up: the palm (a cylinder of 6.2 cm radius about the approach)
+    // clears the table. At 5 cm it starts 1.2 cm into it, and the guarded
+    // approach does not move.
+    let g = side_grasp(&reach, [0.0, 0.0], 0.07, 0.0, 0.04, 0.0);
     let out = label_grasp(&hand, &can, &Pose::default(), &g, &opts).unwrap();
     assert!(out.success, "{out:?}");
-    let far = side_grasp(&reach, [0.0, 0.0], 0.05, 0.0, 0.15, 0.0);
+    let low = side_grasp(&reach, [0.0, 0.0], 0.05, 0.0, 0.04, 0.0);
+    let out = label_grasp(&hand, &can, &Pose::default(), &low, &opts).unwrap();
+    assert!(!out.success, "{out:?}");
+    let far = side_grasp(&reach, [0.0, 0.0], 0.07, 0.0, 0.15, 0.0);
     let out = label_grasp(&hand, &can, &Pose::default(), &far, &opts).unwrap();
     assert!(!out.success, "{out:?}");
 }
@@ -198,4 +204,38 @@ fn the_hand_feels_the_weight_of_a_cube_resting_on_its_palm() {
     }
     let weight = cube.mass * 9.81;
     assert!((mean - weight).abs() < 0.1 * weight, "felt {mean:.3} N, the cube weighs {weight:.3} N");
+}
+
+/// The kinematic palm and a fixed table: rapier computes no contact
+/// between them by default, so a palm driven into a table went unseen.
+#[test]
+fn the_palm_in_a_table_is_seen_and_measured() {
+    use jpp_sim::scene::{Scene, Table};
+    use jpp_sim::world::{SimParams, SimWorld};
+    use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+    let (hand, _, _) = setup();
+    let floor = Table { name: "floor".into(), centre: [0.0, 0.0], size: [1.0, 1.0], height: 0.0, friction: 0.8 };
+    let scene = Scene { robot_base: Pose::default(), tables: vec![floor], objects: vec![], target: None };
+    // The palm facing down (approach along −z), its frame `z` above the
+    // table top. The bundled palm is a cylinder from 0 to 7.5 cm along the
+    // approach (origin 0.0375, length 0.075): its end is 0.075 − z deep.
+    let depth_at = |z: f64| {
+        let palm = Isometry3::from_parts(
+            Vector3::new(0.0, 0.0, z).into(),
+            UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f64::consts::FRAC_PI_2),
+        );
+        let mut sim = SimWorld::new(&scene, &SimParams::default()).unwrap();
+        sim.add_hand(&hand, &palm, 0.0).unwrap();
+        sim.step();
+        sim.palm_in_a_table().map(|(table, d)| {
+            assert_eq!(table, 0);
+            assert!(sim.hand_touches_a_table() && sim.hand_in_contact());
+            d
+        })
+    };
+    assert_eq!(depth_at(0.2), None, "the palm 12.5 cm above the table touches it");
+    for z in [0.06, 0.04] {
+        let d = depth_at(z).unwrap_or_else(|| panic!("the palm {} m into the table was not seen", 0.075 - z));
+        assert!((d - (0.075 - z)).abs() < 1e-3, "{d} m deep, put {} m in", 0.075 - z);
+    }
 }

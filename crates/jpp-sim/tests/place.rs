@@ -538,3 +538,23 @@ fn looking_at_the_object_in_the_hand_puts_it_where_the_plan_has_it() {
     let (capped, capped_error) = believed_aside(0.01);
     assert_eq!(capped_error, plain_error, "{capped:?}");
 }
+
+#[test]
+fn a_transfer_that_drives_the_palm_into_the_table_is_a_collision() {
+    // The clear plan with a via point halfway, its palm 3 cm into the place
+    // table (the held box first): a real palm would hit the table there.
+    let s = pick_and_place_scene();
+    let clear = plan(vec![]);
+    let Waypoint::Palm { palm: place } = clear.place else { unreachable!() };
+    // The palm points down at the place; the bundled palm is a cylinder
+    // from 0 to 7.5 cm along the approach, so with its frame 4.5 cm up its
+    // end is 3 cm into the table top (at z 0).
+    let mut low = place.iso();
+    low.translation.vector += Vector3::new(0.02, 0.0, 0.045 - low.translation.z);
+    let out = run(&s, &plan(vec![Waypoint::Palm { palm: Pose::from_iso(&low) }]));
+    assert!(!out.success);
+    assert!(out.arm.collisions.contains(&("palm".to_string(), "place".to_string())), "{:?}", out.arm);
+    assert!(out.arm.palm_in_table > jpp_sim::exec::PALM_TABLE_DEPTH, "{:?}", out.arm);
+    // The clear plan: the palm never nears a table.
+    assert_eq!(run(&s, &clear).arm.palm_in_table, 0.0);
+}
