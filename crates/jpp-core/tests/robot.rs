@@ -274,6 +274,12 @@ fn urdf_errors_name_the_file_and_element() {
     );
     let err = RobotModel::from_urdf_str(&cyclic, None, &[]).unwrap_err().to_string();
     assert!(err.contains("cycle"), "{err}");
+    // A revolute joint without <limit>: urdf-rs reads limits [0, 0] (the
+    // joint frozen); refused by name, as urdfdom refuses it.
+    let unlimited = "<robot name='x'><link name='a'/><link name='b'/><joint name='j' type='revolute'>\
+                     <parent link='a'/><child link='b'/><axis xyz='0 0 1'/></joint></robot>";
+    let err = RobotModel::from_urdf_str(unlimited, None, &[]).unwrap_err().to_string();
+    assert!(err.contains("joint 'j'") && err.contains("no <limit>"), "{err}");
     // A chain with no joint has nothing for IK to move: an error, not a panic.
     let still = Chain::new(&m, "iiwa_link_3", "iiwa_link_3").unwrap();
     let e = solve_ik(&still, &IkTarget::position(Point3::new(0.5, 0.0, 0.5)), &[], &IkOptions::default());

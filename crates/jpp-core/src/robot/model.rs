@@ -202,6 +202,17 @@ impl RobotModel {
             let a = Vector3::new(j.axis.xyz[0], j.axis.xyz[1], j.axis.xyz[2]);
             let axis = Unit::try_new(a, 1e-12)
                 .ok_or_else(|| Error::urdf(source, &format!("joint '{}'", j.name), "zero axis"))?;
+            // urdf-rs reads a missing <limit> as all zeros (a present one
+            // needs its velocity): refused, as urdfdom refuses it, rather
+            // than a joint frozen at 0.
+            let no_limit = j.limit == urdf_rs::JointLimit::default();
+            if no_limit && matches!(kind, JointKind::Revolute | JointKind::Prismatic) {
+                return Err(Error::urdf(
+                    source,
+                    &format!("joint '{}'", j.name),
+                    "is revolute or prismatic but has no <limit> (a joint without limits is continuous)",
+                ));
+            }
             let (lower, upper) = match kind {
                 JointKind::Continuous => (f64::NEG_INFINITY, f64::INFINITY),
                 JointKind::Fixed => (0.0, 0.0),
