@@ -553,6 +553,18 @@ fn bad_clouds_are_errors_and_an_object_out_of_reach_is_unreachable() {
         (PlannerOptions { grasp_samples: 1 << 40, ..PlannerOptions::default() }, "grasp_samples"),
         // A backoff of 1000 km walked in 5 mm steps per sample: a hang.
         (PlannerOptions { grasp_backoff: 1e6, ..PlannerOptions::default() }, "grasp_backoff must be at most"),
+        // A percentage for a probability: no grasp can meet it.
+        (PlannerOptions { min_grasp_probability: 60.0, ..PlannerOptions::default() }, "a probability below 1"),
+        // A motion step no search could take across the arm's limits: a hang, before.
+        (
+            PlannerOptions {
+                motion: jpp_core::motion::MotionOptions { step: 1e-9, ..Default::default() },
+                ..PlannerOptions::default()
+            },
+            "too fine",
+        ),
+        // A start of the wrong length: said so, not "outside the joint limits".
+        (PlannerOptions { start: Some(vec![0.0; 6]), ..PlannerOptions::default() }, "start configuration"),
         // Checked before the solve, not after it, when the motion is planned.
         (
             PlannerOptions {
@@ -633,4 +645,31 @@ fn a_custom_cost_steers_the_placement_and_a_deadline_times_out() {
     let p = Planner::bundled().unwrap().plan(&clouds, &Task::Pack, PlannerKind::Joint, &opts).unwrap();
     assert_eq!(p.status, PlanStatus::Timeout);
     assert!(p.reason.contains("deadline"), "{}", p.reason);
+}
+
+#[test]
+fn a_sequential_grasp_stage_cut_short_by_the_deadline_is_a_timeout() {
+    // No grasp is rated 0.999: sequential's grasp stage ends infeasible.
+    // Whatever the deadline, a plan reported infeasible must have ended
+    // within it; one that ran past it is a timeout (before, a grasp stage
+    // the deadline cut short came back "infeasible", a wrong reason).
+    let scene = bundled_scene();
+    let clouds = observe(&scene, "target", "place", 1).unwrap();
+    let planner = Planner::bundled().unwrap();
+    let strict = PlannerOptions { min_grasp_probability: 0.999, ..Default::default() };
+    let free = planner.plan(&clouds, &target(0.45, 0.3), PlannerKind::Sequential, &strict).unwrap();
+    assert_eq!(free.status, PlanStatus::Infeasible, "{}", free.reason);
+    assert!(free.reason.contains("no grasp met"), "{}", free.reason);
+    let mut in_solve = 0;
+    for share in [0.2, 0.4, 0.6, 0.8, 0.95] {
+        let d = std::time::Duration::from_secs_f64(free.timings.total * share);
+        let opts = PlannerOptions { deadline: Some(d), ..strict.clone() };
+        let p = planner.plan(&clouds, &target(0.45, 0.3), PlannerKind::Sequential, &opts).unwrap();
+        match p.status {
+            PlanStatus::Timeout => in_solve += (p.timings.solve > 0.0) as usize,
+            PlanStatus::Infeasible => assert!(p.timings.total <= d.as_secs_f64(), "{:?} past {d:?}", p.timings),
+            other => panic!("{other:?}: {}", p.reason),
+        }
+    }
+    println!("{in_solve} of 5 deadlines passed during the solve");
 }

@@ -501,11 +501,22 @@ fn check_problem(start: &[f64], goal: &[f64], lower: &[f64], upper: &[f64], opts
             return Err(Error::InvalidInput(format!("{what} is outside the joint limits: {q:?}")));
         }
     }
+    check_options(lower, upper, opts)
+}
+
+/// Checks `opts` for a search within `lower..=upper` (as [`rrt_connect`]
+/// and [`plan`] do): a step and edge resolution finite and > 0, and not so
+/// fine that one edge across the limits would take more than 10⁷ of them.
+///
+/// # Errors
+/// [`Error::InvalidOption`] for a non-positive or non-finite value,
+/// [`Error::InvalidInput`] for one too fine.
+pub fn check_options(lower: &[f64], upper: &[f64], opts: &MotionOptions) -> Result<()> {
     check_positive("step", opts.step)?;
     check_positive("edge_resolution", opts.edge_resolution)?;
     let widest = lower.iter().zip(upper).map(|(l, u)| u - l).fold(0.0, f64::max);
     check_fine_enough("edge_resolution", opts.edge_resolution, widest)?;
-    check_fine_enough("step", opts.step, widest * (n as f64).sqrt())
+    check_fine_enough("step", opts.step, widest * (lower.len() as f64).sqrt())
 }
 
 /// The most checks (or steps) one edge across the whole space may take:

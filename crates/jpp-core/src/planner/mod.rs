@@ -210,9 +210,11 @@ pub struct PlannerOptions {
     pub start: Option<Vec<f64>>,
     /// Seed of every random choice: the same seed gives the same plan.
     pub seed: u64,
-    /// Give up (status `timeout`) when a stage ends after this; each solve
-    /// also stops at its first outer iteration past it (a BFGS subproblem
-    /// and a motion search run to their end).
+    /// Give up (status `timeout`) when the grasp sampling or the solve
+    /// ends after this; each solve also stops at its first outer iteration
+    /// past it (a BFGS subproblem runs to its end). The motion stage is not
+    /// started after it, but one started before runs to its end, and its
+    /// plan is kept.
     pub deadline: Option<Duration>,
     /// How the scene is built.
     pub scene: SceneOptions,
@@ -368,6 +370,13 @@ impl PlannerOptions {
         ];
         if let Some((name, v)) = positive.iter().find(|c| !(c.1.is_finite() && c.1 > 0.0)) {
             return Err(Error::InvalidInput(format!("planner option {name} must be finite and > 0, got {v}")));
+        }
+        // (A probability: 1 or more no grasp meets; a percentage is a slip.)
+        if self.min_grasp_probability >= 1.0 {
+            return Err(Error::InvalidInput(format!(
+                "planner option min_grasp_probability is a probability below 1, got {}",
+                self.min_grasp_probability
+            )));
         }
         if !(self.prior_mass > 0.0 && self.prior_mass <= 1.0) {
             return Err(Error::InvalidInput(format!(
@@ -621,11 +630,21 @@ impl Planner {
         let mixture = self.model.prior(&encoding)?;
         let cost = task.cost(&scene);
         let home = opts.start.clone().unwrap_or_else(|| self.robot.home.clone());
+        let dof = self.robot.arm().dof();
+        if home.len() != dof {
+            return Err(Error::SizeMismatch { what: "start configuration".into(), expected: dof, got: home.len() });
+        }
         if !self.robot.within_limits(&home, 1e-9) {
             return Err(Error::InvalidInput("the start configuration is outside the joint limits".into()));
         }
         // Within them exactly (the motion planner allows no slack).
         let arm = self.robot.arm();
+        // A motion step too fine for these limits, refused before the
+        // solve rather than after it.
+        if opts.plan_motion {
+            crate::motion::check_options(arm.lower(), arm.upper(), &opts.motion)
+                .map_err(|e| Error::InvalidInput(format!("planner option motion: {e}")))?;
+        }
         let home: Vec<f64> =
             home.iter().zip(arm.lower().iter().zip(arm.upper())).map(|(q, (l, u))| q.clamp(*l, *u)).collect();
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(opts.seed);
@@ -682,6 +701,11 @@ impl Planner {
                 plan.reason = reason;
                 plan.starts = starts;
                 plan.timings.total = start.elapsed().as_secs_f64();
+                // A stage cut short by the deadline (sequential's grasp
+                // stage, say) is a timeout, as after a solution.
+                if timed_out(&mut plan) {
+                    return Ok((plan, None));
+                }
                 // No placement: a narrower clearance leaves more room. (An
                 // infeasible grasp stage, sequential's, it does not change.)
                 let narrower_may_help = status == PlanStatus::Unreachable;

@@ -104,9 +104,10 @@ pub struct Segment {
 pub struct Timings {
     /// Building SDFs and the object model.
     pub sdf: f64,
-    /// Network encoding, grasp samples, IK and footprint prior.
+    /// Network encoding, grasp samples, their back-off and IK.
     pub priors: f64,
-    /// The optimisation.
+    /// The optimisation, with the footprint prior of the placements it
+    /// starts from (computed per grasp, inside each planner's solve).
     pub solve: f64,
     /// Motion planning.
     pub motion: f64,

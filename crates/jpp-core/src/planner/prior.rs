@@ -235,20 +235,25 @@ pub(crate) fn at_contact(
     const STEP: f64 = 0.005;
     let mut lo = 0.0;
     let mut t = STEP;
-    while t <= max_back + 1e-12 {
-        if margin(t) >= 0.0 {
+    loop {
+        // The last step ends at `max_back` itself (below one step, or
+        // between two), as "at most this far" says.
+        let t_here = if t <= max_back + 1e-12 { t } else { max_back };
+        if margin(t_here) >= 0.0 {
             // Bisect to 0.3 mm, keeping the clear end.
-            let mut hi = t;
+            let mut hi = t_here;
             while hi - lo > 3e-4 {
                 let mid = 0.5 * (lo + hi);
                 if margin(mid) >= 0.0 { hi = mid } else { lo = mid }
             }
             return Some(back(hi));
         }
-        lo = t;
+        if t_here >= max_back - 1e-12 {
+            return None;
+        }
+        lo = t_here;
         t += STEP;
     }
-    None
 }
 
 #[cfg(test)]
@@ -329,5 +334,14 @@ mod tests {
         assert_eq!(at_contact(&sh, &above, &local, 0.0, 0.3), Some(above));
         // Too little room to back off: none.
         assert_eq!(at_contact(&sh, &palm, &local, 0.0, first * 0.5), None);
+        // Room that ends between two 5 mm steps, or below the first: the
+        // last step is `max_back` itself, so a limit just past the clear
+        // offset backs off to it, whatever the step.
+        for extra in [0.0005, 0.002] {
+            let limit = first + extra;
+            let x = at_contact(&sh, &palm, &local, 0.0, limit).unwrap_or_else(|| panic!("none within {limit:.4} m"));
+            let d = x.translation.z - palm.translation.z;
+            assert!(d <= limit + 1e-12 && clearance(&sh, &x, &local) >= 0.0, "{d} within {limit}");
+        }
     }
 }
