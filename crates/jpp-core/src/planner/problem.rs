@@ -876,11 +876,27 @@ pub(crate) mod tests {
         let n = p.num_vars();
         let mut rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(3);
         let (lo, hi) = (p.lower().to_vec(), p.upper().to_vec());
-        for trial in 0..3 {
-            let z: Vec<f64> = (0..n).map(|i| rng.random_range(lo[i] * 0.5..hi[i] * 0.5)).collect();
+        let rows = p.num_constraint_rows();
+        // Three random configurations, and three where some clearance row
+        // is inside its SDF's band (a slope), where random ones seldom are:
+        // most put the hand and the object far from everything.
+        let draw = |rng: &mut rand::rngs::Xoshiro256PlusPlus| -> Vec<f64> {
+            (0..n).map(|i| rng.random_range(lo[i] * 0.5..hi[i] * 0.5)).collect()
+        };
+        let sloped = |z: &[f64]| {
+            let (mut v, mut jac) = (vec![0.0; rows], faer::Mat::zeros(rows, n));
+            p.eval_constraints(z, &mut v, &mut jac).unwrap();
+            (0..rows)
+                .any(|r| p.row_name(r).unwrap().0.contains("clearance") && (0..n).any(|i| jac[(r, i)].abs() > 1e-3))
+        };
+        let mut configs: Vec<Vec<f64>> = (0..3).map(|_| draw(&mut rng)).collect();
+        let near: Vec<Vec<f64>> = (0..2000).map(|_| draw(&mut rng)).filter(|z| sloped(z)).take(3).collect();
+        assert_eq!(near.len(), 3, "{task:?}: too few configurations with a clearance in its band");
+        configs.extend(near);
+        let mut rels: Vec<f64> = Vec::new();
+        for (trial, z) in configs.into_iter().enumerate() {
             let mut g = vec![0.0; n];
             p.eval_cost(&z, &mut g).unwrap();
-            let rows = p.num_constraint_rows();
             let mut v = vec![0.0; rows];
             let mut jac = faer::Mat::zeros(rows, n);
             p.eval_constraints(&z, &mut v, &mut jac).unwrap();
@@ -903,12 +919,48 @@ pub(crate) mod tests {
                     let fd = (va[r] - vb[r]) / (2.0 * h);
                     let an = jac[(r, i)];
                     let (name, k) = p.row_name(r).unwrap();
+                    // A clearance is a minimum over spheres and points of a
+                    // voxel field: where the nearest pair switches, or a
+                    // voxel face is crossed, inside ±h, the one-sided slopes
+                    // disagree and the difference quotient means nothing.
+                    // Elsewhere its Jacobian uses the field's interpolated
+                    // gradient, which differs from the derivative of the
+                    // interpolated distance by O(voxel / radius of curvature)
+                    // (jpp-sdf's tests): a few per cent, not a sign or a
+                    // missing term.
                     let sdf = name.contains("clearance");
-                    let tol = if sdf { 0.3 * an.abs().max(fd.abs()) + 0.1 } else { 1e-5 * (1.0 + fd.abs()) };
+                    if sdf {
+                        let (right, left) = ((va[r] - v[r]) / h, (v[r] - vb[r]) / h);
+                        // (And where the distance is clamped flat at the
+                        // truncation, the blended gradient need not be 0.)
+                        if (right - left).abs() > 1e-3 * (1.0 + fd.abs()) || (right == 0.0 && left == 0.0) {
+                            continue;
+                        }
+                    }
+                    if sdf {
+                        if an.abs() > 1e-3 {
+                            rels.push((fd - an).abs() / an.abs());
+                        }
+                        continue;
+                    }
+                    let tol = 1e-5 * (1.0 + fd.abs());
                     assert!((fd - an).abs() <= tol, "{task:?} trial {trial} {name}[{k}] d/dz{i}: fd {fd} vs {an}");
                 }
             }
         }
+        // A clearance row's Jacobian is the point's (as the footprint and
+        // above-table rows', held to 1e-5 above) times the field's gradient
+        // (held to the field in jpp-sdf's tests). Near a box's edges and the
+        // truncation shell that gradient and the slope of the distance
+        // differ wholly, so entries are not held one by one; most must agree
+        // to a few per cent, which a wrong sign or a missing chain-rule term
+        // would not.
+        rels.sort_by(f64::total_cmp);
+        let n = rels.len();
+        assert!(n >= 30, "{task:?}: only {n} clearance Jacobian entries with a slope");
+        let (median, beyond) = (rels[n / 2], rels.iter().filter(|&&r| r > 0.15).count());
+        println!("{task:?}: {n} clearance entries, median relative error {median:.3}, {beyond} beyond 15 %");
+        assert!(median < 0.06 && beyond * 10 < n * 3, "{task:?}: median {median:.3}, {beyond} of {n} beyond 15 %");
     }
 
     #[test]
