@@ -154,7 +154,7 @@ impl StepRecord {
             likelihood: 0.0,
             planned_likelihood: 0.0,
             grasp_probability: f64::NAN,
-            failure: format!("no plan (error): {}", short(&e.to_string())),
+            failure: format!("no plan (error): {e}"),
             in_hand_shift: None,
             grasp_offset: None,
             release_error: None,

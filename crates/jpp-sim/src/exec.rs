@@ -559,17 +559,27 @@ fn grasp_motion(
         _ => f64::INFINITY,
     };
     let in_hand = sim.hand_touches(obj);
-    // (Each test is written so that a NaN, from a physics blow-up, fails.)
-    let reason = if !(rise >= th.min_lift_fraction * th.lift_height) {
+    // (`over` and `under` fail a NaN, from a physics blow-up.)
+    let reason = if under(rise, th.min_lift_fraction * th.lift_height) {
         format!("object rose {:.3} m of the {:.3} m lift", rise, th.lift_height)
     } else if !in_hand || sim.on_a_table(obj) {
         "object is not held in the hand".to_string()
-    } else if !(slip <= th.max_slip) {
+    } else if over(slip, th.max_slip) {
         format!("object slid {slip:.3} m in the hand")
     } else {
         String::new()
     };
     GraspOutcome { success: reason.is_empty(), reason, rise, slip, in_hand }
+}
+
+/// `x` above `limit`, or not a number (a judge fails a NaN measurement).
+fn over(x: f64, limit: f64) -> bool {
+    x.is_nan() || x > limit
+}
+
+/// `x` below `limit`, or not a number.
+fn under(x: f64, limit: f64) -> bool {
+    x.is_nan() || x < limit
 }
 
 /// A one-object scene for labelling: the object on a 1 × 1 m table whose
@@ -819,7 +829,7 @@ pub fn judge_place(
             }
         })
         .collect();
-    // (Each test is written so that a NaN, from a physics blow-up, fails.)
+    // (`over` and `under` fail a NaN, from a physics blow-up.)
     let reason = if !resting {
         let why = if !on_table {
             "it touches neither a table nor another object".to_string()
@@ -829,13 +839,13 @@ pub fn judge_place(
             format!("it still moves at {speed:.2} m/s")
         };
         format!("object is not resting: {why}")
-    } else if !(position_error <= th.place_tolerance) {
+    } else if over(position_error, th.place_tolerance) {
         format!("object is {position_error:.3} m from its planned position")
-    } else if !(tilt_deg <= th.max_tilt_deg) {
+    } else if over(tilt_deg, th.max_tilt_deg) {
         format!("object is tilted {tilt_deg:.1}° from its planned orientation")
-    } else if let Some(c) = clutter.iter().find(|c| !(c.tilt_deg <= th.max_tilt_deg)) {
+    } else if let Some(c) = clutter.iter().find(|c| over(c.tilt_deg, th.max_tilt_deg)) {
         format!("clutter object {:?} tipped {:.1}°", c.id, c.tilt_deg)
-    } else if let Some(c) = clutter.iter().find(|c| !(c.shift <= th.max_clutter_shift)) {
+    } else if let Some(c) = clutter.iter().find(|c| over(c.shift, th.max_clutter_shift)) {
         format!("clutter object {:?} moved {:.3} m", c.id, c.shift)
     } else {
         String::new()
