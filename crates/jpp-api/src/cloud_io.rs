@@ -29,7 +29,7 @@ fn extension(path: &Path) -> Option<String> {
     path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase)
 }
 
-/// One vertex; which of x, y, z were set, to reject files that lack one.
+/// One vertex (the header check in `read_ply` rejects files that lack x, y or z).
 #[derive(Default)]
 struct Xyz {
     p: [f64; 3],
@@ -83,6 +83,27 @@ fn read_ply(path: &Path) -> Result<Vec<Point3<f64>>> {
         let vertices = vertex_parser
             .read_payload_for_element(&mut reader, element, &header)
             .map_err(|e| anyhow!("{}: malformed PLY vertex data: {e}", path.display()))?;
+        // The vertices last: nothing may follow them (but an ascii file's
+        // trailing whitespace). More data means the count is wrong, or a
+        // binary file was copied as text (CRLF), and its points are garbage.
+        if header.elements.values().last().is_some_and(|last| last.name == "vertex") {
+            use std::io::Read;
+            let mut rest = Vec::new();
+            reader
+                .get_mut()
+                .take(1 << 20)
+                .read_to_end(&mut rest)
+                .with_context(|| format!("reading {}", path.display()))?;
+            let ascii = matches!(header.encoding, Encoding::Ascii);
+            if !(rest.is_empty() || ascii && rest.iter().all(u8::is_ascii_whitespace)) {
+                bail!(
+                    "{}: data follows the {} vertices the PLY header states; the count is wrong, or a binary file \
+                     was changed (copied as text?)",
+                    path.display(),
+                    vertices.len()
+                );
+            }
+        }
         return Ok(vertices.into_iter().map(|v| Point3::from(v.p)).collect());
     }
     bail!("{}: PLY file has no 'vertex' element", path.display())
@@ -90,23 +111,39 @@ fn read_ply(path: &Path) -> Result<Vec<Point3<f64>>> {
 
 /// The shape an NPY file's header states, read before npyz sees it: npyz
 /// multiplies the dimensions out unchecked (an overflow panic in a debug
-/// build, a wrapped count in a release one). `None` where it cannot tell.
-fn npy_header_shape(path: &Path) -> Option<Vec<u128>> {
+/// build, a wrapped count in a release one). `Ok(None)` where the header
+/// names no shape (npyz then refuses the file); a shape it names but that
+/// cannot be read here is an error, not a file let through unchecked.
+/// As npyz, it takes a tuple or a list, in either quotes.
+fn npy_header_shape(path: &Path) -> Result<Option<Vec<u128>>> {
     use std::io::Read;
     let mut head = vec![];
-    File::open(path).ok()?.take(1 << 16).read_to_end(&mut head).ok()?;
+    File::open(path)
+        .and_then(|f| f.take(1 << 16).read_to_end(&mut head))
+        .with_context(|| format!("cannot read {}", path.display()))?;
     let text = String::from_utf8_lossy(&head);
-    let after = &text[text.find("'shape'")? + "'shape'".len()..];
-    let inside = &after[after.find('(')? + 1..];
-    let inside = &inside[..inside.find(')')?];
-    inside.split(',').map(str::trim).filter(|s| !s.is_empty()).map(|s| s.parse().ok()).collect()
+    let Some(at) = ["'shape'", "\"shape\""].iter().filter_map(|k| text.find(k).map(|i| i + k.len())).min() else {
+        return Ok(None);
+    };
+    let unreadable = || anyhow!("{}: cannot read the NPY header's shape", path.display());
+    let after = text[at..].trim_start().strip_prefix(':').ok_or_else(unreadable)?.trim_start();
+    let close = match after.chars().next() {
+        Some('(') => ')',
+        Some('[') => ']',
+        _ => return Err(unreadable()),
+    };
+    let inside = &after[1..after.find(close).ok_or_else(unreadable)?];
+    let dims: Option<Vec<u128>> =
+        inside.split(',').map(str::trim).filter(|s| !s.is_empty()).map(|s| s.parse().ok()).collect();
+    dims.map(Some).ok_or_else(unreadable)
 }
 
 fn read_npy(path: &Path) -> Result<Vec<Point3<f64>>> {
     let bytes = std::fs::metadata(path).with_context(|| format!("cannot read {}", path.display()))?.len();
-    // At least 4 bytes a value (float32): more than the file holds is a lie.
-    if let Some(shape) = npy_header_shape(path)
-        && shape.iter().try_fold(4u128, |a, d| a.checked_mul(*d)).is_none_or(|b| b > u128::from(bytes))
+    // At least a byte a value whatever the dtype (checked below, once
+    // known): more than the file holds is a lie.
+    if let Some(shape) = npy_header_shape(path)?
+        && shape.iter().try_fold(1u128, |a, d| a.checked_mul(*d)).is_none_or(|b| b > u128::from(bytes))
     {
         bail!("{}: the NPY header promises shape {shape:?}, more than the file's {bytes} bytes hold", path.display());
     }
@@ -174,8 +211,13 @@ pub fn write_ply(path: &Path, points: &[Point3<f64>]) -> Result<()> {
 /// Writes a float32 array of the given shape, C order.
 pub fn write_npy_f32(path: &Path, shape: &[u64], values: &[f32]) -> Result<()> {
     let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-    let mut w = npyz::WriteOptions::new().default_dtype().shape(shape).writer(BufWriter::new(file)).begin_nd()?;
-    w.extend(values.iter().copied())?;
+    let mut w = npyz::WriteOptions::new()
+        .default_dtype()
+        .shape(shape)
+        .writer(BufWriter::new(file))
+        .begin_nd()
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    w.extend(values.iter().copied()).with_context(|| format!("cannot write {}", path.display()))?;
     w.finish().with_context(|| format!("cannot write {}", path.display()))?;
     Ok(())
 }
@@ -197,7 +239,24 @@ mod tests {
         std::fs::write(&bad, "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nend_header\n1\n").unwrap();
         let err = read_cloud(&bad).unwrap_err().to_string();
         assert!(err.contains("no property 'y'"), "{err}");
-        assert!(read_cloud(&dir.path().join("c.xyz")).is_err());
+        // A real PLY under another extension: refused by its name.
+        let xyz = dir.path().join("c.xyz");
+        std::fs::copy(&path, &xyz).unwrap();
+        let err = read_cloud(&xyz).unwrap_err().to_string();
+        assert!(err.contains("unsupported cloud format"), "{err}");
+        // More data than the header's count: an error, not the first points.
+        let long = dir.path().join("long.ply");
+        let header = "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\nproperty float z\nend_header\n";
+        std::fs::write(&long, format!("{header}0 0 0\n1 1 1\n2 2 2\n")).unwrap();
+        let err = read_cloud(&long).unwrap_err().to_string();
+        assert!(err.contains("data follows the 2 vertices"), "{err}");
+        std::fs::write(&long, format!("{header}0 0 0\n1 1 1\n\n  \n")).unwrap();
+        assert_eq!(read_cloud(&long).unwrap().len(), 2, "trailing whitespace is fine");
+        // A binary file with a byte too many (as a CRLF copy adds them).
+        let mut bytes = std::fs::read(&path).unwrap();
+        bytes.push(b'\r');
+        std::fs::write(&long, bytes).unwrap();
+        assert!(read_cloud(&long).unwrap_err().to_string().contains("data follows"));
     }
 
     /// An NPY file of two floats whose header says `shape` (format 1.0).
@@ -223,12 +282,35 @@ mod tests {
         assert_eq!(read_cloud(&path).unwrap()[1], Point3::new(3.0, 4.0, 5.0));
         // 3 × 6148914691236517206 wraps to 2 in 64 bits: the two floats
         // there would have passed a wrapped count check.
-        for (shape, fortran) in
-            [("(6148914691236517206, 3)", true), ("(6148914691236517206, 3)", false), ("(1000, 3)", false)]
-        {
+        // As a list too, which npyz also reads (and multiplied out unchecked).
+        for (shape, fortran) in [
+            ("(6148914691236517206, 3)", true),
+            ("(6148914691236517206, 3)", false),
+            ("[6148914691236517206, 3]", false),
+            ("(1000, 3)", false),
+        ] {
             std::fs::write(&path, npy_claiming(shape, fortran)).unwrap();
             let err = read_cloud(&path).unwrap_err().to_string();
             assert!(err.contains("more than the file"), "{shape}: {err}");
         }
+        // A shape the guard cannot read is refused, not let through to npyz.
+        std::fs::write(&path, npy_claiming("(two, 3)", false)).unwrap();
+        let err = read_cloud(&path).unwrap_err().to_string();
+        assert!(err.contains("cannot read the NPY header's shape"), "{err}");
+        // Within the file's bytes but not whole points (two floats, (1, 3)):
+        // the count check after the dtype.
+        std::fs::write(&path, npy_claiming("(1, 3)", false)).unwrap();
+        let err = read_cloud(&path).unwrap_err().to_string();
+        assert!(err.contains("promises 1 points") || err.contains("cannot read NPY data"), "{err}");
+        // 1000 float16 points (6000 bytes of data): the dtype is named as
+        // the cause, not a promise the file breaks (at 4 bytes a value the
+        // guard took them for 12 000).
+        let mut f2 = npy_claiming("(1000, 3)", false);
+        let at = f2.windows(3).position(|w| w == b"<f4").unwrap();
+        f2[at + 2] = b'2';
+        f2.extend(vec![0u8; 6000 - 8]);
+        std::fs::write(&path, f2).unwrap();
+        let err = read_cloud(&path).unwrap_err().to_string();
+        assert!(err.contains("is not float32 or float64"), "{err}");
     }
 }

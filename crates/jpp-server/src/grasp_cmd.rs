@@ -52,6 +52,16 @@ pub fn run(args: &GraspArgs) -> Result<String> {
     };
     let cloud = read_cloud(&args.object_cloud)?;
     let grid = voxelize(&cloud).with_context(|| format!("object cloud {}", args.object_cloud.display()))?;
+    let non_finite = cloud.iter().filter(|p| !p.coords.iter().all(|c| c.is_finite())).count();
+    if grid.outside > 0 {
+        // (The grasps are rated on the points inside alone.)
+        eprintln!(
+            "warning: {} of {} points fall outside the object's voxel grid and are not used (a cloud in \
+             millimetres, or more than the object?)",
+            grid.outside,
+            cloud.len()
+        );
+    }
     let enc = model.encode(&grid)?;
     let prior = model.prior(&enc)?;
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(args.seed);
@@ -81,6 +91,8 @@ pub fn run(args: &GraspArgs) -> Result<String> {
     Ok(json!({
         "object_frame": pose_json(&grid.frame.pose),
         "points": grid.inside,
+        "points_outside": grid.outside,
+        "points_non_finite": non_finite,
         "samples": args.samples,
         "grasps": grasps,
         "prior_modes": modes,

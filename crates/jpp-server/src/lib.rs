@@ -31,3 +31,4 @@ pub mod plan_cmd;
 mod plan_png;
 pub mod sdf_cmd;
 mod slice_png;
+pub mod staged;

@@ -59,11 +59,14 @@ pub struct PlanArgs {
 pub fn parse_task(spec: &str) -> Result<Task> {
     let (kind, rest) = spec.split_once(':').unwrap_or((spec, ""));
     let nums = |n: usize| -> Result<Vec<f64>> {
-        let v: Vec<f64> = rest
-            .split(',')
-            .filter(|s| !s.is_empty())
-            .map(|s| s.trim().parse::<f64>().with_context(|| format!("task {spec:?}: {s:?} is not a number")))
-            .collect::<Result<_>>()?;
+        // (An empty field, `1,,2`, is an error, not skipped; `pack` has none.)
+        let v: Vec<f64> = if rest.trim().is_empty() {
+            vec![]
+        } else {
+            rest.split(',')
+                .map(|s| s.trim().parse::<f64>().with_context(|| format!("task {spec:?}: {s:?} is not a number")))
+                .collect::<Result<_>>()?
+        };
         if v.len() != n {
             bail!("task {spec:?}: {kind} takes {n} finite numbers, got {}", v.len());
         }
@@ -143,12 +146,16 @@ pub fn run(args: &PlanArgs) -> Result<(Plan, String)> {
     let opts = PlannerOptions { seed: args.seed, ..PlannerOptions::default() };
     let plan = planner.plan(&scene, &task, kind, &opts)?;
     let text = serde_json::to_string_pretty(&plan.to_json())?;
+    // Both outputs, or neither (crate::staged).
+    let mut files = crate::staged::Staged::default();
     if let Some(out) = &args.out {
-        std::fs::write(out, &text).with_context(|| format!("cannot write {}", out.display()))?;
+        std::fs::write(files.path(out), &text).with_context(|| format!("cannot write {}", out.display()))?;
     }
     if let Some(png) = &args.png {
-        crate::plan_png::write(png, &scene, &plan, planner.robot())?;
+        crate::plan_png::write(&files.path(png), &scene, &plan, planner.robot())
+            .with_context(|| format!("writing {}", png.display()))?;
     }
+    files.commit()?;
     Ok((plan, text))
 }
 
@@ -212,4 +219,22 @@ pub fn demo(args: &DemoArgs) -> Result<String> {
         if plan.reason.is_empty() { String::new() } else { format!(" ({})", plan.reason) },
         args.out.display()
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn task_specs_parse_and_empty_fields_are_errors() {
+        assert!(matches!(parse_task("target:0.5,0.3,0.09,0").unwrap(), Task::Target { .. }));
+        assert!(matches!(parse_task("pack").unwrap(), Task::Pack));
+        assert!(matches!(parse_task("stack: 0.4 , 0.3").unwrap(), Task::Stack { xy } if xy == [0.4, 0.3]));
+        // `1,,2` read as (1, 2) before; a trailing comma likewise.
+        for bad in ["target:0.5,,0.3,0.09,0", "stack:0.4,0.3,", "pack:1"] {
+            assert!(parse_task(bad).is_err(), "{bad}");
+        }
+        let e = parse_task("target:0.5,,0.3,0.09").unwrap_err().to_string();
+        assert!(e.contains("\"\" is not a number"), "{e}");
+    }
 }

@@ -60,15 +60,17 @@ pub fn write(path: &Path, scene: &Scene, plan: &Plan, robot: &HandArm) -> Result
     let w = (((hi[0] - lo[0]) * PX_PER_M).ceil() as usize).clamp(16, 1600);
     let h = (((hi[1] - lo[1]) * PX_PER_M).ceil() as usize).clamp(16, 1600);
     let mut c = Canvas { w, h, min: lo, rgb: vec![255; w * h * 3] };
-    let step = 0.5 / PX_PER_M;
-    let mut y = t.min[1];
-    while y <= t.max[1] {
-        let mut x = t.min[0];
-        while x <= t.max[0] {
-            c.put(x, y, [228, 228, 228]);
-            x += step;
+    // The table, pixel by pixel: each pixel whose centre is on it (a walk
+    // over the table itself took as long as the table is large, and for
+    // ever where a step below its coordinates' rounding did not move).
+    for r in 0..h {
+        for col in 0..w {
+            let x = lo[0] + (col as f64 + 0.5) / PX_PER_M;
+            let y = lo[1] + ((h - 1 - r) as f64 + 0.5) / PX_PER_M;
+            if (t.min[0]..=t.max[0]).contains(&x) && (t.min[1]..=t.max[1]).contains(&y) {
+                c.put(x, y, [228, 228, 228]);
+            }
         }
-        y += step;
     }
     for p in scene.place.iter().chain(scene.grasp.iter().flatten()).filter(|p| p.z > t.z + 0.01) {
         c.dot(p, [120, 120, 120]);

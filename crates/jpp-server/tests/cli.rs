@@ -136,8 +136,18 @@ fn bad_input_exits_non_zero_with_a_one_line_reason() {
     assert_fails(&jpp(&sdf_args(good, &json)), "sidecar");
     assert!(!Path::new(&json).exists());
 
-    // Nothing was written by any of these.
+    // A slice PNG into a folder that is not there: refused after the field
+    // was built, and the array and its sidecar, written first, not left.
+    let missing = d("no/such/folder/slice.png");
+    let mut args = sdf_args(good, out);
+    args.extend(["--png", &missing]);
+    assert_fails(&jpp(&args), "slice.png");
+    assert!(!Path::new(out).with_extension("json").exists());
+
+    // Nothing was written by any of these, and no temporary is left.
     assert!(!Path::new(out).exists());
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().flatten().map(|e| e.file_name()).collect();
+    assert!(left.iter().all(|n| !n.to_string_lossy().starts_with(".tmp")), "{left:?}");
 }
 
 #[test]
@@ -247,6 +257,17 @@ fn grasp_ranks_prior_samples_for_an_object_cloud() {
         assert!(d < 0.4, "palm {x:?} is {d} m from the can");
     }
     assert!(!v["prior_modes"].as_array().unwrap().is_empty());
+    assert_eq!((v["points"].as_u64(), v["points_outside"].as_u64()), (Some(pts.len() as u64), Some(0)));
+    assert!(out.stderr.is_empty(), "{}", String::from_utf8_lossy(&out.stderr));
+    // A stray point 2 m off: left out, counted and warned of.
+    let mut stray = pts.clone();
+    stray.push(nalgebra::Point3::new(2.5, 0.0, 0.05));
+    let far = dir.path().join("stray.ply");
+    jpp_server::cloud_io::write_ply(&far, &stray).unwrap();
+    let out_far = jpp(&["grasp", "--object-cloud", far.to_str().unwrap(), "--samples", "64", "--top", "3"]);
+    assert!(out_far.status.success());
+    assert_eq!(json(&out_far)["points_outside"].as_u64(), Some(1));
+    assert!(String::from_utf8_lossy(&out_far.stderr).contains("1 of"), "{}", String::from_utf8_lossy(&out_far.stderr));
     // Same seed, same answer.
     let again = jpp(&["grasp", "--object-cloud", cloud.to_str().unwrap(), "--samples", "64", "--top", "3"]);
     assert_eq!(out.stdout, again.stdout);
