@@ -119,7 +119,9 @@ impl Robot {
         if r.status != IkStatus::Converged {
             return Err(UnreachableError::new_err(format!(
                 "no IK solution after {} starts: best position error {:.4} m, orientation error {:.4} rad",
-                r.starts, r.position_error, r.orientation_error
+                1 + opts.restarts,
+                r.position_error,
+                r.orientation_error
             )));
         }
         Ok(arrays::array1(py, &r.q))

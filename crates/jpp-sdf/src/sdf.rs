@@ -22,8 +22,9 @@ pub const BYTES_PER_VOXEL: usize = 28;
 /// asked for at once (and handed back untouched), so that a grid far
 /// larger than the machine is an error rather than an abort of the process
 /// halfway through the allocations. Where the system hands out memory it
-/// does not have (Linux with `vm.overcommit_memory = 1`), nothing is
-/// refused, and filling the field can still run out.
+/// does not have (Linux with `vm.overcommit_memory = 1`), or a cgroup's
+/// limit is below what the kernel would hand out, nothing is refused, and
+/// filling the field can still run out.
 pub(crate) fn probe_memory(voxels: usize, per_voxel: usize) -> Result<()> {
     let bytes = voxels.saturating_mul(per_voxel);
     let mut probe: Vec<u8> = Vec::new();
@@ -366,5 +367,19 @@ impl Sdf {
             out
         });
         Update { points, flipped, recomputed }
+    }
+}
+
+#[cfg(test)]
+mod memory_tests {
+    use super::*;
+
+    #[test]
+    fn a_footprint_no_allocator_gives_is_refused_everywhere() {
+        // More than isize::MAX bytes: refused on every machine, whatever
+        // its memory (the 1600³ grid of tests/bad_input.rs depends on it).
+        let voxels = usize::MAX / 16;
+        assert_eq!(probe_memory(voxels, BYTES_PER_VOXEL), Err(Error::OutOfMemory { voxels, bytes: usize::MAX }));
+        assert_eq!(probe_memory(1000, BYTES_PER_VOXEL), Ok(()));
     }
 }

@@ -114,7 +114,12 @@ fn refuses(bytes: usize) -> bool {
     }
 }
 
+/// Ignored by default: where /proc/meminfo shows a container's share but
+/// the kernel judges by the host's memory, the probe passes and the field
+/// really is filled, until the container's limit kills the test. Run it
+/// with `--ignored` on a machine of your own.
 #[test]
+#[ignore = "depends on the machine's memory accounting; see its doc"]
 fn a_grid_larger_than_the_machine_is_an_error_not_an_abort() {
     // 1600³ voxels (4.1e9, within MAX_VOXELS and MAX_AXIS): about 115 GB.
     let grid = Grid::new(Point3::origin(), 0.001, [1600, 1600, 1600]).unwrap();

@@ -149,10 +149,10 @@ pub fn run(args: &PlanArgs) -> Result<(Plan, String)> {
     // Both outputs, or neither (crate::staged).
     let mut files = crate::staged::Staged::default();
     if let Some(out) = &args.out {
-        std::fs::write(files.path(out), &text).with_context(|| format!("cannot write {}", out.display()))?;
+        std::fs::write(files.path(out)?, &text).with_context(|| format!("cannot write {}", out.display()))?;
     }
     if let Some(png) = &args.png {
-        crate::plan_png::write(&files.path(png), &scene, &plan, planner.robot())
+        crate::plan_png::write(&files.path(png)?, &scene, &plan, planner.robot())
             .with_context(|| format!("writing {}", png.display()))?;
     }
     files.commit()?;

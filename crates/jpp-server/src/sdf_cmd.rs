@@ -212,7 +212,7 @@ pub fn run(args: &SdfArgs) -> Result<SdfReport> {
     let dims = grid.dims();
     // All three outputs, or none (crate::staged).
     let mut files = crate::staged::Staged::default();
-    cloud_io::write_npy_f32(&files.path(&args.out), &dims.map(|d| d as u64), sdf.distances())
+    cloud_io::write_npy_f32(&files.path(&args.out)?, &dims.map(|d| d as u64), sdf.distances())
         .with_context(|| format!("writing {}", args.out.display()))?;
     let (camera, thickness, table_z) = match fill {
         Fill::Occlusion { camera, thickness } => (Some(camera.into()), Some(thickness), None),
@@ -238,14 +238,14 @@ pub fn run(args: &SdfArgs) -> Result<SdfReport> {
     };
     let meta_path = args.out.with_extension("json");
     let json = serde_json::to_string_pretty(&meta)?;
-    std::fs::write(files.path(&meta_path), json + "\n")
+    std::fs::write(files.path(&meta_path)?, json + "\n")
         .with_context(|| format!("cannot write {}", meta_path.display()))?;
     if let Some(png) = &args.png {
         let z = args.slice_z.unwrap_or_else(|| match args.table_z {
             Some(t) => t + 0.02,
             None => 0.5 * (grid.min().z + grid.max().z),
         });
-        slice_png::write(&files.path(png), sdf.field(), z).with_context(|| format!("writing {}", png.display()))?;
+        slice_png::write(&files.path(png)?, sdf.field(), z).with_context(|| format!("writing {}", png.display()))?;
     }
     files.commit()?;
     Ok(SdfReport { meta, meta_path })

@@ -578,8 +578,9 @@ impl Planner {
             p.feasible_starts += q.feasible_starts;
         };
         // A plan at the narrower clearance, or one that got as far as the
-        // motion there, says more than the first attempt's failure.
-        if second.succeeded() || second.status == PlanStatus::NoPath {
+        // motion there, says more than the first attempt's failure; and a
+        // retry the deadline cut short is a timeout, as the first would be.
+        if second.succeeded() || matches!(second.status, PlanStatus::NoPath | PlanStatus::Timeout) {
             add(&mut second, &first);
             if !second.succeeded() {
                 second.reason = format!("at the fallback clearance of {narrower} m: {}", second.reason);

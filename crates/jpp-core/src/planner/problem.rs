@@ -883,11 +883,14 @@ pub(crate) mod tests {
         let draw = |rng: &mut rand::rngs::Xoshiro256PlusPlus| -> Vec<f64> {
             (0..n).map(|i| rng.random_range(lo[i] * 0.5..hi[i] * 0.5)).collect()
         };
+        // (Judged by the values alone, not by the Jacobian under test: a
+        // clearance that moves when every variable moves a little.)
         let sloped = |z: &[f64]| {
-            let (mut v, mut jac) = (vec![0.0; rows], faer::Mat::zeros(rows, n));
+            let (mut v, mut w, mut jac) = (vec![0.0; rows], vec![0.0; rows], faer::Mat::zeros(rows, n));
+            let moved: Vec<f64> = z.iter().map(|x| x + 1e-4).collect();
             p.eval_constraints(z, &mut v, &mut jac).unwrap();
-            (0..rows)
-                .any(|r| p.row_name(r).unwrap().0.contains("clearance") && (0..n).any(|i| jac[(r, i)].abs() > 1e-3))
+            p.eval_constraints(&moved, &mut w, &mut jac).unwrap();
+            (0..rows).any(|r| p.row_name(r).unwrap().0.contains("clearance") && (w[r] - v[r]).abs() > 1e-7)
         };
         let mut configs: Vec<Vec<f64>> = (0..3).map(|_| draw(&mut rng)).collect();
         let near: Vec<Vec<f64>> = (0..2000).map(|_| draw(&mut rng)).filter(|z| sloped(z)).take(3).collect();
@@ -938,8 +941,11 @@ pub(crate) mod tests {
                         }
                     }
                     if sdf {
-                        if an.abs() > 1e-3 {
-                            rels.push((fd - an).abs() / an.abs());
+                        // (Either side non-zero: a term the Jacobian lacks
+                        // shows as an entry it leaves at 0.)
+                        let scale = an.abs().max(fd.abs());
+                        if scale > 1e-3 {
+                            rels.push((fd - an).abs() / scale);
                         }
                         continue;
                     }

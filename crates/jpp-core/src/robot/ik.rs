@@ -146,19 +146,16 @@ pub fn solve_ik(chain: &Chain, target: &IkTarget, seed: &[f64], opts: &IkOptions
     Ok(best)
 }
 
-/// A random joint value within `[lo, hi]`: uniform over its part in
-/// `[−π, π]` (one turn is every angle a revolute joint can take), or, for
-/// limits that lie wholly outside it, over their first turn from the end
-/// nearer to zero.
+/// A random joint value within `[lo, hi]`: uniform over the limits where
+/// they span at most one turn, else over one turn of them (every angle a
+/// revolute joint can take), the one nearest to `[−π, π]`.
 fn restart_joint(lo: f64, hi: f64, rng: &mut Xoshiro256PlusPlus) -> f64 {
     use std::f64::consts::{PI, TAU};
-    let (l, h) = (lo.max(-PI), hi.min(PI));
-    let (l, h) = if h >= l {
-        (l, h)
-    } else if lo > PI {
-        (lo, hi.min(lo + TAU))
+    let (l, h) = if hi - lo <= TAU {
+        (lo, hi)
     } else {
-        (lo.max(hi - TAU), hi)
+        let l = (-PI).clamp(lo, hi - TAU);
+        (l, l + TAU)
     };
     if h > l { rng.random_range(l..h) } else { l }
 }
@@ -259,6 +256,10 @@ mod tests {
             ((-inf, -4.0), (-4.0 - TAU, -4.0)),
             ((4.0, inf), (4.0, 4.0 + TAU)),
             ((4.0, 4.0), (4.0, 4.0)),
+            // Partly in one turn: all of them, not the sliver inside it.
+            ((-5.0, -3.0), (-5.0, -3.0)),
+            ((-10.0, -3.0), (-3.0 - TAU, -3.0)),
+            ((-5.0, 5.0), (-PI, PI)),
         ];
         for ((lo, hi), (l, h)) in cases {
             let draws: Vec<f64> = (0..400).map(|_| restart_joint(lo, hi, &mut rng)).collect();

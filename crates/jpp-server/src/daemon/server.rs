@@ -155,8 +155,8 @@ impl Shared {
 
     /// The plan query's callback: admit (or refuse), decode, log, queue. A
     /// request refused for the daemon's state (shutting down, busy) is
-    /// refused before it is decoded or logged, so that a flood of them
-    /// costs neither; its reply still echoes its `request_id`.
+    /// refused before it is decoded, and is not logged (its short reply
+    /// is); the reply still echoes its `request_id`, read on its own.
     fn on_plan(self: &Arc<Self>, query: Query, tx: &flume::Sender<Job>) {
         let received = Instant::now();
         let seq = self.next_seq();

@@ -284,6 +284,14 @@ impl Service {
                 Op::SetTable(t) => {
                     s.table = Some(api::table_from(t).map_err(at)?);
                     s.model = None;
+                    // Placements stored before there was a table (or for
+                    // another one) are judged against this one now, not at
+                    // the first plan, which they would fail.
+                    if !s.placed.is_empty() {
+                        let placed: Vec<&[Point3<f64>]> = s.placed.iter().map(Vec::as_slice).collect();
+                        let scene = s.scene(vec![], None)?;
+                        check_place_span(&scene, &placed, &self.opts.planner.scene).map_err(|e| at(e.into()))?;
+                    }
                 }
                 Op::Placed(p) => {
                     let cloud = p.object.as_ref().ok_or_else(|| at(ApiError::invalid("placed without an object")))?;
@@ -671,6 +679,15 @@ mod tests {
             assert_eq!(s.status().scenes[0].placed_objects, 0);
         }
         assert_eq!(s.update_scene(&placed(0.55, 0.02)).scene.unwrap().placed_objects, 1);
+        // A table set later, 10 cm above that placement: it is now under
+        // the table top, and the new table is refused (the scene keeps its
+        // old one) rather than every plan failing on it.
+        let raised = pb::Table { z: 0.1, ..table };
+        let set_raised = pb::SceneUpdate { scene_id: "mm".into(), ops: vec![op(pb::scene_op::Op::SetTable(raised))] };
+        let status = s.update_scene(&set_raised).status.unwrap();
+        assert_eq!(status.code, pb::Code::InvalidArgument as i32);
+        assert!(status.message.contains("above the table's plane band"), "{}", status.message);
+        assert_eq!(s.status().scenes[0].table, Some(table));
     }
 
     #[test]
