@@ -348,11 +348,11 @@ fn scene_grid(parts: &[(&[Point3<f64>], Fill)], opts: &SceneOptions) -> Result<O
 pub fn check_place_span(scene: &Scene, placed: &[&[Point3<f64>]], opts: &SceneOptions) -> Result<()> {
     let seen: Vec<Point3<f64>> =
         scene.place.iter().filter(|p| p.z > scene.table.z + opts.plane_band).copied().collect();
-    let mut all = Vec::new();
-    for points in placed {
-        all.extend(placed_above_table(points, scene.table.z, opts.plane_band)?);
-    }
-    let placed = all;
+    let placed: Vec<Point3<f64>> = placed
+        .iter()
+        .map(|p| placed_above_table(p, scene.table.z, opts.plane_band))
+        .collect::<Result<Vec<_>>>()?
+        .concat();
     let fills = [
         (seen.as_slice(), fill_for(scene.camera, scene.table.z, opts)),
         (&placed, Fill::Support { table_z: scene.table.z }),

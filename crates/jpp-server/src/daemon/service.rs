@@ -90,6 +90,15 @@ impl StoredScene {
         }
     }
 
+    /// Checks the stored placements and `extra` against the scene's table
+    /// and grid limit as a model built now would (`check_place_span`):
+    /// for a scene with no model yet, where nothing else judges them
+    /// before the first plan, which they would fail.
+    fn check_placed(&self, extra: &[Point3<f64>], opts: &jpp_core::planner::SceneOptions) -> Result<(), ApiError> {
+        let placed: Vec<&[Point3<f64>]> = self.placed.iter().map(Vec::as_slice).chain([extra]).collect();
+        Ok(check_place_span(&self.scene(vec![], None)?, &placed, opts)?)
+    }
+
     /// The scene as its place cloud was seen, for `object`: the placed
     /// objects are not in it (they join the model by `add_placed`).
     fn scene(&self, object: Vec<Point3<f64>>, object_camera: Option<Point3<f64>>) -> Result<Scene, ApiError> {
@@ -288,9 +297,7 @@ impl Service {
                     // another one) are judged against this one now, not at
                     // the first plan, which they would fail.
                     if !s.placed.is_empty() {
-                        let placed: Vec<&[Point3<f64>]> = s.placed.iter().map(Vec::as_slice).collect();
-                        let scene = s.scene(vec![], None)?;
-                        check_place_span(&scene, &placed, &self.opts.planner.scene).map_err(|e| at(e.into()))?;
+                        s.check_placed(&[], &self.opts.planner.scene).map_err(at)?;
                     }
                 }
                 Op::Placed(p) => {
@@ -303,12 +310,7 @@ impl Service {
                         // No model yet: checked now, as a model would check
                         // it, not at the first plan (where a placement in
                         // the wrong units would fail every plan in the scene).
-                        (None, Some(_)) => {
-                            let placed: Vec<&[Point3<f64>]> =
-                                s.placed.iter().map(Vec::as_slice).chain([moved.as_slice()]).collect();
-                            let scene = s.scene(vec![], None)?;
-                            check_place_span(&scene, &placed, &self.opts.planner.scene).map_err(|e| at(e.into()))?;
-                        }
+                        (None, Some(_)) => s.check_placed(&moved, &self.opts.planner.scene).map_err(at)?,
                         (None, None) => {}
                     }
                     s.placed.push(moved);
