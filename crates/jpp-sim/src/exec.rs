@@ -723,6 +723,13 @@ pub struct ClutterReport {
     pub shift: f64,
     /// How far it tipped (degrees).
     pub tilt_deg: f64,
+    /// How far it had moved by the end of the grasp phase (the approach,
+    /// the close and the lift; m): what the pick did to it.
+    #[serde(default)]
+    pub pick_shift: f64,
+    /// How far it had tipped by then (degrees).
+    #[serde(default)]
+    pub pick_tilt_deg: f64,
 }
 
 /// What became of a placement.
@@ -802,13 +809,17 @@ pub struct ExecOutcome {
 }
 
 /// Judges a placement: object `obj` should rest at `planned`; `start`
-/// holds every object's pose before the motion.
+/// holds every object's pose before the motion, `picked` every object's
+/// pose at the end of the grasp phase (`start` again where nothing was
+/// picked). Clutter moved or tipped past the thresholds fails the step
+/// either way; the reason says when the pick had already done it.
 pub fn judge_place(
     sim: &SimWorld,
     scene: &Scene,
     obj: usize,
     planned: &Isometry3<f64>,
     start: &[Isometry3<f64>],
+    picked: &[Isometry3<f64>],
     th: &Thresholds,
 ) -> PlaceOutcome {
     let x = sim.object_pose(obj);
@@ -820,13 +831,13 @@ pub fn judge_place(
     let clutter: Vec<ClutterReport> = (0..sim.num_objects())
         .filter(|&i| i != obj)
         .map(|i| {
-            let y = sim.object_pose(i);
-            let t = scene.objects[i].object.tilt(&y.rotation, &start[i].rotation).to_degrees();
-            ClutterReport {
-                id: scene.objects[i].id.clone(),
-                shift: (y.translation.vector - start[i].translation.vector).norm(),
-                tilt_deg: t,
-            }
+            let moved = |y: &Isometry3<f64>| {
+                let tilt = scene.objects[i].object.tilt(&y.rotation, &start[i].rotation).to_degrees();
+                ((y.translation.vector - start[i].translation.vector).norm(), tilt)
+            };
+            let (shift, tilt_deg) = moved(&sim.object_pose(i));
+            let (pick_shift, pick_tilt_deg) = moved(&picked[i]);
+            ClutterReport { id: scene.objects[i].id.clone(), shift, tilt_deg, pick_shift, pick_tilt_deg }
         })
         .collect();
     // (`over` and `under` fail a NaN, from a physics blow-up.)
@@ -844,9 +855,11 @@ pub fn judge_place(
     } else if over(tilt_deg, th.max_tilt_deg) {
         format!("object is tilted {tilt_deg:.1}° from its planned orientation")
     } else if let Some(c) = clutter.iter().find(|c| over(c.tilt_deg, th.max_tilt_deg)) {
-        format!("clutter object {:?} tipped {:.1}°", c.id, c.tilt_deg)
+        let by = if over(c.pick_tilt_deg, th.max_tilt_deg) { ", by the pick" } else { "" };
+        format!("clutter object {:?} tipped {:.1}°{by}", c.id, c.tilt_deg)
     } else if let Some(c) = clutter.iter().find(|c| over(c.shift, th.max_clutter_shift)) {
-        format!("clutter object {:?} moved {:.3} m", c.id, c.shift)
+        let by = if over(c.pick_shift, th.max_clutter_shift) { ", by the pick" } else { "" };
+        format!("clutter object {:?} moved {:.3} m{by}", c.id, c.shift)
     } else {
         String::new()
     };
@@ -1009,6 +1022,7 @@ pub fn execute(
         })
     };
     record(&sim, "grasp", &mut phases);
+    let picked: Vec<Isometry3<f64>> = (0..sim.num_objects()).map(|i| sim.object_pose(i)).collect();
     let every = th.arm_check_every;
     let place_outcome = if g.success {
         let planned_q = match &plan.place {
@@ -1073,7 +1087,7 @@ pub fn execute(
         record(&sim, "retreat", &mut phases);
         hold(&mut sim, th.settle_seconds, every, &mut NoWatch);
         record(&sim, "settle", &mut phases);
-        let mut judged = judge_place(&sim, scene, obj, &planned, &start, th);
+        let mut judged = judge_place(&sim, scene, obj, &planned, &start, &picked, th);
         if dropped {
             judged.success = false;
             judged.reason = "the object fell out of the hand on the transfer".into();

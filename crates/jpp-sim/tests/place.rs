@@ -39,7 +39,38 @@ fn settle_and_judge(s: &Scene, planned: &Isometry3<f64>, seconds: f64) -> jpp_si
     let start: Vec<_> = s.objects.iter().map(|o| o.pose.iso()).collect();
     // The clutter's reference is where it stood; the dropped object's is the plan.
     sim.wait(seconds);
-    judge_place(&sim, s, 0, planned, &start, &Thresholds::default())
+    judge_place(&sim, s, 0, planned, &start, &start, &Thresholds::default())
+}
+
+#[test]
+fn clutter_the_pick_moved_fails_the_step_and_the_reason_says_the_pick_did_it() {
+    // The box released where it is to go; the soup can stands 12 cm away.
+    // The judge is told the can stood 5 cm to one side of that before the
+    // motion: where it still stood there after the grasp phase, the place
+    // moved it; where it was already here, the pick did.
+    let on_table = Isometry3::translation(0.5, 0.35, 0.0);
+    let can = Isometry3::translation(0.62, 0.35, 0.0);
+    let s = scene(vec![("target", "place", "sugar_box", on_table), ("can", "place", "soup_can", can)]);
+    let mut sim = SimWorld::new(&s, &SimParams::default()).unwrap();
+    sim.wait(1.0);
+    let th = Thresholds::default();
+    let before = vec![on_table, Isometry3::translation(0.62, 0.40, 0.0)];
+    let by_place = judge_place(&sim, &s, 0, &on_table, &before, &before, &th);
+    assert!(!by_place.success);
+    assert!(by_place.reason.starts_with("clutter object \"can\" moved 0.05"), "{}", by_place.reason);
+    assert!(!by_place.reason.contains("pick"), "{}", by_place.reason);
+    let c = &by_place.clutter[0];
+    assert!((c.shift - 0.05).abs() < 2e-3 && c.pick_shift == 0.0, "{c:?}");
+    let picked = vec![on_table, sim.object_pose(1)];
+    let by_pick = judge_place(&sim, &s, 0, &on_table, &before, &picked, &th);
+    assert!(!by_pick.success);
+    assert!(by_pick.reason.ends_with(", by the pick"), "{}", by_pick.reason);
+    let c = &by_pick.clutter[0];
+    assert!((c.pick_shift - c.shift).abs() < 1e-12, "{c:?}");
+    // The same can where it stood all along: no failure at all.
+    let stood = vec![on_table, can];
+    let fine = judge_place(&sim, &s, 0, &on_table, &stood, &stood, &th);
+    assert!(fine.success, "{fine:?}");
 }
 
 #[test]
@@ -160,6 +191,9 @@ fn knocking_a_clutter_object_over_fails() {
     assert!(!place.success, "{place:?}");
     let bottle = place.clutter.iter().find(|c| c.id == "bottle").unwrap();
     assert!(bottle.tilt_deg > 15.0 || bottle.shift > 0.03, "{place:?}");
+    // The transfer knocked it, not the pick on the other table.
+    assert!(bottle.pick_shift < 1e-3 && bottle.pick_tilt_deg < 0.5, "{bottle:?}");
+    assert!(!place.reason.contains("pick"), "{place:?}");
     assert!(!out.success);
 }
 
