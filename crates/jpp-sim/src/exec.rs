@@ -811,8 +811,10 @@ pub struct ExecOutcome {
 /// Judges a placement: object `obj` should rest at `planned`; `start`
 /// holds every object's pose before the motion, `picked` every object's
 /// pose at the end of the grasp phase (`start` again where nothing was
-/// picked). Clutter moved or tipped past the thresholds fails the step
-/// either way; the reason says when the pick had already done it.
+/// picked), both one pose per scene object. Clutter moved or tipped past
+/// the thresholds fails the step either way; the reason says when the
+/// pick had already done it. Panics if `start` or `picked` does not hold
+/// a pose for every object.
 pub fn judge_place(
     sim: &SimWorld,
     scene: &Scene,
@@ -822,13 +824,20 @@ pub fn judge_place(
     picked: &[Isometry3<f64>],
     th: &Thresholds,
 ) -> PlaceOutcome {
+    let n = sim.num_objects();
+    assert!(
+        start.len() == n && picked.len() == n,
+        "judge_place: {n} objects, {} and {} poses",
+        start.len(),
+        picked.len()
+    );
     let x = sim.object_pose(obj);
     let position_error = (x.translation.vector - planned.translation.vector).norm();
     let tilt_deg = scene.objects[obj].object.tilt(&x.rotation, &planned.rotation).to_degrees();
     // Supported by a table, or by the objects it was stacked on.
     let (on_table, speed, held) = (sim.object_touches_scene(obj), sim.object_speed(obj), sim.hand_touches(obj));
     let resting = on_table && speed < 0.05 && !held;
-    let clutter: Vec<ClutterReport> = (0..sim.num_objects())
+    let clutter: Vec<ClutterReport> = (0..n)
         .filter(|&i| i != obj)
         .map(|i| {
             let moved = |y: &Isometry3<f64>| {
