@@ -648,39 +648,6 @@ fn a_custom_cost_steers_the_placement_and_a_deadline_times_out() {
 }
 
 #[test]
-fn a_joint_solve_that_misses_only_grasp_rows_is_not_retried_at_the_fallback_clearance() {
-    // No grasp is rated 0.999, and the target is easy: the best start
-    // misses grasp-side rows only. A narrower object clearance changes
-    // placement rows alone, so the planner must not solve a second time.
-    let scene = bundled_scene();
-    let clouds = observe(&scene, "target", "place", 1).unwrap();
-    let planner = Planner::bundled().unwrap();
-    let strict = PlannerOptions { min_grasp_probability: 0.999, plan_motion: false, ..Default::default() };
-    let p = planner.plan(&clouds, &target(0.45, 0.3), PlannerKind::Joint, &strict).unwrap();
-    assert_eq!(p.status, PlanStatus::Infeasible, "{}", p.reason);
-    // The grasp problem's rows, as problem.rs builds them before the placement's.
-    let grasp_side = [
-        "grasp_prior",
-        "grasp_confidence",
-        "robot_grasp_clearance",
-        "hand_object_clearance",
-        "pregrasp_reachable",
-        "hand_above_pick_surface",
-        "robot_table_grasp",
-    ];
-    let missed: Vec<&str> =
-        p.margins.iter().filter(|m| m.margin < -strict.feasibility_tolerance).map(|m| m.name.as_str()).collect();
-    assert!(missed.contains(&"grasp_confidence"), "{missed:?}");
-    assert!(missed.iter().all(|n| grasp_side.contains(n)), "a placement row missed too: {missed:?}");
-    assert!(!p.reason.contains("fallback clearance"), "retried: {}", p.reason);
-    assert_eq!(p.object_clearance, strict.object_clearance);
-    // The same solve without the retry at all: one attempt's starts.
-    let off = PlannerOptions { fallback_clearance: 0.0, ..strict.clone() };
-    let q = planner.plan(&clouds, &target(0.45, 0.3), PlannerKind::Joint, &off).unwrap();
-    assert_eq!((p.starts, p.feasible_starts), (q.starts, q.feasible_starts));
-}
-
-#[test]
 fn a_sequential_grasp_stage_cut_short_by_the_deadline_is_a_timeout() {
     // No grasp is rated 0.999: sequential's grasp stage ends infeasible.
     // Whatever the deadline, a plan reported infeasible must have ended

@@ -14,6 +14,11 @@ use jpp_sim::report::{
     by_object, by_object_markdown, calibration, calibration_markdown, likelihood_png, markdown, paired, summarise,
 };
 
+use crate::staged::Staged;
+
+/// Where `jpp bench` writes by default.
+const DEFAULT_OUT: &str = "out/bench";
+
 /// Arguments of `jpp bench`.
 #[derive(Debug, Clone, Args)]
 pub struct BenchArgs {
@@ -33,7 +38,7 @@ pub struct BenchArgs {
     #[arg(long, value_delimiter = ',', default_value = "0")]
     pub planner_seeds: Vec<u64>,
     /// Directory for `trials.json` and the plots.
-    #[arg(long, default_value = "out/bench")]
+    #[arg(long, default_value = DEFAULT_OUT)]
     pub out: PathBuf,
     /// Where to write the Markdown report (default: `OUT/results.md`).
     #[arg(long)]
@@ -49,8 +54,9 @@ fn save_trials(path: &Path, records: &[TrialRecord]) -> Result<()> {
 }
 
 /// The error of a trial that failed mid-run (`what`), once the records of
-/// the trials finished before it are written to `path`: a long run's work
-/// is kept.
+/// the trials finished before it are written to `path`
+/// (`trials.partial.json`, so that a full run's `trials.json` beside it is
+/// not replaced by a part of one): a long run's work is kept.
 fn keep_finished(path: &Path, records: &[TrialRecord], what: &str, err: anyhow::Error) -> anyhow::Error {
     let kept = match save_trials(path, records) {
         Ok(()) => format!("the {} trials finished before it are in {}", records.len(), path.display()),
@@ -77,6 +83,7 @@ pub fn run(args: &BenchArgs) -> Result<String> {
     // a quarter of an hour), so that a bad path fails at once.
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
     let trials_path = args.out.join("trials.json");
+    let partial_path = args.out.join("trials.partial.json");
     let report_path = args.report.clone().unwrap_or_else(|| args.out.join("results.md"));
     if report_path.is_dir() {
         bail!("--report {} is a directory; give the report's file name", report_path.display());
@@ -101,32 +108,36 @@ pub fn run(args: &BenchArgs) -> Result<String> {
                                 suite.name(),
                                 kind.name()
                             );
-                            return Err(keep_finished(&trials_path, &records, &what, e.into()));
+                            return Err(keep_finished(&partial_path, &records, &what, e.into()));
                         }
                     }
                 }
             }
         }
     }
-    save_trials(&trials_path, &records)?;
+    // Every output to a temporary beside it, renamed into place together
+    // at the end: a failure on the way leaves the last run's files whole.
+    let mut staged = Staged::default();
+    save_trials(&staged.path(&trials_path)?, &records)?;
     let mut plots = Vec::new();
     for &suite in &suites {
         let rs: Vec<TrialRecord> = records.iter().filter(|r| r.suite == suite.name()).cloned().collect();
         let file = args.out.join(format!("likelihood_{}.png", suite.name()));
-        write(&file, &likelihood_png(&rs)?)?;
+        write(&staged.path(&file)?, &likelihood_png(&rs)?)?;
         let rel = pathdiff(&file, &report_dir);
         plots.push((suite.name().to_string(), rel));
     }
     let summaries = summarise(&records);
     let header = format!(
         "# Results: the paper's experiments in jpp-sim\n\n\
-         Written by `jpp bench --suite {} --seed {}{}{}` in {:.0} s on {} threads. Objects from the held-out \
+         Written by `jpp bench --suite {} --seed {}{}{}{}` in {:.0} s on {} threads. Objects from the held-out \
          split; every plan from the clouds jpp-sim's cameras see; every plan executed in rapier and judged by \
          jpp-sim's thresholds (crates/jpp-sim/README.md). A step succeeds when the grasp holds, the object \
-         comes to rest within 5 cm of the planned pose, upright, with no clutter tipped or moved more than \
-         3 cm, and the arm neither collides nor leaves its reach; a step with no plan counts as failed for the \
-         grasp and the place, and so does every step of a sequence (inline, stack) after a failed one, not \
-         attempted. Plan times start with the clouds (the SDFs are built in them) and are over the steps \
+         comes to rest within 5 cm and 15° of the planned pose, with no clutter tipped 15° or moved more than \
+         3 cm, and the arm neither collides (the palm no more than 5 mm into a table) nor leaves its reach; a \
+         step with no plan counts as failed for the grasp and the place, and so does every step of a sequence \
+         (inline, stack) after a failed one, not attempted. A run is one trial (a scene) planned under one \
+         planner seed. Plan times start with the clouds (the SDFs are built in them) and are over the steps \
          attempted; medians of an even count are the mean of the middle two. The paper's numbers are from a real robot. What fails most and why, and what \
          to do about it: [results_analysis.md](results_analysis.md) (written by hand; this file is \
          regenerated).\n",
@@ -138,6 +149,14 @@ pub fn run(args: &BenchArgs) -> Result<String> {
         } else {
             format!(" --planner-seeds {}", args.planner_seeds.iter().map(u64::to_string).collect::<Vec<_>>().join(","))
         },
+        // Where it wrote, so that the line run again writes the same files.
+        [
+            (args.out != Path::new(DEFAULT_OUT)).then(|| format!(" --out {}", args.out.display())),
+            args.report.as_ref().map(|r| format!(" --report {}", r.display())),
+        ]
+        .into_iter()
+        .flatten()
+        .collect::<String>(),
         start.elapsed().as_secs_f64(),
         rayon::current_num_threads()
     );
@@ -145,7 +164,10 @@ pub fn run(args: &BenchArgs) -> Result<String> {
     let mut report = markdown(&summaries, &pairs, &header, &plots);
     report += &by_object_markdown(&by_object(&records));
     report += &calibration_markdown(&calibration(&records));
-    write(&report_path, report.as_bytes())?;
+    write(&staged.path(&report_path)?, report.as_bytes())?;
+    staged.commit()?;
+    // A partial set from an earlier failed run is stale now.
+    let _ = std::fs::remove_file(&partial_path);
     Ok(summaries
         .iter()
         .map(|s| {
@@ -159,13 +181,20 @@ pub fn run(args: &BenchArgs) -> Result<String> {
 }
 
 /// `path` relative to the directory `dir` (with `..` where needed), for a
-/// link in a report written in `dir`.
+/// link in a report written in `dir`. Both folders are resolved through
+/// the file system where they exist (a `..` or a link in either named as
+/// what it is, not compared as a folder's name); `path`'s file need not
+/// exist yet.
 fn pathdiff(path: &Path, dir: &Path) -> String {
     let abs = |p: &Path| {
         let p = if p.as_os_str().is_empty() { Path::new(".") } else { p };
-        std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf())
+        std::fs::canonicalize(p).or_else(|_| std::path::absolute(p)).unwrap_or_else(|_| p.to_path_buf())
     };
-    let (p, d) = (abs(path), abs(dir));
+    let p = match (path.parent(), path.file_name()) {
+        (Some(parent), Some(name)) => abs(parent).join(name),
+        _ => abs(path),
+    };
+    let d = abs(dir);
     let (pc, dc): (Vec<_>, Vec<_>) = (p.components().collect(), d.components().collect());
     let common = pc.iter().zip(&dc).take_while(|(a, b)| a == b).count();
     let mut rel = PathBuf::new();
@@ -197,7 +226,7 @@ mod tests {
             steps: vec![],
             sequence: 5,
         };
-        let path = dir.path().join("trials.json");
+        let path = dir.path().join("trials.partial.json");
         let err = keep_finished(&path, &[record(0), record(1)], "stack trial 2", anyhow::anyhow!("no scene"));
         let text = format!("{err:#}");
         assert!(text.starts_with("stack trial 2 failed; the 2 trials finished before it are in"), "{text}");
@@ -215,5 +244,15 @@ mod tests {
         assert_eq!(pathdiff(Path::new("docs/results/a.png"), Path::new("docs")), "results/a.png");
         assert_eq!(pathdiff(Path::new("out/bench/a.png"), Path::new("docs")), "../out/bench/a.png");
         assert_eq!(pathdiff(Path::new("out/a.png"), Path::new("")), "out/a.png");
+        // A `..` in the report's folder is the folder above, not a name:
+        // `a/b/..` is `a`, so the plot in `out` is one folder up from it.
+        let dir = tempfile::tempdir().unwrap();
+        for d in ["a/b", "out"] {
+            std::fs::create_dir_all(dir.path().join(d)).unwrap();
+        }
+        let link = pathdiff(&dir.path().join("out/x.png"), &dir.path().join("a/b/.."));
+        assert_eq!(link, "../out/x.png");
+        let link = pathdiff(&dir.path().join("a/b/../../out/x.png"), &dir.path().join("a"));
+        assert_eq!(link, "../out/x.png");
     }
 }

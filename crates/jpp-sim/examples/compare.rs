@@ -79,6 +79,15 @@ fn main() -> anyhow::Result<()> {
         c.more[1],
         c.p_value()
     );
+    // A scene planned under several planner seeds is one independent unit.
+    println!(
+        "scene by scene ({} scenes, planner seeds added up): the first placed more in {}, the second in {}; \
+         p = {:.2e} (the one to read where the runs hold several planner seeds)",
+        c.scenes,
+        c.scene_more[0],
+        c.scene_more[1],
+        c.scene_p_value()
+    );
     println!("\n| how a step ended | first | second |\n|---|---|---|");
     let mut outcomes: Vec<_> = c.outcomes.iter().collect();
     outcomes.sort_by_key(|(k, v)| (*k != "placed", std::cmp::Reverse(v[0] + v[1])));

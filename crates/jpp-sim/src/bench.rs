@@ -129,7 +129,7 @@ pub struct StepRecord {
     /// Where the object's true centre of mass sat in the frame of the
     /// planned grasp palm (metres; x along the approach), at the object's
     /// pose before the grasp: how far off centre the plan grasped it.
-    /// None without a plan.
+    /// None without a plan (or where it is not a number).
     #[serde(default)]
     pub com_in_palm: Option<[f64; 3]>,
     /// The clearance the plan kept between the placed object and the place
@@ -650,7 +650,9 @@ impl Bench {
             }
             // Where the plan has the object in the palm, and at the release.
             let planned_in_palm = plan.grasp_palm.inverse() * before;
-            rec.com_in_palm = Some((planned_in_palm * scene.objects[i].object.centre_of_mass()).coords.into());
+            // (A NaN would be written as null, and the file would not read back.)
+            let com: [f64; 3] = (planned_in_palm * scene.objects[i].object.centre_of_mass()).coords.into();
+            rec.com_in_palm = com.iter().all(|v| v.is_finite()).then_some(com);
             if let Some(a) = in_palm("grasp") {
                 rec.grasp_offset = Some((a.translation.vector - planned_in_palm.translation.vector).norm());
             }

@@ -165,14 +165,30 @@ pub struct Paired {
     pub wins: usize,
     /// Trials where the baseline placed more.
     pub losses: usize,
+    /// Scenes (suite, scene seed, trial) planned by both, each one's
+    /// planner seeds added up: the units that are independent.
+    pub scenes: usize,
+    /// Scenes where the planner placed more steps over the planner seeds.
+    pub scene_wins: usize,
+    /// Scenes where the baseline did.
+    pub scene_losses: usize,
 }
 
 impl Paired {
     /// The exact two-sided sign test on wins against losses (McNemar's
     /// exact test where a trial is one step): the probability of a split
-    /// at least this uneven were the two planners equally good.
+    /// at least this uneven were the two planners equally good. Runs of
+    /// one scene under several planner seeds are not independent, so with
+    /// more than one planner seed this p is too small: read
+    /// [`Paired::scene_p_value`].
     pub fn p_value(&self) -> f64 {
         sign_test(self.wins, self.losses)
+    }
+
+    /// The same test over scenes ([`Paired::scene_wins`] against
+    /// [`Paired::scene_losses`]).
+    pub fn scene_p_value(&self) -> f64 {
+        sign_test(self.scene_wins, self.scene_losses)
     }
 }
 
@@ -196,6 +212,9 @@ pub fn paired<'a>(records: &'a [TrialRecord], planner: &'a str) -> Result<Vec<Pa
                 pairs: c.pairs,
                 wins: c.more[0],
                 losses: c.more[1],
+                scenes: c.scenes,
+                scene_wins: c.scene_more[0],
+                scene_losses: c.scene_more[1],
             });
         }
     }
@@ -225,6 +244,13 @@ pub struct Comparison {
     pub steps: [usize; 2],
     /// Paired trials where the first placed more steps, and where the second did.
     pub more: [usize; 2],
+    /// Scenes (suite, scene seed, trial) with a paired trial: a scene
+    /// planned under several planner seeds is one scene.
+    pub scenes: usize,
+    /// Scenes where the first placed more steps over their paired planner
+    /// seeds, and where the second did: the runs of one scene are not
+    /// independent, the scenes are.
+    pub scene_more: [usize; 2],
     /// Steps placed per scene seed (first, second), over the paired trials.
     pub by_seed: BTreeMap<u64, [usize; 2]>,
     /// Every step of the paired trials by how it ended (first, second):
@@ -235,9 +261,25 @@ pub struct Comparison {
 }
 
 impl Comparison {
-    /// The exact two-sided sign test on [`Comparison::more`].
+    /// The exact two-sided sign test on [`Comparison::more`] (too small a
+    /// p where the trials hold several planner seeds of one scene: see
+    /// [`Comparison::scene_p_value`]).
     pub fn p_value(&self) -> f64 {
         sign_test(self.more[0], self.more[1])
+    }
+
+    /// The exact two-sided sign test on [`Comparison::scene_more`].
+    pub fn scene_p_value(&self) -> f64 {
+        sign_test(self.scene_more[0], self.scene_more[1])
+    }
+}
+
+/// Which side placed more (0 or 1), None for as many.
+fn more(placed: [usize; 2]) -> Option<usize> {
+    match placed[0].cmp(&placed[1]) {
+        std::cmp::Ordering::Greater => Some(0),
+        std::cmp::Ordering::Less => Some(1),
+        std::cmp::Ordering::Equal => None,
     }
 }
 
@@ -268,6 +310,7 @@ pub fn compare<'a>(
     let (a, b) = (index(first, "first")?, index(second, "second")?);
     let only = |x: &BTreeMap<Key, _>, y: &BTreeMap<Key, _>| x.keys().filter(|k| !y.contains_key(*k)).count();
     let mut c = Comparison { unmatched: [only(&a, &b), only(&b, &a)], ..Comparison::default() };
+    let mut by_scene: BTreeMap<(&str, u64, usize), [usize; 2]> = BTreeMap::new();
     for (key, ra) in &a {
         let Some(rb) = b.get(key) else { continue };
         c.pairs += 1;
@@ -288,11 +331,16 @@ pub fn compare<'a>(
             c.steps[side] += r.steps_asked();
             c.placed[side] += placed[side];
             c.by_seed.entry(key.1).or_default()[side] += placed[side];
+            by_scene.entry((key.0, key.1, key.2)).or_default()[side] += placed[side];
         }
-        match placed[0].cmp(&placed[1]) {
-            std::cmp::Ordering::Greater => c.more[0] += 1,
-            std::cmp::Ordering::Less => c.more[1] += 1,
-            std::cmp::Ordering::Equal => {}
+        if let Some(i) = more(placed) {
+            c.more[i] += 1;
+        }
+    }
+    c.scenes = by_scene.len();
+    for placed in by_scene.into_values() {
+        if let Some(i) = more(placed) {
+            c.scene_more[i] += 1;
         }
     }
     Ok(c)
@@ -473,8 +521,8 @@ pub fn by_object_markdown(rows: &[ObjectRow]) -> String {
     }
     let mut out = String::from(
         "\n## Object by object\n\nPlaced of the steps that carried each object, and of those that did not \
-         place, how many had no plan and how many grasps did not hold (the rest failed on the transfer or \
-         the release):\n",
+         place, how many had no plan and how many grasps did not hold (the rest failed on the transfer, \
+         the release or the arm's check: a collision or a pose out of reach):\n",
     );
     for suite in in_order_of_appearance(rows.iter().map(|r| r.suite.as_str())) {
         let planners = in_order_of_appearance(rows.iter().filter(|r| r.suite == suite).map(|r| r.planner.as_str()));
@@ -521,18 +569,23 @@ pub fn markdown(summaries: &[Summary], pairs: &[Paired], header: &str, plots: &[
     let suites = in_order_of_appearance(summaries.iter().map(|s| s.suite.as_str()));
     for suite in suites {
         out += &format!("\n## {suite}\n\n");
-        out += "| planner | trials | steps | grasp success | place success | mean likelihood | in-hand shift (median) | plan time median | mean ± std | paper (Fig. 7 / 11) |\n";
+        out += "| planner | runs | steps | grasp success | place success | mean likelihood | in-hand shift (median) | plan time median | mean ± std | paper (Fig. 7 / 11) |\n";
         out += "|---|---|---|---|---|---|---|---|---|---|\n";
         for s in summaries.iter().filter(|s| s.suite == suite) {
+            // No step got as far as the transfer: no shift to give.
+            let shift = if s.median_in_hand_shift.is_finite() {
+                format!("{:.3} m", s.median_in_hand_shift)
+            } else {
+                "–".to_string()
+            };
             out += &format!(
-                "| {} | {} | {} | {} | {} | {:.2} | {:.3} m | {:.2} s | {:.2} ± {:.2} s | {} |\n",
+                "| {} | {} | {} | {} | {} | {:.2} | {shift} | {:.2} s | {:.2} ± {:.2} s | {} |\n",
                 s.planner,
                 s.trials,
                 s.steps,
                 pct(s.grasps, s.steps),
                 pct(s.places, s.steps),
                 s.mean_likelihood,
-                s.median_in_hand_shift,
                 s.plan_seconds[0],
                 s.plan_seconds[1],
                 s.plan_seconds[2],
@@ -555,26 +608,42 @@ pub fn markdown(summaries: &[Summary], pairs: &[Paired], header: &str, plots: &[
         }
         let compared: Vec<&Paired> = pairs.iter().filter(|p| p.suite == suite).collect();
         if !compared.is_empty() {
-            out += "\nTrial by trial (the same scene and planner seed planned by both; a win places more steps):\n\n";
+            out += "\nRun by run (the same scene and planner seed planned by both; a win places more steps), and \
+                    scene by scene (each scene's planner seeds added up: a scene's runs are not independent, \
+                    so its p is the one to read); exact sign tests, two-sided:\n\n";
             for p in compared {
                 out += &format!(
-                    "- {} against {}: more in {}, fewer in {}, as many in {} of {} trials; exact sign test, \
-                     two-sided, p = {:.2e}\n",
+                    "- {} against {}: more in {}, fewer in {}, as many in {} of {} runs, p = {:.2e}; \
+                     more in {}, fewer in {}, as many in {} of {} scenes, p = {:.2e}\n",
                     p.planner,
                     p.baseline,
                     p.wins,
                     p.losses,
                     p.pairs - p.wins - p.losses,
                     p.pairs,
-                    p.p_value()
+                    p.p_value(),
+                    p.scene_wins,
+                    p.scene_losses,
+                    p.scenes - p.scene_wins - p.scene_losses,
+                    p.scenes,
+                    p.scene_p_value()
                 );
             }
         }
         for s in summaries.iter().filter(|s| s.suite == suite) {
             // Of the steps attempted: a step not attempted failed before it.
-            if let Some((what, n)) = s.failures.iter().filter(|(w, _)| *w != NOT_ATTEMPTED).max_by_key(|(_, n)| **n) {
-                out +=
-                    &format!("\nMost common failure, {}: {what} ({n} of {} steps attempted).", s.planner, s.attempted);
+            // Every kind tied for the most, in the failures' order.
+            let kinds = s.failures.iter().filter(|(w, _)| *w != NOT_ATTEMPTED);
+            if let Some(n) = kinds.clone().map(|(_, n)| *n).max() {
+                let top: Vec<&str> = kinds.filter(|(_, m)| **m == n).map(|(w, _)| w.as_str()).collect();
+                let (label, list) =
+                    if top.len() == 1 { ("failure", top[0].to_string()) } else { ("failures, tied", top.join("; ")) };
+                out += &format!(
+                    "\nMost common {label}, {}: {list} ({n} of {} steps attempted{}).",
+                    s.planner,
+                    s.attempted,
+                    if top.len() == 1 { "" } else { " each" }
+                );
             }
         }
         out += "\n\nFailures:\n\n";
@@ -589,7 +658,8 @@ pub fn markdown(summaries: &[Summary], pairs: &[Paired], header: &str, plots: &[
         if let Some((_, file)) = plots.iter().find(|(s, _)| s == suite) {
             out += &format!(
                 "\n![{suite}: likelihood per step]({file})\n\nLikelihood at the executed pose per step \
-                 (0 = failed), trials left to right, a dot per planner seed; joint blue, sequential orange, \
+                 (0 = failed), trials left to right, a dot per planner seed (a planner's seeds share a column, \
+                 so equal values, failures at 0 among them, show as one dot); joint blue, sequential orange, \
                  sampling green.\n"
             );
         }
@@ -777,6 +847,23 @@ mod tests {
     }
 
     #[test]
+    fn tied_failures_are_all_named_and_a_shift_never_measured_is_a_dash() {
+        let mut records = vec![record("t", "joint", 0, 0, &[false]), record("t", "joint", 1, 0, &[false])];
+        records[0].steps[0].failure = "grasp: object rose 0.001 m of the 0.100 m lift".into();
+        let md = markdown(&summarise(&records), &[], "", &[]);
+        assert!(
+            md.contains("Most common failures, tied, joint: grasp: object rose x m of the x m lift; place: x (1 of 2 steps attempted each)."),
+            "{md}"
+        );
+        // No step got to the transfer (`in_hand_shift` None): "–", not "NaN m".
+        assert!(md.contains("| joint | 2 | 2 | 100 % (2/2) | 0 % (0/2) | 0.00 | – |"), "{md}");
+        // One kind ahead: it alone.
+        records.push(record("t", "joint", 2, 0, &[false]));
+        let md = markdown(&summarise(&records), &[], "", &[]);
+        assert!(md.contains("Most common failure, joint: place: x (2 of 3 steps attempted)."), "{md}");
+    }
+
+    #[test]
     fn the_median_and_the_sample_std_match_their_definitions() {
         assert_eq!(median(&[3.0, 1.0]), 2.0);
         assert_eq!(median(&[5.0, 1.0, 3.0]), 3.0);
@@ -895,7 +982,11 @@ mod tests {
         assert_eq!(outcome("grasp"), Some([1, 0]));
         assert_eq!(outcome("place"), Some([0, 1]));
         assert_eq!(outcome("no plan (infeasible)"), Some([0, 1]));
-        assert_eq!(c.p_value(), sign_test(2, 1));
+        // Scenes: (u, 7, 0) and (u, 8, 0) to the first; (u, 7, 1), its two
+        // planner seeds added up, 1 against 2, to the second.
+        assert_eq!((c.scenes, c.scene_more), (3, [2, 1]));
+        // 2 : 1 of 3 is as even as 3 coin tosses can be uneven: p = 1.
+        assert_eq!((c.p_value(), c.scene_p_value()), (1.0, 1.0));
         // Both planners of one run on one side: which joint run is meant is unknown.
         second.push(record("u", "sequential", 0, 0, &[true]));
         let e = compare(&first, &second).unwrap_err().to_string();
@@ -998,15 +1089,46 @@ mod tests {
             // Sequences: two placed against one.
             record("s", "joint", 0, 0, &[t, t, f]),
             record("s", "sequential", 0, 0, &[t, f]),
+            // One scene won under each of three planner seeds: three runs,
+            // one scene.
+            record("w", "joint", 0, 0, &[t]),
+            record("w", "sequential", 0, 0, &[f]),
+            record("w", "joint", 0, 1, &[t]),
+            record("w", "sequential", 0, 1, &[f]),
+            record("w", "joint", 0, 2, &[t]),
+            record("w", "sequential", 0, 2, &[f]),
         ];
         let p = paired(&records, "joint").expect("one record per trial and planner");
-        let view: Vec<(&str, &str, usize, usize, usize)> =
-            p.iter().map(|p| (p.suite.as_str(), p.baseline.as_str(), p.pairs, p.wins, p.losses)).collect();
-        assert_eq!(view, [("u", "sequential", 3, 1, 1), ("u", "sampling", 1, 1, 0), ("s", "sequential", 1, 1, 0)]);
-        assert_eq!(p[0].p_value(), 1.0);
-        assert_eq!(p[1].p_value(), sign_test(1, 0));
+        let view: Vec<(&str, &str, [usize; 6])> = p
+            .iter()
+            .map(|p| {
+                let counts = [p.pairs, p.wins, p.losses, p.scenes, p.scene_wins, p.scene_losses];
+                (p.suite.as_str(), p.baseline.as_str(), counts)
+            })
+            .collect();
+        assert_eq!(
+            view,
+            [
+                // Trial 0's two planner seeds cancel: a tie as a scene.
+                ("u", "sequential", [3, 1, 1, 2, 0, 0]),
+                ("u", "sampling", [1, 1, 0, 1, 1, 0]),
+                ("s", "sequential", [1, 1, 0, 1, 1, 0]),
+                ("w", "sequential", [3, 3, 0, 1, 1, 0]),
+            ]
+        );
+        // Exact values: 1 : 1 and 1 : 0 are as even as can be (p = 1);
+        // 3 : 0 is 2 · (1/2)³ = 0.25, and as one scene 1 : 0 again.
+        assert_eq!((p[0].p_value(), p[1].p_value(), p[0].scene_p_value()), (1.0, 1.0, 1.0));
+        assert!((p[3].p_value() - 0.25).abs() < 1e-15 && p[3].scene_p_value() == 1.0, "{:?}", p[3]);
         let md = markdown(&summarise(&records), &p, "# t\n", &[]);
-        assert!(md.contains("joint against sequential: more in 1, fewer in 1, as many in 1 of 3 trials"), "{md}");
+        assert!(
+            md.contains(
+                "joint against sequential: more in 1, fewer in 1, as many in 1 of 3 runs, p = 1.00e0; more in 0, \
+                 fewer in 0, as many in 2 of 2 scenes, p = 1.00e0"
+            ),
+            "{md}"
+        );
+        assert!(md.contains("more in 3, fewer in 0, as many in 0 of 3 runs, p = 2.50e-1; more in 1"), "{md}");
     }
 
     #[test]

@@ -89,11 +89,10 @@ pub struct PlannerOptions {
     /// Where no plan keeps the object's clearance (`object_clearance`, or
     /// `stack_clearance` for a stacking task), the planner tries once more
     /// with this narrower one (metres; 0, or one no narrower, turns the
-    /// retry off). It retries when the solve found no collision-free
-    /// reachable placement, or nothing feasible where the best start missed
-    /// a placement row, and the deadline has not passed; not after a grasp
-    /// out of the arm's reach, a best start that missed only grasp-side
-    /// constraints, or a failed motion. [`Plan::object_clearance`]
+    /// retry off). It retries when the solve found nothing feasible or no
+    /// collision-free reachable placement, and the deadline has not passed;
+    /// not after a grasp out of the arm's reach, no grasp meeting the
+    /// grasp-side constraints, or a failed motion. [`Plan::object_clearance`]
     /// says which the plan keeps; its timings and start counts are both
     /// attempts'. In jpp-sim over six seeds (276 trials)
     /// 1 cm turned 2 of the joint planner's 9 trials without a plan into
@@ -733,14 +732,7 @@ impl Planner {
                 missed.iter().map(|m| format!("{} by {:.4}", m.name, -m.margin)).collect::<Vec<_>>().join(", ")
             );
             plan.timings.total = start.elapsed().as_secs_f64();
-            // A narrower clearance changes only the placement's rows: where
-            // the best start met all of them, a retry would cost a second
-            // solve and lengthen the reason for nothing.
-            let grasp_side = problem::build(&sh, Parts::GraspOnly, &[])?;
-            let grasp_rows: Vec<&str> =
-                (0..grasp_side.num_constraint_rows()).filter_map(|r| grasp_side.row_name(r).map(|(n, _)| n)).collect();
-            let placement_missed = missed.iter().any(|m| !grasp_rows.contains(&m.name.as_str()));
-            return Ok((plan, placement_missed.then_some(sh)));
+            return Ok((plan, Some(sh)));
         }
         if opts.plan_motion {
             // The motion of the best feasible solution, else of the next
