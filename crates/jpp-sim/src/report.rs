@@ -847,6 +847,57 @@ mod tests {
     }
 
     #[test]
+    fn failures_count_together_whatever_their_numbers() {
+        for (text, kind) in [
+            ("grasp: object rose -0.013 m of the 0.100 m lift", "grasp: object rose x m of the x m lift"),
+            ("arm: iiwa_link_4 hit place_clutter_3", "arm: iiwa_link_x hit place_clutter_x"),
+            (
+                "place: clutter object \"place_clutter_1\" tipped 91.6°",
+                "place: clutter object \"place_clutter_x\" tipped x°",
+            ),
+            (
+                "no plan (infeasible): missed rest_height, footprint",
+                "no plan (infeasible): missed rest_height, footprint",
+            ),
+            // A hyphen is a sign only before a digit.
+            ("no-path at -5", "no-path at x"),
+        ] {
+            assert_eq!(kind_of(text), kind, "{text}");
+        }
+    }
+
+    #[test]
+    fn the_likelihood_plot_puts_each_step_where_its_likelihood_is() {
+        // Two trials of one step: joint 1.0 and sequential 0.0 in trial 0,
+        // joint 0.5 in trial 1. The layout (40 px left, 16 px top, 200 px
+        // high, 14 px a step, planners 3 px apart in name order) by hand.
+        let mut records = vec![
+            record("u", "joint", 0, 0, &[true]),
+            record("u", "sequential", 0, 0, &[false]),
+            record("u", "joint", 1, 0, &[true]),
+        ];
+        for (r, l) in records.iter_mut().zip([1.0, 0.0, 0.5]) {
+            r.steps[0].likelihood = l;
+        }
+        let bytes = likelihood_png(&records).unwrap();
+        let mut reader = png::Decoder::new(std::io::Cursor::new(bytes)).read_info().unwrap();
+        let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+        let info = reader.next_frame(&mut buf).unwrap();
+        assert_eq!((info.width, info.height), (40 + 2 * 14 + 20, 16 + 200 + 40));
+        let at = |x: usize, y: usize| {
+            let k = 3 * (y * info.width as usize + x);
+            [buf[k], buf[k + 1], buf[k + 2]]
+        };
+        let (joint, sequential) = (colour("joint"), colour("sequential"));
+        assert_eq!(at(43, 16), joint, "trial 0, joint, 1.0 at the top");
+        assert_eq!(at(46, 216), sequential, "trial 0, sequential, 0 at the bottom");
+        assert_eq!(at(57, 116), joint, "trial 1, joint, 0.5 half way");
+        // Nothing where no step is: the 1.0 grid line, and white.
+        assert_eq!(at(57, 16), [220, 220, 220]);
+        assert_eq!(at(57, 60), [255, 255, 255]);
+    }
+
+    #[test]
     fn tied_failures_are_all_named_and_a_shift_never_measured_is_a_dash() {
         let mut records = vec![record("t", "joint", 0, 0, &[false]), record("t", "joint", 1, 0, &[false])];
         records[0].steps[0].failure = "grasp: object rose 0.001 m of the 0.100 m lift".into();
