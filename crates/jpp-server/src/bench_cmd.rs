@@ -11,7 +11,8 @@ use clap::Args;
 use jpp_core::planner::PlannerKind;
 use jpp_sim::bench::{Bench, Suite, TrialRecord};
 use jpp_sim::report::{
-    by_object, by_object_markdown, calibration, calibration_markdown, likelihood_png, markdown, paired, summarise,
+    by_object, by_object_markdown, calibration, calibration_markdown, likelihood_png, markdown, paired, repeated_seed,
+    summarise,
 };
 
 use crate::staged::Staged;
@@ -74,9 +75,7 @@ pub fn run(args: &BenchArgs) -> Result<String> {
     if args.planner_seeds.is_empty() {
         bail!("--planner-seeds needs at least one seed");
     }
-    if let Some(s) =
-        args.planner_seeds.iter().enumerate().find_map(|(i, s)| args.planner_seeds[..i].contains(s).then_some(s))
-    {
+    if let Some(s) = repeated_seed(&args.planner_seeds) {
         bail!("--planner-seeds lists {s} twice: a planner's runs of one trial would be two records of it");
     }
     // Both places are made ready before the trials run (a full run takes

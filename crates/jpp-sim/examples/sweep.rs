@@ -109,7 +109,7 @@ fn main() -> anyhow::Result<()> {
         }
     }
     let planner_seeds = planner_seeds.unwrap_or_else(|| vec![bench.options.seed]);
-    if let Some(s) = planner_seeds.iter().enumerate().find_map(|(i, s)| planner_seeds[..i].contains(s).then_some(s)) {
+    if let Some(s) = jpp_sim::report::repeated_seed(&planner_seeds) {
         anyhow::bail!("planner_seeds lists {s} twice: its runs would be counted twice");
     }
     let mut records: Vec<TrialRecord> = Vec::new();

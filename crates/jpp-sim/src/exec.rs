@@ -993,7 +993,7 @@ pub fn execute(
     };
 
     let mut sim = SimWorld::new(scene, params)?;
-    let start: Vec<Isometry3<f64>> = (0..sim.num_objects()).map(|i| sim.object_pose(i)).collect();
+    let start = sim.object_poses();
     let statics = scene_shapes(scene)
         .into_iter()
         .filter_map(|(h, s, x)| match h {
@@ -1031,7 +1031,7 @@ pub fn execute(
         })
     };
     record(&sim, "grasp", &mut phases);
-    let picked: Vec<Isometry3<f64>> = (0..sim.num_objects()).map(|i| sim.object_pose(i)).collect();
+    let picked = sim.object_poses();
     let every = th.arm_check_every;
     let place_outcome = if g.success {
         let planned_q = match &plan.place {

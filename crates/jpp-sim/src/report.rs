@@ -274,6 +274,12 @@ impl Comparison {
     }
 }
 
+/// The first planner seed that `seeds` lists twice, if any: its runs
+/// would be two records of one trial.
+pub fn repeated_seed(seeds: &[u64]) -> Option<u64> {
+    seeds.iter().enumerate().find_map(|(i, s)| seeds[..i].contains(s).then_some(*s))
+}
+
 /// Which side placed more (0 or 1), None for as many.
 fn more(placed: [usize; 2]) -> Option<usize> {
     match placed[0].cmp(&placed[1]) {
@@ -844,6 +850,13 @@ mod tests {
             steps: placed.iter().map(step).collect(),
             sequence: placed.len(),
         }
+    }
+
+    #[test]
+    fn a_planner_seed_listed_twice_is_found() {
+        assert_eq!(repeated_seed(&[0, 1, 0]), Some(0));
+        assert_eq!(repeated_seed(&[2, 3, 3, 2]), Some(3), "the first repeat in list order");
+        assert_eq!((repeated_seed(&[0, 1, 2]), repeated_seed(&[])), (None, None));
     }
 
     #[test]

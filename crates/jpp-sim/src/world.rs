@@ -422,6 +422,11 @@ impl SimWorld {
         self.world.bodies.get(self.objects[i].0).map_or(Isometry3::identity(), |b| from_rapier(b.position()))
     }
 
+    /// Poses of every scene object, in the scene's order (world).
+    pub fn object_poses(&self) -> Vec<Isometry3<f64>> {
+        (0..self.num_objects()).map(|i| self.object_pose(i)).collect()
+    }
+
     /// Speed of scene object `i`'s centre of mass (m/s).
     pub fn object_speed(&self, i: usize) -> f64 {
         self.world.bodies.get(self.objects[i].0).map_or(0.0, |b| b.linvel().length() as f64)
