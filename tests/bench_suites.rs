@@ -55,7 +55,7 @@ fn a_short_run_records_every_step_and_writes_a_report() {
         }
         assert!(t.start.object_index(&t.object_id).is_some());
     }
-    let summaries = summarise(&records);
+    let summaries = summarise(&records).unwrap();
     assert_eq!(summaries.len(), 2);
     assert_eq!(summaries[0].trials, 3);
     // The inline trial is rated over its four cups, however far it got.
@@ -211,6 +211,6 @@ fn a_step_the_planner_refuses_with_an_error_fails_alone() {
     let (_, traces) = bench.trace_trial(Suite::UnreachableTarget, 0, 11, PlannerKind::Joint).unwrap();
     assert!(traces.is_empty());
     // The report counts it as a step without a plan.
-    let summaries = summarise(&[r]);
+    let summaries = summarise(&[r]).unwrap();
     assert_eq!((summaries[0].attempted, summaries[0].grasps, summaries[0].places), (1, 0, 0), "{:?}", summaries[0]);
 }

@@ -37,6 +37,8 @@ TRIL = DIM * (DIM + 1) // 2
 
 
 def load(d):
+    summary_path = os.path.join(d, "summary.json")
+    summary = json.load(open(summary_path)) if os.path.exists(summary_path) else None
     vox = np.load(os.path.join(d, "voxels.npy"))
     ext = np.load(os.path.join(d, "extents.npy")).astype(np.float32)
     g = np.load(os.path.join(d, "grasps.npy")).astype(np.float32)
@@ -44,7 +46,29 @@ def load(d):
     gv = np.load(os.path.join(d, "grasp_view.npy")).astype(np.int64)
     fam = np.load(os.path.join(d, "family.npy"))
     views = json.load(open(os.path.join(d, "views.json")))
-    return dict(vox=vox, ext=ext, g=g, y=y, gv=gv, fam=fam, views=views)
+    return dict(vox=vox, ext=ext, g=g, y=y, gv=gv, fam=fam, views=views, summary=summary, path=d)
+
+
+def check_splits(tr, te):
+    """Refuses a training set with held-out objects in it, a test set with
+    training objects, or an object in both (each view's split is in
+    views.json): `jpp-sim dataset` makes the training split unless told
+    `--split test`, and the held-out metrics would be in-sample.
+
+    Returns the voxel grid both were made on (`summary.json`'s `grid`),
+    or None for data sets made before the summary recorded it."""
+    for data, want in ((tr, "train"), (te, "test")):
+        wrong = sorted({v["object"] for v in data["views"] if v.get("split") != want})
+        if wrong:
+            raise SystemExit(f"{data['path']}: views of {len(wrong)} objects not in the {want} split "
+                             f"(e.g. {wrong[0]}); make it with `jpp-sim dataset --split {want}`")
+    both = sorted({v["object"] for v in tr["views"]} & {v["object"] for v in te["views"]})
+    if both:
+        raise SystemExit(f"{len(both)} objects are in both data sets (e.g. {both[0]})")
+    grids = [d["summary"].get("grid") for d in (tr, te) if d["summary"]]
+    if len(grids) == 2 and grids[0] != grids[1]:
+        raise SystemExit(f"the data sets were voxelised differently: {grids[0]} and {grids[1]}")
+    return grids[0] if grids else None
 
 
 class Encoder(nn.Module):
@@ -176,7 +200,7 @@ def main():
     ap.add_argument("--train", required=True)
     ap.add_argument("--test", required=True)
     ap.add_argument("--out", required=True)
-    ap.add_argument("--epochs", type=int, default=30)
+    ap.add_argument("--epochs", type=int, default=40, help="classifier epochs (the shipped networks: 40)")
     ap.add_argument("--prior-epochs", type=int, default=60)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=2, help="CPU threads; the weights depend on it (reduction order)")
@@ -186,6 +210,7 @@ def main():
     torch.set_num_threads(args.threads)
     t0 = time.time()
     tr, te = load(args.train), load(args.test)
+    grid = check_splits(tr, te)
     vox = torch.from_numpy(tr["vox"]).float().unsqueeze(1)
     g, y, gv = torch.from_numpy(tr["g"]), torch.from_numpy(tr["y"]), torch.from_numpy(tr["gv"])
     enc, head = Encoder(), Head()
@@ -262,7 +287,8 @@ def main():
     torch.onnx.export(prior, (ex_f, ex_ext), os.path.join(args.out, "grasp_prior.onnx"),
                       input_names=["features", "extent"], output_names=["mixture"],
                       dynamic_axes={"features": {0: "batch"}, "extent": {0: "batch"}, "mixture": {0: "batch"}}, **kw)
-    meta = dict(components=K, dim=DIM, mean=mean.tolist(), std=std.tolist(),
+    # The grid the data set was voxelised on, which jpp checks at load.
+    meta = dict(components=K, dim=DIM, **({"grid": grid} if grid else {}), mean=mean.tolist(), std=std.tolist(),
                 layout="per component: 1 logit, 10 means, 55 lower-triangular Cholesky entries row by row (diagonal as log), normalised space z = (config - mean) / std")
     json.dump(meta, open(os.path.join(args.out, "grasp_prior.json"), "w"), indent=1)
     ref = dict(voxels_nonzero=np.flatnonzero(ex_vox.numpy().ravel()).tolist(), features=ex_f.numpy().ravel().tolist(),
@@ -270,7 +296,10 @@ def main():
                extent=ex_ext.numpy().ravel().tolist(), mixture=ex_prior.numpy().ravel().tolist())
     ref["mixture_log_density"] = density_reference(ref, meta)
     json.dump(ref, open(os.path.join(args.out, "grasp_reference.json"), "w"))
+    # train_seconds: loading and the classifier; total_seconds: the whole
+    # run, the prior and the export included.
     report = dict(held_out=metrics, train=metrics_train, prior_train_nll=prior_nll, train_seconds=train_seconds,
+                  total_seconds=time.time() - t0, data=dict(train=tr["summary"], test=te["summary"]),
                   epochs=args.epochs, prior_epochs=args.prior_epochs, seed=args.seed, threads=args.threads,
                   train_views=int(nv), train_grasps=int(len(y)), test_views=int(te["vox"].shape[0]), test_grasps=int(len(te["y"])))
     json.dump(report, open(os.path.join(args.out, "training_report.json"), "w"), indent=1)

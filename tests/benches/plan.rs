@@ -12,20 +12,24 @@ use jpp_sim::object::Split;
 use jpp_sim::scene::{SceneConfig, generate};
 use nalgebra::Point3;
 
+/// Median (of an even count, the mean of the middle two, as
+/// `jpp_core::stats::median` and the benchmark report), mean, standard
+/// deviation and the 95th percentile (nearest rank).
 fn stats(mut v: Vec<f64>) -> (f64, f64, f64, f64) {
     v.sort_by(f64::total_cmp);
     let n = v.len().max(1) as f64;
     let mean = v.iter().sum::<f64>() / n;
     let std = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
     let q = |p: f64| v.get(((p * (v.len() as f64 - 1.0)).round()) as usize).copied().unwrap_or(f64::NAN);
-    (q(0.5), mean, std, q(0.95))
+    (jpp_core::stats::median(&v), mean, std, q(0.95))
 }
 
 fn main() {
     let scenes: usize = std::env::args().skip(1).find_map(|a| a.parse().ok()).unwrap_or(12);
     let planner = Planner::bundled().unwrap();
     let task = Task::Target { position: Point3::new(0.75, 0.6, 0.1), yaw: 0.0, yaw_weight: 0.01 };
-    // The three planners with the defaults, then the joint planner with
+    // The three planners with the defaults, the sequential one given the
+    // joint planner's compute (`sequential-matched`), then the joint planner with
     // the carried object kept within 30° of upright, and with the placed
     // object's clearance at the 1 cm it was before change 10, and without
     // change 11's retry at the fallback clearance, and without change 17's
@@ -36,11 +40,15 @@ fn main() {
     let close = PlannerOptions { object_clearance: 0.01, ..PlannerOptions::default() };
     let no_retry = PlannerOptions { fallback_clearance: 0.0, ..PlannerOptions::default() };
     let unstaged = PlannerOptions { staged_start: false, ..PlannerOptions::default() };
+    // The sequential baseline given the joint planner's compute, as `jpp
+    // bench` runs it beside the others.
+    let matched = jpp_sim::bench::Contender::SequentialMatched;
     // (label, planner, options, whether the clouds keep the place camera, times, plans found)
     let mut rows: Vec<(String, PlannerKind, PlannerOptions, bool, Vec<Timings>, usize)> = PlannerKind::ALL
         .iter()
         .map(|&k| (k.name().to_string(), k, PlannerOptions::default(), true, vec![], 0))
         .chain([
+            (matched.name().to_string(), matched.kind(), matched.options(&PlannerOptions::default()), true, vec![], 0),
             ("joint, carry_tilt 30°".to_string(), PlannerKind::Joint, level, true, vec![], 0),
             ("joint, object_clearance 1 cm".to_string(), PlannerKind::Joint, close, true, vec![], 0),
             ("joint, no fallback".to_string(), PlannerKind::Joint, no_retry, true, vec![], 0),

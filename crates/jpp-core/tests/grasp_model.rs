@@ -239,12 +239,47 @@ fn missing_or_corrupt_model_files_fail_at_load() {
     std::fs::write(dir.path().join("grasp_prior.json"), "{\"components\": 0}").unwrap();
     let e = GraspModel::load(dir.path()).unwrap_err();
     assert!(e.to_string().contains("components"), "{e}");
+    // A prior file of networks made for another configuration or another
+    // voxel grid is refused, naming what differs; without the keys (an
+    // older file) it loads.
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(models().join("grasp_prior.json")).unwrap()).unwrap();
+    assert_eq!(meta["grid"], serde_json::json!({"cells": 32, "side_m": 0.32}), "the shipped file says its grid");
+    let with = |key: &str, value: Option<serde_json::Value>| {
+        let mut m = meta.clone();
+        match value {
+            Some(v) => m[key] = v,
+            None => {
+                m.as_object_mut().unwrap().remove(key);
+            }
+        }
+        std::fs::write(dir.path().join("grasp_prior.json"), m.to_string()).unwrap();
+        GraspModel::load(dir.path())
+    };
+    for (key, value, says) in [
+        ("dim", serde_json::json!(9), "'dim' is 9"),
+        ("grid", serde_json::json!({"cells": 64, "side_m": 0.32}), "32 cells a side over 0.32 m"),
+        ("grid", serde_json::json!({"cells": 32, "side_m": 0.16}), "'grid' is"),
+        ("grid", serde_json::json!("32"), "'grid' is"),
+    ] {
+        let e = with(key, Some(value)).unwrap_err();
+        assert!(matches!(&e, Error::Model { file, .. } if file.ends_with("grasp_prior.json")), "{e}");
+        assert!(e.to_string().contains(says), "{key}: {e}");
+    }
+    with("grid", None).unwrap();
+    with("dim", None).unwrap();
 }
 
 #[test]
 fn a_mixture_built_by_hand_is_checked() {
     let m = GraspModel::bundled().unwrap();
-    let mix = m.prior(&m.encode(&reference_grid(&reference())).unwrap()).unwrap();
+    let enc = m.encode(&reference_grid(&reference())).unwrap();
+    let mix = m.prior(&enc).unwrap();
+    // Features that are not numbers: an error naming the prior's file, not
+    // a mixture (the network's ReLUs would turn the NaN into zeros).
+    let nan = jpp_core::grasp::model::Encoding { features: vec![f32::NAN; enc.features.len()], ..enc.clone() };
+    let e = m.prior(&nan).unwrap_err();
+    assert!(e.to_string().contains("grasp_prior.onnx") && e.to_string().contains("not finite"), "{e}");
     let (w, mu, l) = (mix.weights().to_vec(), mix.means().to_vec(), mix.chol().to_vec());
     let again = Mixture::new(w.clone(), mu.clone(), l.clone()).unwrap();
     let x = mix.means()[0].as_slice().try_into().unwrap();

@@ -9,7 +9,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use jpp_core::planner::PlannerKind;
-use jpp_sim::bench::{Bench, Suite, TrialRecord};
+use jpp_sim::bench::{Bench, MATCHED_GRASP_STARTS, Suite, TrialRecord};
 use jpp_sim::report::{
     by_object, by_object_markdown, calibration, calibration_markdown, likelihood_png, markdown, paired, repeated_seed,
     summarise,
@@ -98,14 +98,14 @@ pub fn run(args: &BenchArgs) -> Result<String> {
         bench.options.seed = planner_seed;
         for &suite in &suites {
             for k in 0..args.trials.unwrap_or(suite.default_trials()) {
-                for &kind in suite.planners() {
-                    match bench.run_trial(suite, k, args.seed, kind) {
+                for &who in suite.planners() {
+                    match bench.run_trial(suite, k, args.seed, who) {
                         Ok(record) => records.push(record),
                         Err(e) => {
                             let what = format!(
                                 "{} trial {k}, {} planner, planner seed {planner_seed}",
                                 suite.name(),
-                                kind.name()
+                                who.name()
                             );
                             return Err(keep_finished(&partial_path, &records, &what, e.into()));
                         }
@@ -126,7 +126,7 @@ pub fn run(args: &BenchArgs) -> Result<String> {
         let rel = pathdiff(&file, &report_dir);
         plots.push((suite.name().to_string(), rel));
     }
-    let summaries = summarise(&records);
+    let summaries = summarise(&records)?;
     let header = format!(
         "# Results: the paper's experiments in jpp-sim\n\n\
          Written by `jpp bench --suite {} --seed {}{}{}{}` in {:.0} s on {} threads. Objects from the held-out \
@@ -136,7 +136,9 @@ pub fn run(args: &BenchArgs) -> Result<String> {
          3 cm, and the arm neither collides (the palm no more than 5 mm into a table) nor leaves its reach; a \
          step with no plan counts as failed for the grasp and the place, and so does every step of a sequence \
          (inline, stack) after a failed one, not attempted. A run is one trial (a scene) planned under one \
-         planner seed. Plan times start with the clouds (the SDFs are built in them) and are over the steps \
+         planner seed. `sequential-matched` is the sequential planner given the joint planner's compute \
+         ({} grasp starts where its default is 3: 15 local solves against the joint planner's 16), run on the two \
+         suites with targets. Plan times start with the clouds (the SDFs are built in them) and are over the steps \
          attempted; medians of an even count are the mean of the middle two. The paper's numbers are from a real robot. What fails most and why, and what \
          to do about it: [results_analysis.md](results_analysis.md) (written by hand; this file is \
          regenerated).\n",
@@ -157,7 +159,8 @@ pub fn run(args: &BenchArgs) -> Result<String> {
         .flatten()
         .collect::<String>(),
         start.elapsed().as_secs_f64(),
-        rayon::current_num_threads()
+        rayon::current_num_threads(),
+        MATCHED_GRASP_STARTS,
     );
     let pairs = paired(&records, PlannerKind::Joint.name()).context("pairing the planners' trials for the report")?;
     let mut report = markdown(&summaries, &pairs, &header, &plots);

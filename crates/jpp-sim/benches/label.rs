@@ -33,16 +33,17 @@ fn jobs(n: usize, reach: &HandReach) -> Vec<(ObjectSpec, Grasp, u64)> {
         .collect()
 }
 
-fn run(jobs: &[(ObjectSpec, Grasp, u64)], hand: &HandModel) -> (f64, usize) {
+/// Seconds, and every grasp's label in order.
+fn run(jobs: &[(ObjectSpec, Grasp, u64)], hand: &HandModel) -> (f64, Vec<bool>) {
     let t = Instant::now();
-    let ok = jobs
+    let labels = jobs
         .par_iter()
         .map(|(o, g, seed)| {
             let opts = LabelOptions { seed: *seed, ..LabelOptions::default() };
-            label_grasp(hand, o, &Pose::default(), g, &opts).unwrap().success as usize
+            label_grasp(hand, o, &Pose::default(), g, &opts).unwrap().success
         })
-        .sum();
-    (t.elapsed().as_secs_f64(), ok)
+        .collect();
+    (t.elapsed().as_secs_f64(), labels)
 }
 
 fn main() {
@@ -50,11 +51,17 @@ fn main() {
     let reach = HandReach::of(&hand);
     let n: usize = std::env::var("JPP_LABEL_N").ok().and_then(|v| v.parse().ok()).unwrap_or(200);
     let jobs = jobs(n, &reach);
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let threads = rayon::current_num_threads();
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
-    let (t1, ok1) = one.install(|| run(&jobs, &hand));
-    let (tn, okn) = run(&jobs, &hand);
-    assert_eq!(ok1, okn, "labels do not depend on threads");
+    // A warm-up of a few grasps on each pool first (page faults, lazy
+    // statics), so that neither timed run pays for them.
+    let warm = &jobs[..jobs.len().min(4)];
+    one.install(|| run(warm, &hand));
+    run(warm, &hand);
+    let (t1, labels1) = one.install(|| run(&jobs, &hand));
+    let (tn, labelsn) = run(&jobs, &hand);
+    assert_eq!(labels1, labelsn, "every grasp's label is the same on one thread and on {threads}");
+    let ok1 = labels1.iter().filter(|&&l| l).count();
     println!("grasps: {n}, successes: {ok1} ({:.0} %)", 100.0 * ok1 as f64 / n as f64);
     println!("1 thread:   {:.1} grasps/s ({:.1} ms each)", n as f64 / t1, 1e3 * t1 / n as f64);
     println!("{threads} threads: {:.1} grasps/s, {:.2}x one thread", n as f64 / tn, t1 / tn);

@@ -18,8 +18,7 @@
 //! clutter objects on every unreachable-target trial's place table
 //! (`trial_scene_with`; clutter-pack refuses it).
 
-use jpp_core::planner::PlannerKind;
-use jpp_sim::bench::{Bench, Suite, TrialRecord};
+use jpp_sim::bench::{Bench, Contender, Suite, TrialRecord};
 use jpp_sim::report::summarise;
 use rayon::prelude::*;
 
@@ -85,7 +84,8 @@ fn main() -> anyhow::Result<()> {
         anyhow::bail!("usage: sweep SUITE PLANNER TRIALS SEED [key=value ...]");
     };
     let suite = Suite::parse(suite)?;
-    let kind: PlannerKind = planner.parse().map_err(anyhow::Error::msg)?;
+    // A planner's name, or `sequential-matched` (as `jpp bench` runs it).
+    let kind: Contender = planner.parse()?;
     let (trials, seed): (usize, u64) = (trials.parse()?, seed.parse()?);
     // `models=DIR` plans with the grasp networks in DIR (retrained ones,
     // before they replace `models/`).
@@ -127,7 +127,7 @@ fn main() -> anyhow::Result<()> {
     }
     // The report's own summary (the steps the trials ask for, failure
     // kinds), plus the likelihood the plans promised.
-    let [sum] = summarise(&records).try_into().map_err(|_| anyhow::anyhow!("one suite and planner expected"))?;
+    let [sum] = summarise(&records)?.try_into().map_err(|_| anyhow::anyhow!("one suite and planner expected"))?;
     let steps = sum.steps.max(1);
     let planned = records.iter().flat_map(|r| &r.steps).map(|s| s.planned_likelihood).sum::<f64>() / steps as f64;
     // The motion stage's median plan time (the summary has the total's).

@@ -13,8 +13,8 @@
 //! Arguments: SUITE PLANNER TRIAL SEED PLANNER_SEED [IN_HAND_CORRECTION],
 //! the last in metres (`Thresholds::in_hand_correction`; default: jpp-sim's).
 
-use jpp_core::planner::{HandArm, PlannerKind, SceneModel, SpherePoses};
-use jpp_sim::bench::{Bench, Suite, observe_seed, trial_scene};
+use jpp_core::planner::{HandArm, SceneModel, SpherePoses};
+use jpp_sim::bench::{Bench, Contender, Suite, observe_seed, trial_scene};
 use jpp_sim::bridge::observe;
 use jpp_sim::object::ObjectSpec;
 use jpp_sim::pose::to_rapier;
@@ -62,7 +62,8 @@ fn main() -> anyhow::Result<()> {
     }
     bench.options.seed = planner_seed.parse()?;
     let suite = Suite::parse(suite)?;
-    let kind: PlannerKind = planner.parse().map_err(anyhow::Error::msg)?;
+    // A planner's name, or `sequential-matched` (as `jpp bench` runs it).
+    let kind: Contender = planner.parse()?;
     let (k, seed): (usize, u64) = (trial.parse()?, seed.parse()?);
     // The clutter first: planning and physics take a while.
     let (scene, _) = trial_scene(suite, k, seed)?;

@@ -83,12 +83,88 @@ impl Suite {
         }
     }
 
-    /// The planners compared on it.
-    pub fn planners(self) -> &'static [PlannerKind] {
+    /// The planners compared on it. The two suites with targets also run
+    /// the sequential baseline given the joint planner's compute
+    /// ([`Contender::SequentialMatched`]), so that the lead is measured at
+    /// equal compute on every run of `jpp bench`.
+    pub fn planners(self) -> &'static [Contender] {
+        use Contender::{Planner, SequentialMatched};
         match self {
-            Suite::ClutterPack => &[PlannerKind::Joint, PlannerKind::Sequential],
-            _ => &PlannerKind::ALL,
+            Suite::UnreachableTarget => &[
+                Planner(PlannerKind::Joint),
+                Planner(PlannerKind::Sequential),
+                SequentialMatched,
+                Planner(PlannerKind::Sampling),
+            ],
+            Suite::ClutterPack => &[Planner(PlannerKind::Joint), Planner(PlannerKind::Sequential), SequentialMatched],
+            Suite::Inline | Suite::Stack => {
+                &[Planner(PlannerKind::Joint), Planner(PlannerKind::Sequential), Planner(PlannerKind::Sampling)]
+            }
         }
+    }
+}
+
+/// Grasp starts of [`Contender::SequentialMatched`].
+pub const MATCHED_GRASP_STARTS: usize = 5;
+
+/// A planner as the benchmark runs it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Contender {
+    /// One of jpp's planners with the benchmark's options.
+    Planner(PlannerKind),
+    /// The sequential planner with [`MATCHED_GRASP_STARTS`] grasp starts
+    /// where the default is 3: 5 grasp and 10 placement solves, 15 local
+    /// solves against the joint planner's 16 (3 grasp, 6 placement, 7
+    /// joint; ARCHITECTURE.md), about its plan time. It tells whether the
+    /// joint planner's lead is its extra compute.
+    SequentialMatched,
+}
+
+impl Contender {
+    /// The planner it runs.
+    pub fn kind(self) -> PlannerKind {
+        match self {
+            Contender::Planner(k) => k,
+            Contender::SequentialMatched => PlannerKind::Sequential,
+        }
+    }
+
+    /// Its name in the records and the report: the planner's, or
+    /// `sequential-matched`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Contender::Planner(k) => k.name(),
+            Contender::SequentialMatched => "sequential-matched",
+        }
+    }
+
+    /// The options it plans with, from the benchmark's.
+    pub fn options(self, base: &PlannerOptions) -> PlannerOptions {
+        let mut o = base.clone();
+        if self == Contender::SequentialMatched {
+            o.grasp_starts = MATCHED_GRASP_STARTS;
+        }
+        o
+    }
+}
+
+impl std::str::FromStr for Contender {
+    type Err = Error;
+    /// A planner's name (`joint`, `sequential`, `sampling`) or
+    /// `sequential-matched`.
+    fn from_str(s: &str) -> Result<Self> {
+        if s == Contender::SequentialMatched.name() {
+            return Ok(Contender::SequentialMatched);
+        }
+        s.parse::<PlannerKind>().map(Contender::Planner).map_err(|e| {
+            Error::Invalid(format!("{e}, or sequential-matched (the benchmark's compute-matched baseline)"))
+        })
+    }
+}
+
+impl From<PlannerKind> for Contender {
+    fn from(k: PlannerKind) -> Self {
+        Contender::Planner(k)
     }
 }
 
@@ -544,9 +620,10 @@ impl Bench {
         Self::with_planner(Planner::new(robot, std::sync::Arc::new(model)))
     }
 
-    /// Runs trial `k` of `suite` with planner `kind`.
-    pub fn run_trial(&self, suite: Suite, k: usize, seed: u64, kind: PlannerKind) -> Result<TrialRecord> {
-        Ok(self.trace_trial(suite, k, seed, kind)?.0)
+    /// Runs trial `k` of `suite` with planner `who` (a [`PlannerKind`], or
+    /// a [`Contender`]).
+    pub fn run_trial(&self, suite: Suite, k: usize, seed: u64, who: impl Into<Contender>) -> Result<TrialRecord> {
+        Ok(self.trace_trial(suite, k, seed, who)?.0)
     }
 
     /// [`run_trial`](Self::run_trial), also handing back each step's plan
@@ -559,8 +636,10 @@ impl Bench {
         suite: Suite,
         k: usize,
         seed: u64,
-        kind: PlannerKind,
+        who: impl Into<Contender>,
     ) -> Result<(TrialRecord, Vec<StepTrace>)> {
+        let who = who.into();
+        let (kind, options) = (who.kind(), who.options(&self.options));
         let mut traces = Vec::new();
         let (mut scene, steps) = trial_scene_with(suite, k, seed, self.objects, self.extra_place_clutter)?;
         let place_clutter = scene.objects.iter().filter(|o| o.table == "place").count();
@@ -568,8 +647,8 @@ impl Bench {
             suite: suite.name().into(),
             trial: k,
             seed,
-            planner: kind.name().into(),
-            planner_seed: self.options.seed,
+            planner: who.name().into(),
+            planner_seed: options.seed,
             place_clutter,
             steps: vec![],
             sequence: steps.len(),
@@ -592,11 +671,11 @@ impl Bench {
             // hidden behind clutter, too few points of it) fails this step,
             // as a robot's planner would, not the whole benchmark.
             let built = match model.take() {
-                None => SceneModel::build(&clouds, &self.options.scene),
+                None => SceneModel::build(&clouds, &options.scene),
                 Some(mut m) => m.replace_pick(&clouds).map(|()| m),
             };
             let planned = built.and_then(|m| {
-                let plan = self.planner.plan_in(m.clone(), task, kind, &self.options, start)?;
+                let plan = self.planner.plan_in(m.clone(), task, kind, &options, start)?;
                 Ok((m, plan))
             });
             let (m, plan) = match planned {
@@ -737,6 +816,37 @@ fn short(reason: &str) -> String {
 mod tests {
     use super::*;
     use nalgebra::{Translation3, Vector3};
+
+    #[test]
+    fn the_matched_baseline_is_sequential_with_more_grasp_starts() {
+        let base = PlannerOptions::default();
+        let m = Contender::SequentialMatched;
+        assert_eq!((m.kind(), m.name()), (PlannerKind::Sequential, "sequential-matched"));
+        let o = m.options(&base);
+        assert_eq!((base.grasp_starts, o.grasp_starts), (3, MATCHED_GRASP_STARTS));
+        // Nothing else differs.
+        let o = PlannerOptions { grasp_starts: base.grasp_starts, ..o };
+        assert_eq!(format!("{o:?}"), format!("{base:?}"));
+        for k in PlannerKind::ALL {
+            let c = Contender::from(k);
+            assert_eq!((c.kind(), c.name()), (k, k.name()));
+            assert_eq!(format!("{:?}", c.options(&base)), format!("{base:?}"));
+            assert_eq!(k.name().parse::<Contender>().unwrap(), c);
+        }
+        assert_eq!("sequential-matched".parse::<Contender>().unwrap(), m);
+        let err = "greedy".parse::<Contender>().unwrap_err().to_string();
+        assert!(err.contains("greedy") && err.contains("sequential-matched"), "{err}");
+        // Names are unique, and every suite runs joint first (the report
+        // pairs the others with it).
+        for suite in Suite::ALL {
+            let names: Vec<&str> = suite.planners().iter().map(|c| c.name()).collect();
+            assert_eq!(names[0], "joint");
+            let mut unique = names.clone();
+            unique.sort();
+            unique.dedup();
+            assert_eq!(unique.len(), names.len(), "{names:?}");
+        }
+    }
 
     /// A block set on a block is judged against the lower block where it
     /// is. Set centred on that block's top face (the mean of its points

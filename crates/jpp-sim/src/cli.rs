@@ -326,18 +326,7 @@ pub fn run(cli: &Cli) -> anyhow::Result<String> {
             };
             let t = std::time::Instant::now();
             let data = dataset::generate(&HandModel::bundled()?, &lib, &cfg)?;
-            let n: usize = data.iter().map(|v| v.grasps.len()).sum();
-            let mut by_family = [[0usize; 2]; 3];
-            for (_, ok, f) in data.iter().flat_map(|v| v.grasps.iter()) {
-                by_family[*f as usize][0] += 1;
-                by_family[*f as usize][1] += *ok as usize;
-            }
-            let summary = json!({
-                "config": cfg, "split": split, "objects": lib.len(), "views": data.len(), "grasps": n,
-                "successes": by_family.iter().map(|f| f[1]).sum::<usize>(),
-                "by_family": {"top": by_family[0], "side": by_family[1], "uniform": by_family[2]},
-                "seconds": t.elapsed().as_secs_f64(),
-            });
+            let summary = dataset::summary(&cfg, split, lib.len(), &data, t.elapsed().as_secs_f64());
             dataset::write(out, &data, &summary)?;
             Ok(summary.to_string())
         }

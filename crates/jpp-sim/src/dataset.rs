@@ -24,7 +24,7 @@ use std::io::BufWriter;
 use npyz::WriterBuilder;
 use std::path::Path;
 
-use jpp_core::grasp::{GraspConfig, ObjectFrame, voxelize_in};
+use jpp_core::grasp::{GRID_SIDE, GraspConfig, ObjectFrame, VOXELS, voxelize_in};
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
@@ -205,6 +205,42 @@ pub fn generate(hand: &HandModel, objects: &[ObjectSpec], cfg: &DatasetConfig) -
         })
         .collect::<Result<_>>()?;
     Ok(views.into_iter().flatten().collect())
+}
+
+/// The data set's `summary.json`: its configuration and split, what it
+/// holds (views, grasps, successes by family), and what the labels and
+/// inputs depend on beyond the seed: every labelling setting (the
+/// physics, the executor's thresholds, the palm noise; each grasp's noise
+/// seed is drawn from `config.seed`) and the voxel grid. A data set made
+/// after the simulator changed says so, and the trainer copies the grid
+/// into `grasp_prior.json`, which the planner checks at load.
+pub fn summary(
+    cfg: &DatasetConfig,
+    split: Split,
+    objects: usize,
+    views: &[ViewData],
+    seconds: f64,
+) -> serde_json::Value {
+    let mut by_family = [[0usize; 2]; 3];
+    for (_, ok, f) in views.iter().flat_map(|v| v.grasps.iter()) {
+        let f = usize::from(*f);
+        by_family[f][0] += 1;
+        by_family[f][1] += usize::from(*ok);
+    }
+    let mut labelling = serde_json::to_value(LabelOptions { approach: cfg.approach, ..LabelOptions::default() })
+        .unwrap_or(serde_json::Value::Null);
+    if let Some(o) = labelling.as_object_mut() {
+        o.remove("seed");
+    }
+    serde_json::json!({
+        "config": cfg, "split": split, "objects": objects, "views": views.len(),
+        "grasps": by_family.iter().map(|f| f[0]).sum::<usize>(),
+        "successes": by_family.iter().map(|f| f[1]).sum::<usize>(),
+        "by_family": {"top": by_family[0], "side": by_family[1], "uniform": by_family[2]},
+        "labelling": labelling,
+        "grid": {"cells": VOXELS, "side_m": GRID_SIDE},
+        "seconds": seconds,
+    })
 }
 
 fn npy<T: npyz::AutoSerialize + Copy>(dir: &Path, name: &str, shape: &[u64], data: &[T]) -> Result<()> {

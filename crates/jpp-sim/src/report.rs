@@ -103,9 +103,22 @@ pub fn mean_and_std(values: &[f64]) -> (f64, f64) {
     (mean, if n > 1 { (ss / (n - 1) as f64).sqrt() } else { 0.0 })
 }
 
-/// Per suite and planner, in the order they first appear.
-pub fn summarise(records: &[TrialRecord]) -> Vec<Summary> {
-    in_order_of_appearance(records.iter().map(|r| (r.suite.clone(), r.planner.clone())))
+/// Per suite and planner, in the order they first appear. Errors where
+/// two records are of one run (suite, scene seed, trial, planner and
+/// planner seed; records of two runs merged by hand): counted twice, they
+/// would weigh one run double.
+pub fn summarise(records: &[TrialRecord]) -> Result<Vec<Summary>> {
+    let mut seen = std::collections::BTreeSet::new();
+    for r in records {
+        if !seen.insert((r.suite.as_str(), r.seed, r.trial, r.planner.as_str(), r.planner_seed)) {
+            return Err(Error::Invalid(format!(
+                "two records of {} trial {} (scene seed {}) by {} with planner seed {}: each run is counted once, \
+                 so give the records of one run",
+                r.suite, r.trial, r.seed, r.planner, r.planner_seed
+            )));
+        }
+    }
+    Ok(in_order_of_appearance(records.iter().map(|r| (r.suite.clone(), r.planner.clone())))
         .into_iter()
         .map(|(suite, planner)| {
             let rs: Vec<&TrialRecord> = records.iter().filter(|r| r.suite == suite && r.planner == planner).collect();
@@ -142,7 +155,7 @@ pub fn summarise(records: &[TrialRecord]) -> Vec<Summary> {
                 planner,
             }
         })
-        .collect()
+        .collect())
 }
 
 /// One planner against a baseline, trial by trial: every scene and
@@ -564,6 +577,7 @@ fn paper(suite: &str, planner: &str) -> &'static str {
         ("unreachable-target", "sampling") => "lower; 40 ± 6 s",
         ("clutter-pack", "joint") => "69 % place",
         ("clutter-pack", "sequential") => "lower",
+        (_, "sequential-matched") => "not run",
         _ => "qualitative",
     }
 }
@@ -666,7 +680,7 @@ pub fn markdown(summaries: &[Summary], pairs: &[Paired], header: &str, plots: &[
                 "\n![{suite}: likelihood per step]({file})\n\nLikelihood at the executed pose per step \
                  (0 = failed), trials left to right, a dot per planner seed (a planner's seeds share a column, \
                  so equal values, failures at 0 among them, show as one dot); joint blue, sequential orange, \
-                 sampling green.\n"
+                 sequential-matched purple, sampling green.\n"
             );
         }
     }
@@ -729,6 +743,7 @@ fn colour(planner: &str) -> [u8; 3] {
     match planner {
         "joint" => [40, 90, 220],
         "sequential" => [240, 140, 20],
+        "sequential-matched" => [150, 60, 170],
         _ => [30, 160, 60],
     }
 }
@@ -860,6 +875,23 @@ mod tests {
     }
 
     #[test]
+    fn a_run_recorded_twice_is_refused_not_counted_twice() {
+        let mut records = vec![
+            record("u", "joint", 0, 0, &[true]),
+            record("u", "joint", 0, 1, &[true]),
+            record("u", "sequential", 0, 0, &[false]),
+            record("s", "joint", 0, 0, &[true]),
+        ];
+        let mut other_scene = record("u", "joint", 0, 0, &[false]);
+        other_scene.seed += 1;
+        records.push(other_scene);
+        assert_eq!(summarise(&records).unwrap()[0].trials, 3, "runs that differ in any one key are all counted");
+        records.push(record("u", "joint", 0, 1, &[false]));
+        let err = summarise(&records).unwrap_err().to_string();
+        assert!(err.contains("two records of u trial 0") && err.contains("joint with planner seed 1"), "{err}");
+    }
+
+    #[test]
     fn failures_count_together_whatever_their_numbers() {
         for (text, kind) in [
             ("grasp: object rose -0.013 m of the 0.100 m lift", "grasp: object rose x m of the x m lift"),
@@ -914,7 +946,7 @@ mod tests {
     fn tied_failures_are_all_named_and_a_shift_never_measured_is_a_dash() {
         let mut records = vec![record("t", "joint", 0, 0, &[false]), record("t", "joint", 1, 0, &[false])];
         records[0].steps[0].failure = "grasp: object rose 0.001 m of the 0.100 m lift".into();
-        let md = markdown(&summarise(&records), &[], "", &[]);
+        let md = markdown(&summarise(&records).unwrap(), &[], "", &[]);
         assert!(
             md.contains("Most common failures, tied, joint: grasp: object rose x m of the x m lift; place: x (1 of 2 steps attempted each)."),
             "{md}"
@@ -923,7 +955,7 @@ mod tests {
         assert!(md.contains("| joint | 2 | 2 | 100 % (2/2) | 0 % (0/2) | 0.00 | – |"), "{md}");
         // One kind ahead: it alone.
         records.push(record("t", "joint", 2, 0, &[false]));
-        let md = markdown(&summarise(&records), &[], "", &[]);
+        let md = markdown(&summarise(&records).unwrap(), &[], "", &[]);
         assert!(md.contains("Most common failure, joint: place: x (2 of 3 steps attempted)."), "{md}");
     }
 
@@ -955,7 +987,7 @@ mod tests {
         let late: Vec<TrialRecord> = (0..3)
             .map(|trial| TrialRecord { sequence: 4, ..record("inline", "late", trial, 0, &[true, true, true, false]) })
             .collect();
-        let s = summarise(&[early.clone(), late.clone()].concat());
+        let s = summarise(&[early.clone(), late.clone()].concat()).unwrap();
         let (e, l) = (&s[0], &s[1]);
         assert_eq!((e.steps, e.attempted, e.places), (12, 9, 8));
         assert_eq!((l.steps, l.attempted, l.places), (12, 12, 9));
@@ -988,7 +1020,7 @@ mod tests {
             record("s", "joint", 0, 0, &[true]),
             record("u", "sequential", 0, 0, &[true]),
         ];
-        let md = markdown(&summarise(&records), &[], "", &[]);
+        let md = markdown(&summarise(&records).unwrap(), &[], "", &[]);
         assert_eq!(md.matches("\n## u\n").count(), 1, "{md}");
         assert_eq!(md.matches("\n## s\n").count(), 1, "{md}");
     }
@@ -1184,7 +1216,7 @@ mod tests {
         // 3 : 0 is 2 · (1/2)³ = 0.25, and as one scene 1 : 0 again.
         assert_eq!((p[0].p_value(), p[1].p_value(), p[0].scene_p_value()), (1.0, 1.0, 1.0));
         assert!((p[3].p_value() - 0.25).abs() < 1e-15 && p[3].scene_p_value() == 1.0, "{:?}", p[3]);
-        let md = markdown(&summarise(&records), &p, "# t\n", &[]);
+        let md = markdown(&summarise(&records).unwrap(), &p, "# t\n", &[]);
         assert!(
             md.contains(
                 "joint against sequential: more in 1, fewer in 1, as many in 1 of 3 runs, p = 1.00e0; more in 0, \

@@ -64,4 +64,31 @@ fn files_have_the_documented_shapes() {
     let records: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.path().join("views.json")).unwrap()).unwrap();
     assert_eq!(records.as_array().unwrap().len(), 4);
+    assert!(records.as_array().unwrap().iter().all(|r| r["split"] == "train"), "the trainer checks each view's split");
+}
+
+#[test]
+fn the_summary_counts_the_grasps_and_says_how_they_were_labelled() {
+    let (hand, objects, cfg) = small();
+    let views = generate(&hand, &objects, &cfg).unwrap();
+    let s = jpp_sim::dataset::summary(&cfg, Split::Train, objects.len(), &views, 1.5);
+    let grasps: Vec<_> = views.iter().flat_map(|v| &v.grasps).collect();
+    assert_eq!(s["grasps"], grasps.len());
+    assert_eq!(s["successes"], grasps.iter().filter(|g| g.1).count());
+    let families: u64 = ["top", "side", "uniform"].iter().map(|f| s["by_family"][f][0].as_u64().unwrap()).sum();
+    assert_eq!(families, grasps.len() as u64);
+    assert_eq!(
+        (s["split"].as_str(), s["views"].as_u64(), s["config"]["seed"].as_u64()),
+        (Some("train"), Some(4), Some(5))
+    );
+    // What the labels depend on beyond the seed: the physics and the
+    // executor's settings, as the labeller used them (their defaults).
+    let labelling = &s["labelling"];
+    let defaults = serde_json::to_value(jpp_sim::exec::LabelOptions::default()).unwrap();
+    assert_eq!(labelling["params"], defaults["params"]);
+    assert_eq!(labelling["thresholds"], defaults["thresholds"]);
+    assert_eq!(labelling["approach"], serde_json::to_value(cfg.approach).unwrap());
+    assert!(labelling.get("seed").is_none(), "each grasp's seed is drawn from the data set's");
+    // The grid the trainer copies into grasp_prior.json, which the planner checks.
+    assert_eq!(s["grid"], serde_json::json!({"cells": VOXELS, "side_m": jpp_core::grasp::GRID_SIDE}));
 }

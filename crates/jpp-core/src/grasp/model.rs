@@ -17,7 +17,7 @@ use rand::RngExt;
 use tract_onnx::prelude::*;
 
 use super::config::{CONFIG_DIM, GraspConfig};
-use super::voxel::{VOXELS, VoxelGrid};
+use super::voxel::{GRID_SIDE, VOXELS, VoxelGrid};
 use crate::{Error, Result};
 
 type Plan = Arc<TypedRunnableModel>;
@@ -362,6 +362,28 @@ impl GraspModel {
             .as_u64()
             .filter(|&k| (1..=16).contains(&k))
             .ok_or_else(|| model_err(&meta_path, "'components' must be 1 to 16"))? as usize;
+        // What the networks were trained for, where the file says it: the
+        // configuration's length, and the voxel grid (cells a side, the
+        // cube's side in metres). A file of other networks is refused here,
+        // not read as if it were of these.
+        if let Some(dim) = json.get("dim")
+            && dim.as_u64() != Some(CONFIG_DIM as u64)
+        {
+            return Err(model_err(&meta_path, format!("'dim' is {dim}; jpp's grasp configuration has {CONFIG_DIM}")));
+        }
+        if let Some(grid) = json.get("grid") {
+            let cells = grid["cells"].as_u64();
+            let side = grid["side_m"].as_f64();
+            if cells != Some(VOXELS as u64) || side.is_none_or(|s| (s - GRID_SIDE).abs() > 1e-9) {
+                return Err(model_err(
+                    &meta_path,
+                    format!(
+                        "'grid' is {grid}; jpp voxelises the object on {VOXELS} cells a side over {GRID_SIDE} m \
+                         ({{\"cells\": {VOXELS}, \"side_m\": {GRID_SIDE}}})"
+                    ),
+                ));
+            }
+        }
         let meta = PriorMeta { components, mean: floats("mean")?, std: floats("std")? };
         if meta.std.iter().any(|s| !s.is_finite() || *s <= 0.0) {
             return Err(model_err(&meta_path, "'std' must be positive"));
@@ -459,6 +481,12 @@ impl GraspModel {
     /// `training/train_grasp.py` for the packing).
     pub fn prior_raw(&self, enc: &Encoding) -> Result<Vec<f32>> {
         let p = &self.dir.join("grasp_prior.onnx");
+        // Checked here, not left to the network: its ReLUs turn NaN into 0,
+        // so features that are not numbers would give a finite mixture that
+        // means nothing.
+        if enc.features.iter().chain(&enc.extent).any(|v| !v.is_finite()) {
+            return Err(model_err(p, "the object's encoding is not finite (NaN or infinite features or extent)"));
+        }
         let out = self
             .prior
             .run(tvec![tensor(&[1, self.features], &enc.features, p)?, tensor(&[1, 3], &enc.extent, p)?])
@@ -506,6 +534,10 @@ impl GraspModel {
             }
             chol.push(l);
         }
-        Ok(Mixture { weights, means, chol })
+        // (A network that gives a non-finite value for this object gives
+        // no mixture: an error naming the file, not NaN samples.)
+        Mixture::new(weights, means, chol).map_err(|e| {
+            model_err(&self.dir.join("grasp_prior.onnx"), format!("gives no usable mixture for this object: {e}"))
+        })
     }
 }
