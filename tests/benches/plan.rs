@@ -87,11 +87,11 @@ fn main() {
     );
     println!("| planner | plans found | total median | mean ± std | p95 | SDF | priors | solve | motion |");
     println!("|---|---|---|---|---|---|---|---|---|");
-    let mut medians = Vec::new();
+    let mut medians = std::collections::BTreeMap::new();
     for (label, _, _, _, times, ok) in &rows {
         let total = stats(times.iter().map(|t| t.total).collect());
         let med = |f: fn(&Timings) -> f64| stats(times.iter().map(f).collect()).0;
-        medians.push(total.0);
+        medians.insert(label.as_str(), total.0);
         println!(
             "| {label} | {ok}/{scenes} | {:.3} s | {:.3} ± {:.3} s | {:.3} s | {:.3} | {:.3} | {:.3} | {:.3} |",
             total.0,
@@ -108,16 +108,20 @@ fn main() {
     for (what, n) in &failures {
         println!("- {what} ×{n}");
     }
+    // Each ratio names its two rows, so a row added above cannot shift them.
+    let m = |label: &str| medians[label];
     println!(
-        "\nmedian ratio joint / sequential = {:.2}, joint / sampling = {:.2}, joint with carry_tilt 30° / joint = {:.2}, \
-         joint / joint with object_clearance 1 cm = {:.2}, joint / joint without the fallback = {:.2}, \
-         joint / joint without the staged start = {:.2}, joint / joint without the place camera = {:.2}",
-        medians[0] / medians[1],
-        medians[0] / medians[2],
-        medians[3] / medians[0],
-        medians[0] / medians[4],
-        medians[0] / medians[5],
-        medians[0] / medians[6],
-        medians[0] / medians[7]
+        "\nmedian ratio joint / sequential = {:.2}, joint / sequential-matched = {:.2}, joint / sampling = {:.2}, \
+         joint with carry_tilt 30° / joint = {:.2}, joint / joint with object_clearance 1 cm = {:.2}, \
+         joint / joint without the fallback = {:.2}, joint / joint without the staged start = {:.2}, \
+         joint / joint without the place camera = {:.2}",
+        m("joint") / m("sequential"),
+        m("joint") / m(matched.name()),
+        m("joint") / m("sampling"),
+        m("joint, carry_tilt 30°") / m("joint"),
+        m("joint") / m("joint, object_clearance 1 cm"),
+        m("joint") / m("joint, no fallback"),
+        m("joint") / m("joint, no staged start"),
+        m("joint") / m("joint, no place camera")
     );
 }
