@@ -25,6 +25,7 @@ import hashlib
 import json
 import os
 import shutil
+import zlib
 
 import numpy as np
 import onnx
@@ -183,6 +184,12 @@ def main():
         if t.name in w:
             t.CopyFrom(numpy_helper.from_array(w[t.name].astype(np.float32), t.name))
     onnx.save(model, os.path.join(a.out, "grasp_head.onnx"))
+    # The meta's CRC-32s name the new head, or jpp refuses it at load.
+    meta_path = os.path.join(a.out, "grasp_prior.json")
+    meta = json.load(open(meta_path))
+    meta["onnx_crc32"] = {n: format(zlib.crc32(open(os.path.join(a.out, n), "rb").read()), "08x")
+                          for n in ["grasp_encoder.onnx", "grasp_head.onnx", "grasp_prior.onnx"]}
+    json.dump(meta, open(meta_path, "w"), indent=1)
     # The graph's own gradient output must still be the logit's gradient.
     sess = ort.InferenceSession(os.path.join(a.out, "grasp_head.onnx"))
     fi, gi = f[:4].astype(np.float32), g[:4].astype(np.float32)

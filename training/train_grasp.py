@@ -24,6 +24,7 @@ import json
 import math
 import os
 import time
+import zlib
 
 import numpy as np
 import torch
@@ -47,6 +48,11 @@ def load(d):
     fam = np.load(os.path.join(d, "family.npy"))
     views = json.load(open(os.path.join(d, "views.json")))
     return dict(vox=vox, ext=ext, g=g, y=y, gv=gv, fam=fam, views=views, summary=summary, path=d)
+
+
+def onnx_crc32(d, names):
+    """The files' CRC-32s as jpp checks them at load (zlib's, 8 hex digits)."""
+    return {n: format(zlib.crc32(open(os.path.join(d, n), "rb").read()), "08x") for n in names}
 
 
 def check_splits(tr, te):
@@ -290,6 +296,9 @@ def main():
     # The grid the data set was voxelised on, which jpp checks at load.
     meta = dict(components=K, dim=DIM, **({"grid": grid} if grid else {}), mean=mean.tolist(), std=std.tolist(),
                 layout="per component: 1 logit, 10 means, 55 lower-triangular Cholesky entries row by row (diagonal as log), normalised space z = (config - mean) / std")
+    # The networks' CRC-32s, which jpp checks at load: mean and std above
+    # are this run's, so a network of another run must not load with them.
+    meta["onnx_crc32"] = onnx_crc32(args.out, ["grasp_encoder.onnx", "grasp_head.onnx", "grasp_prior.onnx"])
     json.dump(meta, open(os.path.join(args.out, "grasp_prior.json"), "w"), indent=1)
     ref = dict(voxels_nonzero=np.flatnonzero(ex_vox.numpy().ravel()).tolist(), features=ex_f.numpy().ravel().tolist(),
                grasps=ex_g.numpy().tolist(), logit=ex_logit.numpy().ravel().tolist(), grad=ex_grad.numpy().tolist(),

@@ -268,6 +268,58 @@ fn missing_or_corrupt_model_files_fail_at_load() {
     }
     with("grid", None).unwrap();
     with("dim", None).unwrap();
+    // The networks' CRC-32s: the shipped meta has them, and they are the
+    // files' (zlib's CRC-32, as the trainer writes it, computed here
+    // bit by bit as a reference).
+    let crc = |bytes: &[u8]| {
+        let mut c = !0u32;
+        for &b in bytes {
+            c ^= b as u32;
+            for _ in 0..8 {
+                c = if c & 1 == 1 { (c >> 1) ^ 0xedb8_8320 } else { c >> 1 };
+            }
+        }
+        !c
+    };
+    for f in ["grasp_encoder.onnx", "grasp_head.onnx", "grasp_prior.onnx"] {
+        let want = format!("{:08x}", crc(&std::fs::read(models().join(f)).unwrap()));
+        assert_eq!(meta["onnx_crc32"][f], serde_json::json!(want), "{f}");
+    }
+    // A sound network of another run in the head's place (the shipped
+    // head with one float weight changed: it loads and runs, but is not the
+    // network the meta was written with) is refused, naming the head.
+    {
+        use prost::Message;
+        let mut head =
+            tract_onnx::pb::ModelProto::decode(std::fs::read(models().join("grasp_head.onnx")).unwrap().as_slice())
+                .unwrap();
+        let w = head
+            .graph
+            .as_mut()
+            .unwrap()
+            .initializer
+            .iter_mut()
+            .find(|t| t.data_type == 1 && !t.raw_data.is_empty())
+            .unwrap();
+        w.raw_data[0] ^= 1;
+        std::fs::write(dir.path().join("grasp_head.onnx"), head.encode_to_vec()).unwrap();
+        let e = with("onnx_crc32", Some(meta["onnx_crc32"].clone())).unwrap_err();
+        assert!(matches!(&e, Error::Model { file, .. } if file.ends_with("grasp_head.onnx")), "{e}");
+        assert!(e.to_string().contains("different training runs"), "{e}");
+        // A meta without the sums (written before them) takes it as it is;
+        // one whose sums miss a file, or are not 8 hex digits, is refused.
+        with("onnx_crc32", None).unwrap();
+        std::fs::copy(models().join("grasp_head.onnx"), dir.path().join("grasp_head.onnx")).unwrap();
+        for sums in [
+            serde_json::json!({"grasp_encoder.onnx": meta["onnx_crc32"]["grasp_encoder.onnx"]}),
+            serde_json::json!({"grasp_encoder.onnx": "cc28", "grasp_head.onnx": "x", "grasp_prior.onnx": 1}),
+        ] {
+            let e = with("onnx_crc32", Some(sums)).unwrap_err();
+            assert!(matches!(&e, Error::Model { file, .. } if file.ends_with("grasp_prior.json")), "{e}");
+            assert!(e.to_string().contains("'onnx_crc32' has no CRC-32"), "{e}");
+        }
+        with("onnx_crc32", Some(meta["onnx_crc32"].clone())).unwrap();
+    }
 }
 
 #[test]

@@ -7,7 +7,9 @@
 //! `grasp_prior.onnx` and `grasp_prior.json` (mixture layout and the
 //! normalisation of configurations), made by `training/train_grasp.py`.
 //! Everything is checked when the model is loaded: a missing, corrupt or
-//! mis-shaped file is an error then, not at the first plan.
+//! mis-shaped file is an error then, not at the first plan, and so is a
+//! network of another training run than its `grasp_prior.json` (the CRC-32s
+//! in its `onnx_crc32`).
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -270,6 +272,37 @@ fn model_err(file: &Path, reason: impl std::fmt::Display) -> Error {
     Error::Model { file: file.display().to_string(), reason: reason.to_string() }
 }
 
+/// Checks the networks against the CRC-32s in the meta's `onnx_crc32`
+/// (`{"grasp_encoder.onnx": "cc28e442", ...}`, as training/train_grasp.py
+/// writes them), where it has them. The prior's `mean` and `std` are of
+/// the run that trained these networks: a network swapped in from another
+/// run would load and give wrong grasps without a word, so it is refused.
+/// A meta without the key (written before it) is taken as it is.
+fn check_checksums(json: &serde_json::Value, meta_path: &Path, files: [(&Path, &[u8]); 3]) -> Result<()> {
+    let Some(sums) = json.get("onnx_crc32") else { return Ok(()) };
+    for (path, bytes) in files {
+        let name = path.file_name().map(|n| n.to_string_lossy()).unwrap_or_default();
+        let want = sums
+            .get(name.as_ref())
+            .and_then(|v| v.as_str())
+            .filter(|h| h.len() == 8)
+            .and_then(|h| u32::from_str_radix(h, 16).ok())
+            .ok_or_else(|| model_err(meta_path, format!("'onnx_crc32' has no CRC-32 (8 hex digits) for {name}")))?;
+        let got = crc32fast::hash(bytes);
+        if got != want {
+            return Err(model_err(
+                path,
+                format!(
+                    "has CRC-32 {got:08x} where grasp_prior.json says {want:08x}: the networks and their \
+                     grasp_prior.json are from different training runs (training/train_grasp.py writes all four \
+                     together; finetune_head.py rewrites the head's)"
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 fn load_plan(bytes: &[u8], path: &Path) -> Result<Plan> {
     let bad = |why: String| model_err(path, format!("not a usable ONNX model: {why}"));
     let proto =
@@ -412,6 +445,9 @@ impl GraspModel {
             e => e,
         })?;
         m.prior_raw(&enc)?;
+        // Last, so that a corrupt or misshapen file is named for what is
+        // wrong with it, and a sound network of another run for that.
+        check_checksums(&json, &meta_path, [(&ep, encoder), (&hp, head), (&pp, prior)])?;
         Ok(m)
     }
 
