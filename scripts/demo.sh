@@ -18,8 +18,10 @@ bin="${CARGO_TARGET_DIR:-target}/debug"
 "$bin/jpp-sim" execute \
     --scene assets/scenes/pick_place/scene.json --jpp-plan out/demo/plan.json \
     > out/demo/outcome.json
+# One line per outcome; where Python cannot read it, says why (the last
+# line of Python's error) and shows the outcome's success line instead.
 summary() {
-python3 - "$1" "$2" <<'PY' 2>/dev/null || grep -m1 '"success"' "$2"
+if ! python3 - "$1" "$2" 2> out/summary.err <<'PY'
 import json, sys
 o = json.load(open(sys.argv[2]))
 p = o["place"] or {}
@@ -27,6 +29,10 @@ print(f"{sys.argv[1]} in jpp-sim: success={o['success']} grasp={o['grasp']['succ
       f"place={p.get('success')} error={p.get('position_error', float('nan')):.3f} m "
       f"arm collisions={len(o['arm']['collisions'])}")
 PY
+then
+    echo "$1: could not summarise $2 ($(tail -n 1 out/summary.err)); its success line:" >&2
+    grep -m1 '"success"' "$2"
+fi
 }
 summary "jpp demo plan executed" out/demo/outcome.json
 # The exact signed distance field of the bundled tabletop scene (a
