@@ -6,7 +6,9 @@
 
 use std::path::Path;
 
-use jpp_core::planner::{Plan, PlanStatus, Planner, PlannerKind, PlannerOptions, Scene as Clouds, Table, Task};
+use jpp_core::planner::{
+    HandArm, Plan, PlanStatus, Planner, PlannerKind, PlannerOptions, Scene as Clouds, SpherePoses, Table, Task,
+};
 use jpp_core::robot::{Chain, RobotModel};
 use jpp_sim::arm::ArmModel;
 use jpp_sim::bench::observe_seed;
@@ -107,6 +109,10 @@ fn recheck(plan: &Plan, clouds: &Clouds) {
     let end_of = |name: &str| plan.trajectory.iter().find(|s| s.name == name).unwrap().positions.last().unwrap();
     assert!(end_of("approach").iter().zip(&plan.q_grasp).all(|(a, b)| (a - b).abs() < 1e-9));
     assert!(end_of("descend").iter().zip(&plan.q_place).all(|(a, b)| (a - b).abs() < 1e-9));
+    // The open hand on its way to the pre-grasp stays off the object's seen
+    // points (brute force; the planner checks its SDF model of the object).
+    let hand = hand_clearance_to_the_pregrasp(plan, clouds);
+    assert!(hand >= -slack, "on the way to the pre-grasp a hand sphere is {:.4} m into the object's points", -hand);
     let mut last: Option<(f64, &Vec<f64>)> = None;
     for s in &plan.trajectory {
         for (t, q) in s.times.iter().zip(&s.positions) {
@@ -118,6 +124,24 @@ fn recheck(plan: &Plan, clouds: &Clouds) {
             last = Some((*t, q));
         }
     }
+}
+
+/// The least clearance of the open hand's spheres from the object's seen
+/// points (metres; negative: a sphere reaches into them) over every
+/// position of the way to the pre-grasp; by brute force.
+fn hand_clearance_to_the_pregrasp(plan: &Plan, clouds: &Clouds) -> f64 {
+    let robot = HandArm::bundled(Isometry3::identity()).unwrap();
+    let mut sp = SpherePoses::default();
+    let mut least = f64::INFINITY;
+    for s in plan.trajectory.iter().filter(|s| s.name == "to_pregrasp") {
+        for q in &s.positions {
+            robot.spheres(q, plan.preshape, &mut sp).unwrap();
+            for (i, c) in sp.centers.iter().enumerate().filter(|(i, _)| robot.on_hand[*i]) {
+                least = least.min(nearest(c, &clouds.object) - robot.radii()[i]);
+            }
+        }
+    }
+    least
 }
 
 /// The bundled arm's chain from a freshly parsed URDF, independent of the planner's.
@@ -149,6 +173,18 @@ fn every_planner_plans_the_bundled_scene_and_the_plans_recheck() {
         assert!(p.place_likelihood > 0.0 && p.place_likelihood <= 1.0);
         let t = p.timings;
         assert!(t.total >= t.sdf + t.priors + t.solve + t.motion - 1e-6);
+        // The local solves it made, against the count its options give (a
+        // retry at the fallback clearance makes as many again; sampling
+        // counts its sampled pairs instead).
+        let opts = PlannerOptions::default();
+        let attempts = if p.object_clearance == opts.object_clearance { 1 } else { 2 };
+        if kind != PlannerKind::Sampling {
+            assert!(
+                p.starts > 0 && p.starts <= attempts * opts.max_local_solves(kind),
+                "{kind:?}: {} starts",
+                p.starts
+            );
+        }
         // The JSON carries the same numbers, poses as in `jpp fk`.
         let j = p.to_json();
         assert_eq!(j["status"], "success");
@@ -228,9 +264,15 @@ fn the_transfer_carries_the_object_clear_of_tall_clutter_on_the_way() {
 /// Executes the plan for object `id` in jpp-sim with the bundled hand and
 /// arm and the default physics and thresholds.
 fn execute_in_sim(scene: &Scene, plan: &Plan, id: &str) -> jpp_sim::exec::ExecOutcome {
+    let exec = exec_plan(plan, id).unwrap();
+    // The plan's JSON (as `jpp plan` writes it, read by `jpp-sim exec
+    // --jpp-plan`) gives jpp-sim the same plan: the way to the pre-grasp
+    // and the transfer's via points too.
+    assert!(!exec.to_pregrasp.is_empty());
+    assert_eq!(jpp_sim::bridge::exec_plan_json(&plan.to_json(), id).unwrap(), exec);
     execute(
         scene,
-        &exec_plan(plan, id).unwrap(),
+        &exec,
         &HandModel::bundled().unwrap(),
         &ArmModel::bundled().unwrap(),
         &SimParams::default(),

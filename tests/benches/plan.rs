@@ -13,13 +13,12 @@ use jpp_sim::scene::{SceneConfig, generate};
 use nalgebra::Point3;
 
 /// Median (of an even count, the mean of the middle two, as
-/// `jpp_core::stats::median` and the benchmark report), mean, standard
-/// deviation and the 95th percentile (nearest rank).
+/// `jpp_core::stats::median` and the benchmark report), mean, sample
+/// standard deviation (as the report's, `jpp_sim::report::mean_and_std`)
+/// and the 95th percentile (nearest rank).
 fn stats(mut v: Vec<f64>) -> (f64, f64, f64, f64) {
     v.sort_by(f64::total_cmp);
-    let n = v.len().max(1) as f64;
-    let mean = v.iter().sum::<f64>() / n;
-    let std = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
+    let (mean, std) = jpp_sim::report::mean_and_std(&v);
     let q = |p: f64| v.get(((p * (v.len() as f64 - 1.0)).round()) as usize).copied().unwrap_or(f64::NAN);
     (jpp_core::stats::median(&v), mean, std, q(0.95))
 }
@@ -56,6 +55,22 @@ fn main() {
             ("joint, no place camera".to_string(), PlannerKind::Joint, PlannerOptions::default(), false, vec![], 0),
         ])
         .collect();
+    // The median ratios printed at the end (what, numerator, denominator:
+    // rows by label, so a row added above cannot shift them), their labels
+    // checked before the run rather than after it.
+    let ratios = [
+        ("joint / sequential", "joint", "sequential"),
+        ("joint / sequential-matched", "joint", matched.name()),
+        ("joint / sampling", "joint", "sampling"),
+        ("joint with carry_tilt 30° / joint", "joint, carry_tilt 30°", "joint"),
+        ("joint / joint with object_clearance 1 cm", "joint", "joint, object_clearance 1 cm"),
+        ("joint / joint without the fallback", "joint", "joint, no fallback"),
+        ("joint / joint without the staged start", "joint", "joint, no staged start"),
+        ("joint / joint without the place camera", "joint", "joint, no place camera"),
+    ];
+    for label in ratios.iter().flat_map(|(_, a, b)| [a, b]) {
+        assert!(rows.iter().any(|r| r.0 == *label), "no row labelled {label:?} to take a ratio of");
+    }
     let mut failures: std::collections::BTreeMap<String, usize> = Default::default();
     let mut clutter = Vec::new();
     for s in 0..scenes as u64 {
@@ -108,20 +123,7 @@ fn main() {
     for (what, n) in &failures {
         println!("- {what} ×{n}");
     }
-    // Each ratio names its two rows, so a row added above cannot shift them.
-    let m = |label: &str| medians[label];
-    println!(
-        "\nmedian ratio joint / sequential = {:.2}, joint / sequential-matched = {:.2}, joint / sampling = {:.2}, \
-         joint with carry_tilt 30° / joint = {:.2}, joint / joint with object_clearance 1 cm = {:.2}, \
-         joint / joint without the fallback = {:.2}, joint / joint without the staged start = {:.2}, \
-         joint / joint without the place camera = {:.2}",
-        m("joint") / m("sequential"),
-        m("joint") / m(matched.name()),
-        m("joint") / m("sampling"),
-        m("joint, carry_tilt 30°") / m("joint"),
-        m("joint") / m("joint, object_clearance 1 cm"),
-        m("joint") / m("joint, no fallback"),
-        m("joint") / m("joint, no staged start"),
-        m("joint") / m("joint, no place camera")
-    );
+    let line: Vec<String> =
+        ratios.iter().map(|(what, a, b)| format!("{what} = {:.2}", medians[*a] / medians[*b])).collect();
+    println!("\nmedian ratio {}", line.join(", "));
 }

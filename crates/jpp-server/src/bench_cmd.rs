@@ -9,7 +9,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use jpp_core::planner::PlannerKind;
-use jpp_sim::bench::{Bench, MATCHED_GRASP_STARTS, Suite, TrialRecord};
+use jpp_sim::bench::{Bench, Contender, Suite, TrialRecord};
 use jpp_sim::report::{
     by_object, by_object_markdown, calibration, calibration_markdown, likelihood_png, markdown, paired, repeated_seed,
     summarise,
@@ -127,6 +127,7 @@ pub fn run(args: &BenchArgs) -> Result<String> {
         plots.push((suite.name().to_string(), rel));
     }
     let summaries = summarise(&records)?;
+    let matched = Contender::SequentialMatched.options(&bench.options);
     let header = format!(
         "# Results: the paper's experiments in jpp-sim\n\n\
          Written by `jpp bench --suite {} --seed {}{}{}{}` in {:.0} s on {} threads. Objects from the held-out \
@@ -137,7 +138,7 @@ pub fn run(args: &BenchArgs) -> Result<String> {
          step with no plan counts as failed for the grasp and the place, and so does every step of a sequence \
          (inline, stack) after a failed one, not attempted. A run is one trial (a scene) planned under one \
          planner seed. `sequential-matched` is the sequential planner given the joint planner's compute \
-         ({} grasp starts where its default is 3: 15 local solves against the joint planner's 16), run on the two \
+         ({} grasp starts where its default is {}: {} local solves against the joint planner's {}), run on the two \
          suites with targets. Plan times start with the clouds (the SDFs are built in them) and are over the steps \
          attempted; medians of an even count are the mean of the middle two. The paper's numbers are from a real robot. What fails most and why, and what \
          to do about it: [results_analysis.md](results_analysis.md) (written by hand; this file is \
@@ -160,7 +161,10 @@ pub fn run(args: &BenchArgs) -> Result<String> {
         .collect::<String>(),
         start.elapsed().as_secs_f64(),
         rayon::current_num_threads(),
-        MATCHED_GRASP_STARTS,
+        matched.grasp_starts,
+        bench.options.grasp_starts,
+        matched.max_local_solves(PlannerKind::Sequential),
+        bench.options.max_local_solves(PlannerKind::Joint),
     );
     let pairs = paired(&records, PlannerKind::Joint.name()).context("pairing the planners' trials for the report")?;
     let mut report = markdown(&summaries, &pairs, &header, &plots);

@@ -45,6 +45,7 @@ fn main() {
         place: Waypoint::Palm { palm: place.palm },
         transfer: vec![],
         object_pose: None,
+        to_pregrasp: vec![],
     };
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/scenes/pick_place");
     std::fs::create_dir_all(&dir).unwrap();

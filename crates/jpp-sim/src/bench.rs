@@ -115,8 +115,9 @@ pub enum Contender {
     /// The sequential planner with [`MATCHED_GRASP_STARTS`] grasp starts
     /// where the default is 3: 5 grasp and 10 placement solves, 15 local
     /// solves against the joint planner's 16 (3 grasp, 6 placement, 7
-    /// joint; ARCHITECTURE.md), about its plan time. It tells whether the
-    /// joint planner's lead is its extra compute.
+    /// joint; `PlannerOptions::max_local_solves`, ARCHITECTURE.md), about
+    /// its plan time. It tells whether the joint planner's lead is its
+    /// extra compute.
     SequentialMatched,
 }
 
@@ -824,6 +825,12 @@ mod tests {
         assert_eq!((m.kind(), m.name()), (PlannerKind::Sequential, "sequential-matched"));
         let o = m.options(&base);
         assert_eq!((base.grasp_starts, o.grasp_starts), (3, MATCHED_GRASP_STARTS));
+        // About the joint planner's compute: more local solves than the
+        // sequential planner's, no more than the joint planner's.
+        let solves = |o: &PlannerOptions, k| o.max_local_solves(k);
+        assert!(solves(&o, PlannerKind::Sequential) > solves(&base, PlannerKind::Sequential));
+        assert!(solves(&o, PlannerKind::Sequential) <= solves(&base, PlannerKind::Joint));
+        assert!(solves(&o, PlannerKind::Sequential) + 1 >= solves(&base, PlannerKind::Joint));
         // Nothing else differs.
         let o = PlannerOptions { grasp_starts: base.grasp_starts, ..o };
         assert_eq!(format!("{o:?}"), format!("{base:?}"));

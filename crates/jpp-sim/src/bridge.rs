@@ -94,6 +94,12 @@ pub fn exec_plan(plan: &Plan, object: &str) -> Result<ExecPlan> {
         place: Waypoint::Joints { q: plan.q_place.clone() },
         transfer,
         object_pose: None,
+        to_pregrasp: plan
+            .trajectory
+            .iter()
+            .find(|s| s.name == "to_pregrasp")
+            .map(|s| s.positions.clone())
+            .unwrap_or_default(),
     })
 }
 
@@ -143,6 +149,15 @@ pub fn exec_plan_json(plan: &serde_json::Value, object: &str) -> Result<ExecPlan
         }
         None => vec![],
     };
+    let to_pregrasp = match plan["trajectory"].as_array().and_then(|t| t.iter().find(|s| s["segment"] == "to_pregrasp"))
+    {
+        Some(seg) => seg["positions"]
+            .as_array()
+            .map(|a| a.iter().map(|q| joints(q, "to_pregrasp position")).collect::<Result<Vec<_>>>())
+            .transpose()?
+            .unwrap_or_default(),
+        None => vec![],
+    };
     Ok(ExecPlan {
         object: object.to_string(),
         preshape: plan["preshape"]
@@ -152,5 +167,6 @@ pub fn exec_plan_json(plan: &serde_json::Value, object: &str) -> Result<ExecPlan
         place: Waypoint::Joints { q: joints(&plan["q_place"], "q_place")? },
         transfer,
         object_pose: None,
+        to_pregrasp,
     })
 }

@@ -390,6 +390,21 @@ impl Watch for NoWatch {
     fn see(&mut self, _: &SimWorld, _: &Isometry3<f64>) {}
 }
 
+/// `path` with configurations put between neighbours more than `step`
+/// apart (∞-norm), evenly, so that no two in a row are.
+fn densified(path: &[Vec<f64>], step: f64) -> Vec<Vec<f64>> {
+    let mut out: Vec<Vec<f64>> = path.iter().take(1).cloned().collect();
+    for w in path.windows(2) {
+        let jump = w[0].iter().zip(&w[1]).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        let n = (jump / step).ceil().max(1.0) as usize;
+        for k in 1..=n {
+            let t = k as f64 / n as f64;
+            out.push(w[0].iter().zip(&w[1]).map(|(a, b)| a + t * (b - a)).collect());
+        }
+    }
+    out
+}
+
 /// Minimum-jerk time scaling: 0 → 1 with zero velocity and acceleration
 /// at both ends, so that moves start and stop smoothly.
 fn min_jerk(t: f64) -> f64 {
@@ -712,7 +727,20 @@ pub struct ExecPlan {
     /// object's pose in the palm at the planned grasp.
     #[serde(default)]
     pub object_pose: Option<Pose>,
+    /// The arm's joint path from where it starts to the pre-grasp (a
+    /// plan's `to_pregrasp` segment). The physics starts with the open hand
+    /// at the pre-grasp, so this path is checked kinematically: the arm's
+    /// links against the tables and every object, the one to be picked
+    /// too, at most [`PATH_CHECK_STEP`] apart, as phase `to_pregrasp` of
+    /// the arm report. Empty: not checked.
+    #[serde(default)]
+    pub to_pregrasp: Vec<Vec<f64>>,
 }
+
+/// The largest joint change between two checks of a joint path the arm
+/// follows without physics ([`ExecPlan::to_pregrasp`]; radians, ∞-norm):
+/// 2 cm of travel at a metre from the joint.
+pub const PATH_CHECK_STEP: f64 = 0.02;
 
 /// One clutter object after the placement.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -881,7 +909,8 @@ struct ArmWatch<'a> {
     scene: &'a Scene,
     base: Isometry3<f64>,
     q: Vec<f64>,
-    held: usize,
+    /// The object in the hand, left out of the obstacles (none before the grasp).
+    held: Option<usize>,
     statics: Vec<(String, SharedShape, Isometry3<f64>)>,
     pairs: BTreeSet<(String, String)>,
     report: ArmReport,
@@ -916,12 +945,19 @@ impl Watch for ArmWatch<'_> {
                 return;
             }
         }
-        // Obstacles: the tables, and every object but the held one where
-        // the simulation has it now.
+        self.collide(sim);
+    }
+}
+
+impl ArmWatch<'_> {
+    /// The arm's links at `self.q` against the scene, the touching pairs
+    /// recorded. Obstacles: the tables, and every object but the held one
+    /// where the simulation has it now.
+    fn collide(&mut self, sim: &SimWorld) {
         let mut names: Vec<String> = self.statics.iter().map(|s| s.0.clone()).collect();
         let mut obstacles: Vec<PosedShape> = self.statics.iter().map(|(_, s, x)| (s.clone(), *x)).collect();
         for (i, o) in self.scene.objects.iter().enumerate() {
-            if i == self.held {
+            if Some(i) == self.held {
                 continue;
             }
             let x = sim.object_pose(i);
@@ -1009,13 +1045,26 @@ pub fn execute(
         arm,
         scene,
         base,
-        q: seed_q,
-        held: obj,
+        q: seed_q.clone(),
+        held: None,
         statics,
         pairs: BTreeSet::new(),
         report: ArmReport::default(),
         phase: "grasp",
     };
+    // The way to the pre-grasp, without physics (the hand is put there).
+    for q in &plan.to_pregrasp {
+        arm.check_q(q, "to_pregrasp position")?;
+    }
+    watch.phase = "to_pregrasp";
+    for q in densified(&plan.to_pregrasp, PATH_CHECK_STEP) {
+        watch.report.checks += 1;
+        watch.q = q;
+        watch.collide(&sim);
+    }
+    watch.q = seed_q;
+    watch.phase = "grasp";
+    watch.held = Some(obj);
     let pregrasp = backed_off(&grasp, th.pregrasp_distance);
     sim.add_hand(hand, &pregrasp, plan.preshape)?;
     watch.see(&sim, &pregrasp);

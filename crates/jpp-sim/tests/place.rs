@@ -134,6 +134,7 @@ fn plan(via: Vec<Waypoint>) -> ExecPlan {
         place: Waypoint::Palm { palm: place.palm },
         transfer: via,
         object_pose: None,
+        to_pregrasp: vec![],
     }
 }
 
@@ -591,4 +592,34 @@ fn a_transfer_that_drives_the_palm_into_the_table_is_a_collision() {
     assert!(out.arm.palm_in_table > jpp_sim::exec::PALM_TABLE_DEPTH, "{:?}", out.arm);
     // The clear plan: the palm never nears a table.
     assert_eq!(run(&s, &clear).arm.palm_in_table, 0.0);
+}
+
+#[test]
+fn a_way_to_the_pregrasp_through_the_object_is_a_collision() {
+    // The arm's configuration with the palm 15 cm lower than the clear
+    // plan's top grasp of the box: its wrist is down in the box. On the
+    // way to the pre-grasp (checked without physics) that is a collision
+    // with the object still to be picked; the way from home to the clear
+    // plan's grasp configuration is not.
+    let s = pick_and_place_scene();
+    let arm = ArmModel::bundled().unwrap();
+    let clear = plan(vec![]);
+    let Waypoint::Palm { palm: grasp } = clear.grasp.clone() else { unreachable!() };
+    let at = |dz: f64| {
+        let mut x = grasp.iso();
+        x.translation.vector.z += dz;
+        arm.ik(&(s.robot_base.iso().inverse() * x), &arm.home).unwrap()
+    };
+    let through = ExecPlan { to_pregrasp: vec![arm.home.clone(), at(-0.15), at(0.1)], ..clear.clone() };
+    let out = run(&s, &through);
+    assert!(!out.success);
+    assert!(out.arm.collisions.iter().any(|(_, what)| what == "target"), "{:?}", out.arm);
+    let around = ExecPlan { to_pregrasp: vec![arm.home.clone(), at(0.1)], ..clear.clone() };
+    let out = run(&s, &around);
+    assert!(out.success && out.arm.collisions.is_empty(), "{:?}", out.arm);
+    // Joint vectors of the wrong length are refused before anything moves.
+    let short = ExecPlan { to_pregrasp: vec![vec![0.0; 6]], ..clear };
+    let hand = HandModel::bundled().unwrap();
+    let e = execute(&s, &short, &hand, &arm, &SimParams::default(), &Thresholds::default()).unwrap_err();
+    assert!(e.to_string().contains("to_pregrasp position: 6 joint values"), "{e}");
 }

@@ -294,6 +294,27 @@ impl Default for PlannerOptions {
 pub const MAX_GRASP_BACKOFF: f64 = 1.0;
 
 impl PlannerOptions {
+    /// The most local solves (solver runs, each from one start) one
+    /// attempt of a `kind` plan makes with these options; the retry at the
+    /// fallback clearance makes as many again. Sequential: a grasp solve
+    /// per grasp start, then `places_per_grasp` placement solves per grasp
+    /// start for the best grasp; joint: as many joint solves as the
+    /// sequential planner's placement solves, and with `staged_start` the
+    /// sequential planner's solves and one more joint solve from their
+    /// result; sampling: the refined pairs. Fewer where fewer starts are
+    /// found. What "given the same compute" compares (`jpp bench`'s
+    /// `sequential-matched`).
+    pub fn max_local_solves(&self, kind: PlannerKind) -> usize {
+        let pairs = self.grasp_starts.saturating_mul(self.places_per_grasp);
+        let sequential = self.grasp_starts.saturating_add(pairs);
+        match kind {
+            PlannerKind::Sequential => sequential,
+            PlannerKind::Joint if self.staged_start => pairs.saturating_add(1).saturating_add(sequential),
+            PlannerKind::Joint => pairs,
+            PlannerKind::Sampling => self.sampling_refine,
+        }
+    }
+
     /// Checks counts, distances and weights, and that the table leaves room
     /// inside the footprint margin.
     pub fn validate(&self, table: &Table) -> Result<()> {
@@ -1081,8 +1102,10 @@ impl Planner {
 
     /// Whether the robot at `q` (preshape `s`) is clear of the scene;
     /// `carried` are the object's points in the palm frame when it is in the
-    /// hand; `object` makes the unpicked object an obstacle for the arm (the
-    /// open hand near the pre-grasp straddles it, as on the approach);
+    /// hand; `object` says what keeps off the object still to be picked
+    /// ([`ObjectCheck`]: on the way to the pre-grasp the arm, by
+    /// `motion_clearance` from its points, and the open hand, from its SDF
+    /// model as the solve's `hand_object_clearance` at the grasp);
     /// `floor` keeps the hand, and the carried points, above that height
     /// (the pick surface is not in the grasp SDF).
     fn clear(
@@ -1091,7 +1114,7 @@ impl Planner {
         q: &[f64],
         s: f64,
         carried: Option<(&[Point3<f64>], f64)>,
-        object: bool,
+        object: ObjectCheck,
         floor: Option<f64>,
     ) -> bool {
         let margin = sh.opts.motion_clearance;
@@ -1115,8 +1138,16 @@ impl Planner {
             if floor.is_some_and(|z| self.robot.on_hand[i] && c.z - r < z) {
                 return false;
             }
-            if object
-                && !self.robot.on_hand[i]
+            if self.robot.on_hand[i] {
+                // The open hand against the object model (its SDF: the
+                // seen surface, the hidden side filled), as the solve
+                // keeps it at the grasp.
+                if let Some(min) = object.hand()
+                    && scene::scene_distance(sh.scene.object_sdf.as_ref(), c, free).0 - r < min
+                {
+                    return false;
+                }
+            } else if object != ObjectCheck::Off
                 && (c - bound.0).norm() < bound.1 + r + margin
                 && sh.scene.object.points.iter().any(|p| (p - c).norm() < r + margin)
             {
@@ -1281,15 +1312,24 @@ impl Planner {
         let back = |x: &Isometry3<f64>, d: f64| x * Isometry3::translation(-d, 0.0, 0.0);
         let (lo, hi) = (self.robot.arm().lower().to_vec(), self.robot.arm().upper().to_vec());
         let support = Some(sh.scene.object.support_z);
-        let free_with_object = |q: &[f64]| self.clear(sh, q, s, None, true, support);
-        let free = |q: &[f64]| self.clear(sh, q, s, None, false, support);
-        let carrying = |q: &[f64]| self.clear(sh, q, s, Some((&in_palm, 0.0)), false, None);
-        let released = |q: &[f64]| self.clear(sh, q, s, None, false, None);
+        // On the way to the pre-grasp the open hand comes no nearer the
+        // object model than the solve lets it at the grasp (the feasibility
+        // tolerance below `hand_object_clearance`, and never more than
+        // touching).
+        let hand_min = if opts.hand_object_clearance.is_finite() {
+            opts.hand_object_clearance.min(0.0) - opts.feasibility_tolerance
+        } else {
+            f64::NEG_INFINITY
+        };
+        let free_with_object = |q: &[f64]| self.clear(sh, q, s, None, ObjectCheck::Robot(hand_min), support);
+        let free = |q: &[f64]| self.clear(sh, q, s, None, ObjectCheck::Off, support);
+        let carrying = |q: &[f64]| self.clear(sh, q, s, Some((&in_palm, 0.0)), ObjectCheck::Off, None);
+        let released = |q: &[f64]| self.clear(sh, q, s, None, ObjectCheck::Off, None);
         // On the transfer the hand and the object stay above the lower of
         // the pick surface and the table: the grasp SDF leaves the pick
         // surface out, and a joint-space path could otherwise pass through it.
         let floor = Some(sh.scene.object.support_z.min(sh.scene.table.z));
-        let transferring = |q: &[f64]| self.clear(sh, q, s, Some((&in_palm, 0.0)), false, floor);
+        let transferring = |q: &[f64]| self.clear(sh, q, s, Some((&in_palm, 0.0)), ObjectCheck::Off, floor);
 
         let mut paths: Vec<(&str, bool, bool, Vec<Vec<f64>>)> = Vec::new();
         // Pre-grasp by IK, reached by RRT-Connect with the object as an obstacle.
@@ -1340,7 +1380,7 @@ impl Planner {
             let Ok(x) = self.robot.palm(q) else { return false };
             let d = ends.iter().map(|e| (x.translation.vector - e).xy().norm()).fold(f64::INFINITY, f64::min);
             let margin = opts.carry_clearance * (d / CARRY_RAMP).min(1.0);
-            self.clear(sh, q, s, Some((&in_palm, margin)), false, floor)
+            self.clear(sh, q, s, Some((&in_palm, margin)), ObjectCheck::Off, floor)
         };
         // The carried object's tilt from upright (its up axis was world z
         // at the grasp); the transfer keeps it within `carry_tilt`, or the
@@ -1461,6 +1501,30 @@ impl Planner {
     }
 }
 
+/// What of the robot a motion check keeps off the object still to be
+/// picked (the pick scene's SDF leaves the object out).
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum ObjectCheck {
+    /// Nothing: the approach, which ends touching it (jpp-sim's approach
+    /// is force-guarded, and a straight approach checked against the
+    /// object model cost plans that placed), and every motion after the grasp.
+    Off,
+    /// The arm's spheres `motion_clearance` off the object's points, and
+    /// the open hand's at least this far (metres; −∞: unchecked) from the
+    /// object model: the way to the pre-grasp.
+    Robot(f64),
+}
+
+impl ObjectCheck {
+    /// The hand's least clearance from the object model, if checked.
+    fn hand(self) -> Option<f64> {
+        match self {
+            ObjectCheck::Off => None,
+            ObjectCheck::Robot(m) => (m > f64::NEG_INFINITY).then_some(m),
+        }
+    }
+}
+
 /// Candidate points, best first: those meeting every constraint (within
 /// `tol`) before the rest, each group by objective; ties keep their order.
 fn rank(problem: &Problem, zs: Vec<Vec<f64>>, tol: f64) -> Vec<Vec<f64>> {
@@ -1495,4 +1559,39 @@ fn max_jump(a: &[f64], b: &[f64]) -> f64 {
 
 fn no_place_reason(grasps: usize) -> String {
     format!("no collision-free placement on the table is reachable with any of the {grasps} best grasps")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{UnitQuaternion, Vector3};
+
+    /// The motion's check keeps the open hand off the object still to be
+    /// picked (the pick scene's SDF leaves it out): over the test box
+    /// (17.5 cm tall), a top grasp's palm 24 cm up has its open fingers
+    /// (they reach 18 cm below the palm) inside the box, up to 5 cm deep by
+    /// the object's SDF; that is clear for the approach's check and those
+    /// after the grasp, not for the way to the pre-grasp. 30 cm higher it
+    /// is clear for all.
+    #[test]
+    fn the_way_to_the_pregrasp_keeps_the_open_hand_off_the_object() {
+        let sh = problem::tests::shared(&Task::Pack);
+        let planner = Planner::new(sh.robot.clone(), sh.model.clone());
+        // Palm x down, its fingers spread along x, clear of the box
+        // beside the object at x > 0.55.
+        let yaw = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::FRAC_PI_2);
+        let down = yaw * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f64::consts::FRAC_PI_2);
+        let at = |z: f64| {
+            let palm = Isometry3::from_parts(Translation3::new(0.5, -0.4, z), down);
+            sh.robot.ik(&palm, &sh.robot.home, 8, 1).unwrap()
+        };
+        let clear = |q: &[f64], check| planner.clear(&sh, q, 0.5, None, check, None);
+        let (inside, above) = (at(0.24), at(0.54));
+        assert!(clear(&inside, ObjectCheck::Off), "the fingers in the object are clear of the rest of the scene");
+        assert!(clear(&inside, ObjectCheck::Robot(f64::NEG_INFINITY)), "an unchecked hand is not checked");
+        assert!(!clear(&inside, ObjectCheck::Robot(-1e-3)));
+        for check in [ObjectCheck::Off, ObjectCheck::Robot(-1e-3)] {
+            assert!(clear(&above, check), "{check:?}");
+        }
+    }
 }
