@@ -135,29 +135,22 @@ pub fn exec_plan_json(plan: &serde_json::Value, object: &str) -> Result<ExecPlan
             .and_then(|a| a.iter().map(|x| x.as_f64()).collect::<Option<Vec<f64>>>())
             .ok_or_else(|| Error::Invalid(format!("plan: '{what}' must be an array of numbers")))
     };
-    let transfer = match plan["trajectory"]
-        .as_array()
-        .and_then(|t| t.iter().find(|s| s["segment"] == "transfer" && s["cartesian"] == false))
-    {
-        Some(seg) => {
-            let path = seg["positions"]
-                .as_array()
-                .map(|a| a.iter().map(|q| joints(q, "transfer position")).collect::<Result<Vec<_>>>())
-                .transpose()?
-                .unwrap_or_default();
-            via_points(&path)
-        }
-        None => vec![],
-    };
-    let to_pregrasp = match plan["trajectory"].as_array().and_then(|t| t.iter().find(|s| s["segment"] == "to_pregrasp"))
-    {
-        Some(seg) => seg["positions"]
+    // The joint positions of the trajectory's first segment named `name`
+    // that `keep` accepts (empty without one).
+    let positions = |name: &str, keep: &dyn Fn(&serde_json::Value) -> bool| -> Result<Vec<Vec<f64>>> {
+        let Some(seg) = plan["trajectory"].as_array().and_then(|t| t.iter().find(|s| s["segment"] == name && keep(s)))
+        else {
+            return Ok(vec![]);
+        };
+        let what = format!("{name} position");
+        Ok(seg["positions"]
             .as_array()
-            .map(|a| a.iter().map(|q| joints(q, "to_pregrasp position")).collect::<Result<Vec<_>>>())
+            .map(|a| a.iter().map(|q| joints(q, &what)).collect::<Result<Vec<_>>>())
             .transpose()?
-            .unwrap_or_default(),
-        None => vec![],
+            .unwrap_or_default())
     };
+    let transfer = via_points(&positions("transfer", &|s| s["cartesian"] == false)?);
+    let to_pregrasp = positions("to_pregrasp", &|_| true)?;
     Ok(ExecPlan {
         object: object.to_string(),
         preshape: plan["preshape"]
