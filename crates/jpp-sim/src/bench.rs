@@ -827,10 +827,11 @@ mod tests {
         assert_eq!((base.grasp_starts, o.grasp_starts), (3, MATCHED_GRASP_STARTS));
         // About the joint planner's compute: more local solves than the
         // sequential planner's, no more than the joint planner's.
-        let solves = |o: &PlannerOptions, k| o.max_local_solves(k);
-        assert!(solves(&o, PlannerKind::Sequential) > solves(&base, PlannerKind::Sequential));
-        assert!(solves(&o, PlannerKind::Sequential) <= solves(&base, PlannerKind::Joint));
-        assert!(solves(&o, PlannerKind::Sequential) + 1 >= solves(&base, PlannerKind::Joint));
+        let matched = o.max_local_solves(PlannerKind::Sequential);
+        let sequential = base.max_local_solves(PlannerKind::Sequential);
+        let joint = base.max_local_solves(PlannerKind::Joint);
+        assert!(matched > sequential, "{matched} local solves, sequential {sequential}");
+        assert!(matched <= joint && matched + 1 >= joint, "{matched} local solves, joint {joint}");
         // Nothing else differs.
         let o = PlannerOptions { grasp_starts: base.grasp_starts, ..o };
         assert_eq!(format!("{o:?}"), format!("{base:?}"));

@@ -1316,11 +1316,10 @@ impl Planner {
         // object model than the solve lets it at the grasp (the feasibility
         // tolerance below `hand_object_clearance`, and never more than
         // touching).
-        let hand_min = if opts.hand_object_clearance.is_finite() {
-            opts.hand_object_clearance.min(0.0) - opts.feasibility_tolerance
-        } else {
-            f64::NEG_INFINITY
-        };
+        let hand_min = opts
+            .hand_object_clearance
+            .is_finite()
+            .then(|| opts.hand_object_clearance.min(0.0) - opts.feasibility_tolerance);
         let free_with_object = |q: &[f64]| self.clear(sh, q, s, None, ObjectCheck::Robot(hand_min), support);
         let free = |q: &[f64]| self.clear(sh, q, s, None, ObjectCheck::Off, support);
         let carrying = |q: &[f64]| self.clear(sh, q, s, Some((&in_palm, 0.0)), ObjectCheck::Off, None);
@@ -1510,9 +1509,9 @@ enum ObjectCheck {
     /// object model cost plans that placed), and every motion after the grasp.
     Off,
     /// The arm's spheres `motion_clearance` off the object's points, and
-    /// the open hand's at least this far (metres; −∞: unchecked) from the
+    /// the open hand's at least this far (metres; None: unchecked) from the
     /// object model: the way to the pre-grasp.
-    Robot(f64),
+    Robot(Option<f64>),
 }
 
 impl ObjectCheck {
@@ -1520,7 +1519,7 @@ impl ObjectCheck {
     fn hand(self) -> Option<f64> {
         match self {
             ObjectCheck::Off => None,
-            ObjectCheck::Robot(m) => (m > f64::NEG_INFINITY).then_some(m),
+            ObjectCheck::Robot(m) => m,
         }
     }
 }
@@ -1588,9 +1587,9 @@ mod tests {
         let clear = |q: &[f64], check| planner.clear(&sh, q, 0.5, None, check, None);
         let (inside, above) = (at(0.24), at(0.54));
         assert!(clear(&inside, ObjectCheck::Off), "the fingers in the object are clear of the rest of the scene");
-        assert!(clear(&inside, ObjectCheck::Robot(f64::NEG_INFINITY)), "an unchecked hand is not checked");
-        assert!(!clear(&inside, ObjectCheck::Robot(-1e-3)));
-        for check in [ObjectCheck::Off, ObjectCheck::Robot(-1e-3)] {
+        assert!(clear(&inside, ObjectCheck::Robot(None)), "an unchecked hand is not checked");
+        assert!(!clear(&inside, ObjectCheck::Robot(Some(-1e-3))));
+        for check in [ObjectCheck::Off, ObjectCheck::Robot(Some(-1e-3))] {
             assert!(clear(&above, check), "{check:?}");
         }
     }
