@@ -122,6 +122,79 @@ fn main() -> anyhow::Result<()> {
                 local.x, local.y, local.z
             );
         }
+        // The way to the pre-grasp: where along it the open hand comes
+        // nearest the true object (its spheres, against the true shapes and
+        // the planner's model, and jpp-sim's exact hand shapes).
+        if let Some(seg) = plan.trajectory.iter().find(|s| s.name == "to_pregrasp") {
+            let hand = jpp_sim::hand::HandModel::bundled()?;
+            let shapes = hand.open_shapes(plan.preshape)?;
+            let mut worst: Option<(f64, f64, f64, usize, String)> = None;
+            // As jpp-sim checks it: no two configurations in a row more
+            // than PATH_CHECK_STEP apart.
+            let mut path: Vec<Vec<f64>> = seg.positions.iter().take(1).cloned().collect();
+            for w in seg.positions.windows(2) {
+                let jump = w[0].iter().zip(&w[1]).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+                let n = (jump / jpp_sim::exec::PATH_CHECK_STEP).ceil().max(1.0) as usize;
+                for k in 1..=n {
+                    let t = k as f64 / n as f64;
+                    path.push(w[0].iter().zip(&w[1]).map(|(a, b)| a + t * (b - a)).collect());
+                }
+            }
+            for (j, q) in path.iter().enumerate() {
+                robot.spheres(q, plan.preshape, &mut sp)?;
+                let (mut t, mut m) = (f64::INFINITY, f64::INFINITY);
+                for i in (0..robot.radii().len()).filter(|&i| robot.on_hand[i]) {
+                    let (c, r) = (sp.centers[i], robot.radii()[i]);
+                    t = t.min(true_clearance(&o.object, &start, &c, r));
+                    let d = model.object_sdf.as_ref().map_or(f64::INFINITY, |s| s.field().sample(&c).distance - r);
+                    m = m.min(d);
+                }
+                let palm = robot.palm(q)?;
+                // Every object of the scene, the one to be picked too.
+                for other in &trace.start.objects {
+                    let at = other.pose.iso();
+                    let parts: Vec<_> = other
+                        .object
+                        .shapes()
+                        .into_iter()
+                        .map(|(b, part)| Ok((jpp_sim::solid::Solid::of(b.as_ref())?, at * part)))
+                        .collect::<anyhow::Result<_>>()?;
+                    let exact = shapes
+                        .iter()
+                        .flat_map(|(_, (sh, x))| {
+                            let xw = palm * x;
+                            parts.iter().map(move |(b, xb)| jpp_sim::solid::distance(sh, &xw, b, xb))
+                        })
+                        .fold(f64::INFINITY, f64::min);
+                    if worst.as_ref().is_none_or(|w| exact < w.2) {
+                        worst = Some((t, m, exact, j, other.id.clone()));
+                    }
+                }
+                // The tables too (the signed distance: negative, how deep).
+                for table in &trace.start.tables {
+                    let h = table.half_extents();
+                    let tb = jpp_sim::solid::Solid::of(&rapier3d::parry::shape::Cuboid::new(
+                        rapier3d::math::Vector::new(h[0] as f32, h[1] as f32, h[2] as f32),
+                    ))?;
+                    let exact = shapes
+                        .iter()
+                        .map(|(_, (sh, x))| jpp_sim::solid::signed_distance(sh, &(palm * x), &tb, &table.box_pose()))
+                        .fold(f64::INFINITY, f64::min);
+                    if worst.as_ref().is_none_or(|w| exact < w.2) {
+                        worst = Some((t, m, exact, j, table.name.clone()));
+                    }
+                }
+            }
+            if let Some((t, m, exact, j, what)) = worst {
+                println!(
+                    "to_pregrasp: the open hand nearest an object at check {j} of {} (the plan's {} positions, \
+                     densified): the exact hand shapes {exact:.4} from {what}; there, the hand spheres' true \
+                     clearance from {id} {t:+.4}, model {m:+.4}",
+                    path.len(),
+                    seg.positions.len()
+                );
+            }
+        }
         for p in &out.phases {
             println!("{:>9} t={:6.2} {}", p.phase, p.time, show("palm", &p.palm.iso()));
             println!("{:>18} {}", "", show("object", &p.object.iso()));

@@ -5,24 +5,28 @@
 
 use jpp_core::robot::{Chain, Geometry, IkOptions, IkStatus, IkTarget, RobotModel, solve_ik};
 use nalgebra::Isometry3;
-use rapier3d::parry::query;
 use rapier3d::parry::shape::SharedShape;
 
 use crate::hand::bundled_urdf;
 use crate::object::PosedShape;
-use crate::pose::to_rapier;
+use crate::solid::{Solid, touching};
 use crate::{Error, Result};
+
+/// A [`Solid`] and its pose (in whatever frame the context says).
+pub type PosedSolid = (Solid, Isometry3<f64>);
 
 /// The arm from its base link to the palm, with each link's shapes.
 #[derive(Clone, Debug)]
 pub struct ArmModel {
     chain: Chain,
     /// For each chain frame: the link's collision shapes in the link frame.
-    links: Vec<(String, Vec<PosedShape>)>,
+    links: Vec<(String, Vec<PosedSolid>)>,
     /// A comfortable configuration used to seed IK when nothing better is known.
     pub home: Vec<f64>,
 }
 
+/// A URDF collision geometry as a parry shape, with the pose that puts
+/// it in the URDF's frame (cylinders: parry's about y, URDF's about z).
 fn shape_of(g: &Geometry) -> Result<PosedShape> {
     let to_z = Isometry3::rotation(nalgebra::Vector3::x() * std::f64::consts::FRAC_PI_2);
     Ok(match g {
@@ -36,11 +40,17 @@ fn shape_of(g: &Geometry) -> Result<PosedShape> {
         Geometry::Sphere { radius } => (SharedShape::ball(*radius as f32), Isometry3::identity()),
         Geometry::Mesh { path, .. } => {
             return Err(Error::Invalid(format!(
-                "arm link mesh {} is not supported by jpp-sim's arm check",
+                "link mesh {} is not supported by jpp-sim's kinematic checks",
                 path.display()
             )));
         }
     })
+}
+
+/// [`shape_of`] as a [`Solid`], for the kinematic checks.
+pub(crate) fn solid_of(g: &Geometry) -> Result<PosedSolid> {
+    let (s, x) = shape_of(g)?;
+    Ok((Solid::of(s.as_ref())?, x))
 }
 
 impl ArmModel {
@@ -65,7 +75,7 @@ impl ArmModel {
                     model.links[l]
                         .collision
                         .iter()
-                        .map(|(x, g)| shape_of(g).map(|(s, y)| (s, x * y)))
+                        .map(|(x, g)| solid_of(g).map(|(s, y)| (s, x * y)))
                         .collect::<Result<_>>()?
                 };
                 Ok((model.links[l].name.clone(), shapes))
@@ -117,25 +127,23 @@ impl ArmModel {
         (r.status == IkStatus::Converged).then_some(r.q)
     }
 
-    /// The links (by name) of configuration `q` that intersect any of
+    /// The links (by name) of configuration `q` that touch any of
     /// `obstacles` (world poses; `base` is the arm base in the world),
     /// with the obstacle's index.
     pub fn collisions(
         &self,
         base: &Isometry3<f64>,
         q: &[f64],
-        obstacles: &[PosedShape],
+        obstacles: &[PosedSolid],
     ) -> Result<Vec<(String, usize)>> {
         let mut frames = vec![Isometry3::identity(); self.chain.len()];
         self.chain.fk(q, &mut frames)?;
         let mut hits = Vec::new();
         for (k, (name, shapes)) in self.links.iter().enumerate() {
             for (s, x) in shapes {
-                let xw = to_rapier(&(base * frames[k] * x));
+                let xw = base * frames[k] * x;
                 for (j, (o, xo)) in obstacles.iter().enumerate() {
-                    if query::intersection_test(&xw, s.as_ref(), &to_rapier(xo), o.as_ref())
-                        .is_ok_and(|i| i.intersecting)
-                    {
+                    if touching(s, &xw, o, xo) {
                         hits.push((name.clone(), j));
                     }
                 }

@@ -33,15 +33,15 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::SeedableRng;
 use rand::rngs::Xoshiro256PlusPlus;
 use rand_distr::{Distribution, Normal};
-use rapier3d::parry::shape::SharedShape;
 use serde::{Deserialize, Serialize};
 
-use crate::arm::ArmModel;
+use crate::arm::{ArmModel, PosedSolid};
 use crate::camera::{Hit, scene_shapes};
 use crate::hand::HandModel;
-use crate::object::{ObjectSpec, PosedShape};
+use crate::object::ObjectSpec;
 use crate::pose::Pose;
 use crate::scene::{Scene, SceneObject, Table};
+use crate::solid::{self, Solid};
 use crate::world::{SimParams, SimWorld};
 use crate::{Error, Result};
 
@@ -730,9 +730,10 @@ pub struct ExecPlan {
     /// The arm's joint path from where it starts to the pre-grasp (a
     /// plan's `to_pregrasp` segment). The physics starts with the open hand
     /// at the pre-grasp, so this path is checked kinematically: the arm's
-    /// links against the tables and every object, the one to be picked
-    /// too, at most [`PATH_CHECK_STEP`] apart, as phase `to_pregrasp` of
-    /// the arm report. Empty: not checked.
+    /// links and the open hand at the plan's preshape
+    /// ([`HandModel::open_shapes`]) against the tables and every object,
+    /// the one to be picked too, at most [`PATH_CHECK_STEP`] apart, as
+    /// phase `to_pregrasp` of the arm report. Empty: not checked.
     #[serde(default)]
     pub to_pregrasp: Vec<Vec<f64>>,
 }
@@ -911,7 +912,10 @@ struct ArmWatch<'a> {
     q: Vec<f64>,
     /// The object in the hand, left out of the obstacles (none before the grasp).
     held: Option<usize>,
-    statics: Vec<(String, SharedShape, Isometry3<f64>)>,
+    /// The tables, named, in the world.
+    statics: Vec<(String, PosedSolid)>,
+    /// Each object's solids in its own frame.
+    objects: Vec<Vec<PosedSolid>>,
     pairs: BTreeSet<(String, String)>,
     report: ArmReport,
     /// The phase being executed.
@@ -950,25 +954,61 @@ impl Watch for ArmWatch<'_> {
 }
 
 impl ArmWatch<'_> {
-    /// The arm's links at `self.q` against the scene, the touching pairs
-    /// recorded. Obstacles: the tables, and every object but the held one
-    /// where the simulation has it now.
-    fn collide(&mut self, sim: &SimWorld) {
+    /// The obstacles, named: the tables first (as in `statics`), then every
+    /// object but the held one where the simulation has it now.
+    fn obstacles(&self, sim: &SimWorld) -> (Vec<String>, Vec<PosedSolid>) {
         let mut names: Vec<String> = self.statics.iter().map(|s| s.0.clone()).collect();
-        let mut obstacles: Vec<PosedShape> = self.statics.iter().map(|(_, s, x)| (s.clone(), *x)).collect();
-        for (i, o) in self.scene.objects.iter().enumerate() {
+        let mut obstacles: Vec<PosedSolid> = self.statics.iter().map(|(_, s)| s.clone()).collect();
+        for (i, (o, solids)) in self.scene.objects.iter().zip(&self.objects).enumerate() {
             if Some(i) == self.held {
                 continue;
             }
             let x = sim.object_pose(i);
-            for (s, local) in o.object.shapes() {
-                obstacles.push((s, x * local));
+            for (s, local) in solids {
+                obstacles.push((s.clone(), x * local));
                 names.push(o.id.clone());
             }
         }
+        (names, obstacles)
+    }
+
+    /// The arm's links at `self.q` against the scene, the touching pairs
+    /// recorded.
+    fn collide(&mut self, sim: &SimWorld) {
+        let (names, obstacles) = self.obstacles(sim);
         if let Ok(hits) = self.arm.collisions(&self.base, &self.q, &obstacles) {
             for (link, j) in hits {
                 self.pairs.insert((link, names[j].clone()));
+            }
+        }
+    }
+
+    /// The open hand (`hand`, [`HandModel::open_shapes`]) on the palm at
+    /// `self.q` against the scene, the touching pairs recorded. In a table
+    /// the hand counts as the palm does in the physics: deeper than
+    /// [`PALM_TABLE_DEPTH`] (a graze of a table is within what the
+    /// planner's table, fitted to a noisy cloud, can know); any touch of
+    /// an object counts.
+    fn collide_open_hand(&mut self, sim: &SimWorld, hand: &[(String, PosedSolid)]) {
+        let Ok(palm) = self.arm.palm_pose(&self.q) else { return };
+        let palm = self.base * palm;
+        let (names, obstacles) = self.obstacles(sim);
+        let tables = self.statics.len();
+        for (link, (s, x)) in hand {
+            let xw = palm * x;
+            for (j, (o, xo)) in obstacles.iter().enumerate() {
+                let hit = if j < tables {
+                    let depth = -solid::signed_distance(s, &xw, o, xo);
+                    if link == "palm" {
+                        self.report.palm_in_table = self.report.palm_in_table.max(depth);
+                    }
+                    depth > PALM_TABLE_DEPTH
+                } else {
+                    solid::touching(s, &xw, o, xo)
+                };
+                if hit {
+                    self.pairs.insert((link.clone(), names[j].clone()));
+                }
             }
         }
     }
@@ -1030,13 +1070,17 @@ pub fn execute(
 
     let mut sim = SimWorld::new(scene, params)?;
     let start = sim.object_poses();
-    let statics = scene_shapes(scene)
-        .into_iter()
-        .filter_map(|(h, s, x)| match h {
-            Hit::Table(i) => Some((scene.tables[i].name.clone(), s, x)),
-            _ => None,
-        })
-        .collect();
+    let mut statics = Vec::new();
+    for (h, s, x) in scene_shapes(scene) {
+        if let Hit::Table(i) = h {
+            statics.push((scene.tables[i].name.clone(), (Solid::of(s.as_ref())?, x)));
+        }
+    }
+    let objects = scene
+        .objects
+        .iter()
+        .map(|o| o.object.shapes().into_iter().map(|(s, x)| Ok((Solid::of(s.as_ref())?, x))).collect())
+        .collect::<Result<_>>()?;
     let seed_q = match &plan.grasp {
         Waypoint::Joints { q } => q.clone(),
         Waypoint::Palm { .. } => arm.home.clone(),
@@ -1048,6 +1092,7 @@ pub fn execute(
         q: seed_q.clone(),
         held: None,
         statics,
+        objects,
         pairs: BTreeSet::new(),
         report: ArmReport::default(),
         phase: "grasp",
@@ -1057,10 +1102,12 @@ pub fn execute(
         arm.check_q(q, "to_pregrasp position")?;
     }
     watch.phase = "to_pregrasp";
+    let open_hand = if plan.to_pregrasp.is_empty() { vec![] } else { hand.open_shapes(plan.preshape)? };
     for q in densified(&plan.to_pregrasp, PATH_CHECK_STEP) {
         watch.report.checks += 1;
         watch.q = q;
         watch.collide(&sim);
+        watch.collide_open_hand(&sim, &open_hand);
     }
     watch.q = seed_q;
     watch.phase = "grasp";

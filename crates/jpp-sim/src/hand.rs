@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 use jpp_core::robot::{Chain, Geometry, RobotModel};
 use nalgebra::{Isometry3, Unit, Vector3};
 
+use crate::arm::{PosedSolid, solid_of};
 use crate::{Error, Result};
 
 /// One finger: proximal link on a flexion joint, distal link on a joint
@@ -112,6 +113,36 @@ impl HandModel {
         }
         let preshape_limits = preshape_limits.unwrap_or([0.0, 0.0]);
         Ok(Self { palm: model.links[palm].collision.clone(), fingers, preshape_limits })
+    }
+}
+
+impl HandModel {
+    /// The open hand's collision shapes in the palm frame, at a preshape
+    /// and every finger at zero flexion (as the physics starts it), each
+    /// named: `palm`, then `finger_k` (k from 1) for both of a finger's
+    /// links. For checking the hand where it is not simulated (the way to
+    /// the pre-grasp).
+    pub fn open_shapes(&self, preshape: f64) -> Result<Vec<(String, PosedSolid)>> {
+        let posed = |at: Isometry3<f64>, (x, g): &(Isometry3<f64>, Geometry)| -> Result<PosedSolid> {
+            let (s, y) = solid_of(g)?;
+            Ok((s, at * x * y))
+        };
+        let mut out = Vec::new();
+        for link in &self.palm {
+            out.push(("palm".to_string(), posed(Isometry3::identity(), link)?));
+        }
+        for (k, f) in self.fingers.iter().enumerate() {
+            let x_pp = f.base(preshape);
+            let x_pd = x_pp * f.distal_origin;
+            let name = format!("finger_{}", k + 1);
+            for link in &f.proximal {
+                out.push((name.clone(), posed(x_pp, link)?));
+            }
+            for link in &f.distal {
+                out.push((name.clone(), posed(x_pd, link)?));
+            }
+        }
+        Ok(out)
     }
 }
 

@@ -10,6 +10,7 @@
 //!   simulated in rapier (kinematic palm, motor-driven fingers);
 //! - [`exec`]: grasp labelling and plan execution with the paper's
 //!   success criteria; [`arm`]: the arm's collisions along a motion;
+//!   [`solid`]: the contact tests of those kinematic checks;
 //! - [`bridge`]: the planner's inputs from a scene's cameras, and a plan
 //!   as something to execute; [`bench`](mod@bench) and [`report`]: the paper's
 //!   experiments as suites of trials, and their tables and plots.
@@ -32,6 +33,7 @@ pub mod object;
 pub mod pose;
 pub mod report;
 pub mod scene;
+pub mod solid;
 pub mod world;
 
 /// Errors of jpp-sim: bad input and I/O. Physical failures (a dropped

@@ -25,6 +25,7 @@ use serde::{Deserialize, Serialize};
 use crate::hand::HandModel;
 use crate::pose::{from_rapier, to_rapier, to_rvec};
 use crate::scene::Scene;
+use crate::solid::{self, Solid};
 use crate::{Error, Result};
 
 /// Physics and actuation settings.
@@ -487,8 +488,10 @@ impl SimWorld {
     /// How deep the palm is in a table, and in which (its index in the
     /// scene's tables), where it is deepest: `None` while it touches none
     /// (see [`hand_touches_a_table`](Self::hand_touches_a_table)).
-    /// The depth is the shapes' penetration (parry's contact query: the
-    /// least distance that separates them). The narrow phase's own contact
+    /// The depth is the shapes' penetration (the least distance that
+    /// separates them; [`solid::signed_distance`], in double precision),
+    /// negative while the palm is within [`TOUCH_DISTANCE`] of the table
+    /// without touching it. The narrow phase's own contact
     /// points are not used for it: for the palm's cylinder in a table's
     /// thin box they can give the depth out through the table's bottom.
     pub fn palm_in_a_table(&self) -> Option<(usize, f64)> {
@@ -496,19 +499,14 @@ impl SimWorld {
         let colliders = &self.world.colliders;
         let mut deepest: Option<(usize, f64)> = None;
         for palm in h.colliders[..h.palm_colliders].iter().filter_map(|&c| colliders.get(c)) {
+            let Ok(p) = Solid::of(palm.shape()) else { continue };
+            let xp = from_rapier(palm.position());
             for (table, t) in self.tables.iter().enumerate().filter_map(|(i, &c)| Some((i, colliders.get(c)?))) {
-                let contact = rapier3d::parry::query::contact(
-                    palm.position(),
-                    palm.shape(),
-                    t.position(),
-                    t.shape(),
-                    TOUCH_DISTANCE as f32,
-                );
-                if let Ok(Some(c)) = contact {
-                    let depth = -(c.dist as f64);
-                    if deepest.is_none_or(|(_, d)| depth > d) {
-                        deepest = Some((table, depth));
-                    }
+                let Ok(tb) = Solid::of(t.shape()) else { continue };
+                // Touching: within the touch distance, as the narrow phase counts it.
+                let depth = -solid::signed_distance(&p, &xp, &tb, &from_rapier(t.position()));
+                if depth > -TOUCH_DISTANCE && deepest.is_none_or(|(_, d)| depth > d) {
+                    deepest = Some((table, depth));
                 }
             }
         }

@@ -594,6 +594,15 @@ fn a_transfer_that_drives_the_palm_into_the_table_is_a_collision() {
     assert_eq!(run(&s, &clear).arm.palm_in_table, 0.0);
 }
 
+/// The arm's configuration (IK from home) with the palm `dz` above `plan`'s
+/// grasp pose.
+fn palm_above_the_grasp(s: &Scene, arm: &ArmModel, plan: &ExecPlan, dz: f64) -> Vec<f64> {
+    let Waypoint::Palm { palm } = &plan.grasp else { unreachable!() };
+    let mut x = palm.iso();
+    x.translation.vector.z += dz;
+    arm.ik(&(s.robot_base.iso().inverse() * x), &arm.home).unwrap()
+}
+
 #[test]
 fn a_way_to_the_pregrasp_through_the_object_is_a_collision() {
     // The arm's configuration with the palm 15 cm lower than the clear
@@ -604,12 +613,7 @@ fn a_way_to_the_pregrasp_through_the_object_is_a_collision() {
     let s = pick_and_place_scene();
     let arm = ArmModel::bundled().unwrap();
     let clear = plan(vec![]);
-    let Waypoint::Palm { palm: grasp } = clear.grasp.clone() else { unreachable!() };
-    let at = |dz: f64| {
-        let mut x = grasp.iso();
-        x.translation.vector.z += dz;
-        arm.ik(&(s.robot_base.iso().inverse() * x), &arm.home).unwrap()
-    };
+    let at = |dz: f64| palm_above_the_grasp(&s, &arm, &clear, dz);
     let through = ExecPlan { to_pregrasp: vec![arm.home.clone(), at(-0.15), at(0.1)], ..clear.clone() };
     let out = run(&s, &through);
     assert!(!out.success);
@@ -618,8 +622,79 @@ fn a_way_to_the_pregrasp_through_the_object_is_a_collision() {
     let out = run(&s, &around);
     assert!(out.success && out.arm.collisions.is_empty(), "{:?}", out.arm);
     // Joint vectors of the wrong length are refused before anything moves.
-    let short = ExecPlan { to_pregrasp: vec![vec![0.0; 6]], ..clear };
+    let short = ExecPlan { to_pregrasp: vec![vec![0.0; 6]], ..clear.clone() };
     let hand = HandModel::bundled().unwrap();
     let e = execute(&s, &short, &hand, &arm, &SimParams::default(), &Thresholds::default()).unwrap_err();
     assert!(e.to_string().contains("to_pregrasp position: 6 joint values"), "{e}");
+}
+
+#[test]
+fn an_open_hand_through_the_object_on_the_way_to_the_pregrasp_is_a_collision() {
+    // The palm 4 cm lower than the clear plan's top grasp of the box, on
+    // the way to the pre-grasp: the arm stays above the box, the open hand
+    // is down in it. The physics starts at the pre-grasp, so only the
+    // kinematic check of the open hand sees this.
+    let s = pick_and_place_scene();
+    let arm = ArmModel::bundled().unwrap();
+    let clear = plan(vec![]);
+    let at = |dz: f64| palm_above_the_grasp(&s, &arm, &clear, dz);
+    let through = ExecPlan { to_pregrasp: vec![arm.home.clone(), at(-0.04), at(0.1)], ..clear };
+    let out = run(&s, &through);
+    assert!(!out.success);
+    let hit: Vec<_> = out.arm.collisions.iter().filter(|(_, what)| what == "target").map(|(who, _)| who).collect();
+    assert!(hit.contains(&&"palm".to_string()), "{:?}", out.arm);
+    assert!(hit.iter().all(|who| who == &"palm" || who.starts_with("finger_")), "the arm touched it: {:?}", out.arm);
+    // (Without the dip the path is clear: the test above.)
+}
+
+#[test]
+fn the_open_hands_shapes_touch_what_the_simulated_hand_touches() {
+    // HandModel::open_shapes (the kinematic check) against the hand the
+    // physics builds (SimWorld::add_hand, its own colliders from the
+    // URDF): put at palm poses over and beside the box, with two
+    // preshapes, the two agree on whether the hand touches it. Poses
+    // within 2 mm of touching are left out (the physics counts contacts a
+    // little before they close).
+    use jpp_sim::solid::{Solid, distance, touching};
+    let s = pick_and_place_scene();
+    let hand = HandModel::bundled().unwrap();
+    let reach = HandReach::of(&hand);
+    let target = &s.objects[0];
+    let box_shapes: Vec<_> = target
+        .object
+        .shapes()
+        .into_iter()
+        .map(|(sh, x)| (Solid::of(sh.as_ref()).unwrap(), target.pose.iso() * x))
+        .collect();
+    let [lo, hi] = hand.preshape_limits;
+    let (mut n_touching, mut n_clear) = (0, 0);
+    for preshape in [lo, 0.5 * (lo + hi)] {
+        let shapes = hand.open_shapes(preshape).unwrap();
+        for dz in [-0.08, -0.05, -0.03, -0.01, 0.0, 0.02, 0.05] {
+            for dx in [-0.06, -0.03, 0.0, 0.04] {
+                let g = top_grasp(&reach, [0.5 + dx, -0.4], 0.175 + dz, 0.3, 0.08, preshape);
+                let palm = g.palm.iso();
+                let gap = shapes
+                    .iter()
+                    .flat_map(|(_, (sh, x))| box_shapes.iter().map(move |(b, xb)| distance(sh, &(palm * x), b, xb)))
+                    .fold(f64::INFINITY, f64::min);
+                let kinematic =
+                    shapes.iter().any(|(_, (sh, x))| box_shapes.iter().any(|(b, xb)| touching(sh, &(palm * x), b, xb)));
+                if gap > 0.0 && gap < 0.002 {
+                    continue;
+                }
+                let mut sim = SimWorld::new(&s, &SimParams::default()).unwrap();
+                sim.add_hand(&hand, &palm, preshape).unwrap();
+                sim.step();
+                assert_eq!(
+                    sim.hand_touches(0),
+                    kinematic,
+                    "preshape {preshape}, dz {dz}, dx {dx}: gap {gap:.4} m, the shapes say {kinematic}"
+                );
+                if kinematic { n_touching += 1 } else { n_clear += 1 }
+            }
+        }
+    }
+    // Both verdicts were put to the test.
+    assert!(n_touching >= 5 && n_clear >= 5, "{n_touching} touching, {n_clear} clear");
 }

@@ -1167,6 +1167,23 @@ impl Planner {
         true
     }
 
+    /// The open hand's least clearance from the object model at `q`
+    /// (preshape `s`): its spheres against the object's SDF (m; +∞ where
+    /// there is no model or `q` is not a configuration).
+    fn hand_model_clearance(&self, sh: &Shared, q: &[f64], s: f64) -> f64 {
+        let mut sp = SpherePoses::default();
+        if self.robot.spheres(q, s, &mut sp).is_err() {
+            return f64::INFINITY;
+        }
+        let free = sh.scene.options.truncation;
+        sp.centers
+            .iter()
+            .enumerate()
+            .filter(|&(i, _)| self.robot.on_hand[i])
+            .map(|(i, c)| scene::scene_distance(sh.scene.object_sdf.as_ref(), c, free).0 - self.robot.radii()[i])
+            .fold(f64::INFINITY, f64::min)
+    }
+
     /// A straight palm path from the pose at `from` to `to` (position
     /// linear, orientation slerped) by IK every centimetre, seeded by the
     /// previous step; with `end`, the last configuration must be `end`.
@@ -1312,15 +1329,13 @@ impl Planner {
         let back = |x: &Isometry3<f64>, d: f64| x * Isometry3::translation(-d, 0.0, 0.0);
         let (lo, hi) = (self.robot.arm().lower().to_vec(), self.robot.arm().upper().to_vec());
         let support = Some(sh.scene.object.support_z);
-        // On the way to the pre-grasp the open hand comes no nearer the
-        // object model than the solve lets it at the grasp (the feasibility
-        // tolerance below `hand_object_clearance`, and never more than
-        // touching).
+        // The open hand never comes nearer the object model than the solve
+        // lets it at the grasp (the feasibility tolerance below
+        // `hand_object_clearance`, and never more than touching).
         let hand_min = opts
             .hand_object_clearance
             .is_finite()
             .then(|| opts.hand_object_clearance.min(0.0) - opts.feasibility_tolerance);
-        let free_with_object = |q: &[f64]| self.clear(sh, q, s, None, ObjectCheck::Robot(hand_min), support);
         let free = |q: &[f64]| self.clear(sh, q, s, None, ObjectCheck::Off, support);
         let carrying = |q: &[f64]| self.clear(sh, q, s, Some((&in_palm, 0.0)), ObjectCheck::Off, None);
         let released = |q: &[f64]| self.clear(sh, q, s, None, ObjectCheck::Off, None);
@@ -1340,7 +1355,13 @@ impl Planner {
             return Ok(Err("approach: no straight, reachable, collision-free approach to the grasp".into()));
         };
         let q_pre = approach[0].clone();
-        match crate::motion::plan(home, &q_pre, &lo, &hi, &free_with_object, &opts.motion)? {
+        // On the way there the open hand keeps `motion_clearance` off the
+        // object model, as the arm keeps it off the object's points: no
+        // less than at the pre-grasp itself, where that is nearer (the
+        // approach starts there), and never less than `hand_min`.
+        let path_min = hand_min.map(|m| opts.motion_clearance.min(self.hand_model_clearance(sh, &q_pre, s)).max(m));
+        let to_pregrasp = |q: &[f64]| self.clear(sh, q, s, None, ObjectCheck::Robot(path_min), support);
+        match crate::motion::plan(home, &q_pre, &lo, &hi, &to_pregrasp, &opts.motion)? {
             Ok(p) => paths.push(("to_pregrasp", false, false, p)),
             Err(e) => return Ok(Err(format!("to_pregrasp: {e}"))),
         }
@@ -1592,5 +1613,47 @@ mod tests {
         for check in [ObjectCheck::Off, ObjectCheck::Robot(Some(-1e-3))] {
             assert!(clear(&above, check), "{check:?}");
         }
+    }
+
+    /// The hand's clearance from the object model, which sets how near the
+    /// way to the pre-grasp may come, is the one `clear` tests against:
+    /// a configuration is clear with a minimum just under it and not just
+    /// over it. And the model holds the seen surface, so the clearance is
+    /// no more than the spheres' from the seen points (by brute force),
+    /// give or take a voxel of the object's SDF.
+    #[test]
+    fn the_hands_clearance_from_the_object_model_is_the_one_the_check_tests() {
+        let sh = problem::tests::shared(&Task::Pack);
+        let planner = Planner::new(sh.robot.clone(), sh.model.clone());
+        let yaw = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::FRAC_PI_2);
+        let down = yaw * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f64::consts::FRAC_PI_2);
+        let voxel = sh.scene.options.object_voxel;
+        let mut sp = SpherePoses::default();
+        let mut last: Option<f64> = None;
+        for z in [0.54, 0.45, 0.38, 0.32, 0.28, 0.24] {
+            let palm = Isometry3::from_parts(Translation3::new(0.5, -0.4, z), down);
+            let q = sh.robot.ik(&palm, &sh.robot.home, 8, 1).unwrap();
+            let c = planner.hand_model_clearance(&sh, &q, 0.5);
+            let clear = |min: f64| planner.clear(&sh, &q, 0.5, None, ObjectCheck::Robot(Some(min)), None);
+            assert!(clear(c - 1e-9) && !clear(c + 1e-6), "z {z}: clearance {c}");
+            sh.robot.spheres(&q, 0.5, &mut sp).unwrap();
+            let seen = (0..sp.centers.len())
+                .filter(|&i| sh.robot.on_hand[i])
+                .map(|i| {
+                    let c = sp.centers[i];
+                    let r = sh.robot.radii()[i];
+                    sh.scene.object.points.iter().map(|p| (p - c).norm()).fold(f64::INFINITY, f64::min) - r
+                })
+                .fold(f64::INFINITY, f64::min);
+            assert!(c <= seen + voxel, "z {z}: model {c:.4} m, seen points {seen:.4} m");
+            // Lower, nearer (within the truncation the field is a distance).
+            if let Some(above) = last
+                && c < sh.scene.options.truncation
+            {
+                assert!(c <= above + 1e-9, "z {z}: {c} below {above}");
+            }
+            last = Some(c);
+        }
+        assert!(last.is_some_and(|c| c < 0.0), "the lowest hand is in the object: {last:?}");
     }
 }
