@@ -678,9 +678,9 @@ pub fn markdown(summaries: &[Summary], pairs: &[Paired], header: &str, plots: &[
         if let Some((_, file)) = plots.iter().find(|(s, _)| s == suite) {
             out += &format!(
                 "\n![{suite}: likelihood per step]({file})\n\nLikelihood at the executed pose per step \
-                 (0 = failed), trials left to right, a dot per planner seed (a planner's seeds share a column, \
-                 so equal values, failures at 0 among them, show as one dot); joint blue, sequential orange, \
-                 sequential-matched purple, sampling green.\n"
+                 (0 = failed), trials left to right, within a trial its steps, within a step a dot per planner and \
+                 planner seed (each planner's seeds side by side in its colour, lowest seed left); joint blue, \
+                 sequential orange, sequential-matched purple, sampling green.\n"
             );
         }
     }
@@ -761,8 +761,17 @@ pub fn likelihood_png(records: &[TrialRecord]) -> Result<Vec<u8>> {
         *e = (*e).max(n.max(1));
         m
     });
+    let seeds: Vec<u64> = {
+        let mut v: Vec<u64> = records.iter().map(|r| r.planner_seed).collect();
+        v.sort();
+        v.dedup();
+        v
+    };
     let slots: usize = columns.values().sum::<usize>().max(1);
-    let (left, top, plot_h, slot_w) = (40i64, 16i64, 200i64, 14i64);
+    // A step's slot holds a dot column 3 px wide for every planner and
+    // planner seed, planner by planner.
+    let dots = (planners.len() * seeds.len()).max(1) as i64;
+    let (left, top, plot_h, slot_w) = (40i64, 16i64, 200i64, (3 * dots + 5).max(14));
     let w = (left + slots as i64 * slot_w + 20) as usize;
     let h = (top + plot_h + 40) as usize;
     let mut img = Image { w, h, rgb: vec![255; w * h * 3] };
@@ -779,7 +788,9 @@ pub fn likelihood_png(records: &[TrialRecord]) -> Result<Vec<u8>> {
             img.text(x0, top + plot_h + 8, &trial.to_string());
         }
         for r in records.iter().filter(|r| r.trial == trial) {
-            let k = planners.iter().position(|p| *p == r.planner).unwrap_or(0) as i64;
+            let k = planners.iter().position(|p| *p == r.planner).unwrap_or(0) * seeds.len()
+                + seeds.iter().position(|&p| p == r.planner_seed).unwrap_or(0);
+            let k = k as i64;
             // A step not attempted (after a failed one) is a failure: 0.
             let values = r.steps.iter().map(|s| s.likelihood).chain(std::iter::repeat(0.0));
             for (s, likelihood) in values.take(r.steps_asked()).enumerate() {
@@ -940,6 +951,38 @@ mod tests {
         // Nothing where no step is: the 1.0 grid line, and white.
         assert_eq!(at(57, 16), [220, 220, 220]);
         assert_eq!(at(57, 60), [255, 255, 255]);
+    }
+
+    #[test]
+    fn the_likelihood_plot_puts_each_planner_seed_beside_the_others() {
+        // One trial of one step, joint under planner seeds 0 and 1 (0.0
+        // and 1.0) and sequential under 0 and 1 (both 1.0): four dot
+        // columns 3 px apart, joint's seeds first, lowest seed left. The
+        // slot is 3 × 4 + 5 = 17 px.
+        let mut records = vec![
+            record("u", "joint", 0, 1, &[true]),
+            record("u", "joint", 0, 0, &[false]),
+            record("u", "sequential", 0, 0, &[true]),
+            record("u", "sequential", 0, 1, &[true]),
+        ];
+        for (r, l) in records.iter_mut().zip([1.0, 0.0, 1.0, 1.0]) {
+            r.steps[0].likelihood = l;
+        }
+        let bytes = likelihood_png(&records).unwrap();
+        let mut reader = png::Decoder::new(std::io::Cursor::new(bytes)).read_info().unwrap();
+        let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+        let info = reader.next_frame(&mut buf).unwrap();
+        assert_eq!(info.width, 40 + 17 + 20);
+        let at = |x: usize, y: usize| {
+            let k = 3 * (y * info.width as usize + x);
+            [buf[k], buf[k + 1], buf[k + 2]]
+        };
+        let (joint, sequential) = (colour("joint"), colour("sequential"));
+        assert_eq!(at(43, 216), joint, "joint, seed 0: failed, at the bottom");
+        assert_eq!(at(46, 16), joint, "joint, seed 1: 1.0 at the top");
+        assert_ne!(at(46, 216), joint, "seed 1's dot is not at the bottom");
+        assert_eq!(at(49, 16), sequential, "sequential, seed 0");
+        assert_eq!(at(52, 16), sequential, "sequential, seed 1");
     }
 
     #[test]
