@@ -131,15 +131,7 @@ fn main() -> anyhow::Result<()> {
             let mut worst: Option<(f64, f64, f64, usize, String)> = None;
             // As jpp-sim checks it: no two configurations in a row more
             // than PATH_CHECK_STEP apart.
-            let mut path: Vec<Vec<f64>> = seg.positions.iter().take(1).cloned().collect();
-            for w in seg.positions.windows(2) {
-                let jump = w[0].iter().zip(&w[1]).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-                let n = (jump / jpp_sim::exec::PATH_CHECK_STEP).ceil().max(1.0) as usize;
-                for k in 1..=n {
-                    let t = k as f64 / n as f64;
-                    path.push(w[0].iter().zip(&w[1]).map(|(a, b)| a + t * (b - a)).collect());
-                }
-            }
+            let path = jpp_sim::exec::densified(&seg.positions, jpp_sim::exec::PATH_CHECK_STEP);
             for (j, q) in path.iter().enumerate() {
                 robot.spheres(q, plan.preshape, &mut sp)?;
                 let (mut t, mut m) = (f64::INFINITY, f64::INFINITY);

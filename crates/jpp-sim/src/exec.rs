@@ -392,7 +392,7 @@ impl Watch for NoWatch {
 
 /// `path` with configurations put between neighbours more than `step`
 /// apart (∞-norm), evenly, so that no two in a row are.
-fn densified(path: &[Vec<f64>], step: f64) -> Vec<Vec<f64>> {
+pub fn densified(path: &[Vec<f64>], step: f64) -> Vec<Vec<f64>> {
     let mut out: Vec<Vec<f64>> = path.iter().take(1).cloned().collect();
     for w in path.windows(2) {
         let jump = w[0].iter().zip(&w[1]).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
@@ -976,7 +976,14 @@ impl ArmWatch<'_> {
     /// recorded.
     fn collide(&mut self, sim: &SimWorld) {
         let (names, obstacles) = self.obstacles(sim);
-        if let Ok(hits) = self.arm.collisions(&self.base, &self.q, &obstacles) {
+        self.collide_arm(&names, &obstacles);
+    }
+
+    /// The arm's links at `self.q` against `obstacles` (named by `names`,
+    /// as [`obstacles`](Self::obstacles) gives them), the touching pairs
+    /// recorded.
+    fn collide_arm(&mut self, names: &[String], obstacles: &[PosedSolid]) {
+        if let Ok(hits) = self.arm.collisions(&self.base, &self.q, obstacles) {
             for (link, j) in hits {
                 self.pairs.insert((link, names[j].clone()));
             }
@@ -988,11 +995,11 @@ impl ArmWatch<'_> {
     /// the hand counts as the palm does in the physics: deeper than
     /// [`PALM_TABLE_DEPTH`] (a graze of a table is within what the
     /// planner's table, fitted to a noisy cloud, can know); any touch of
-    /// an object counts.
-    fn collide_open_hand(&mut self, sim: &SimWorld, hand: &[(String, PosedSolid)]) {
+    /// an object counts. `obstacles` and `names` as for
+    /// [`collide_arm`](Self::collide_arm).
+    fn collide_open_hand(&mut self, names: &[String], obstacles: &[PosedSolid], hand: &[(String, PosedSolid)]) {
         let Ok(palm) = self.arm.palm_pose(&self.q) else { return };
         let palm = self.base * palm;
-        let (names, obstacles) = self.obstacles(sim);
         let tables = self.statics.len();
         for (link, (s, x)) in hand {
             let xw = palm * x;
@@ -1103,11 +1110,13 @@ pub fn execute(
     }
     watch.phase = "to_pregrasp";
     let open_hand = if plan.to_pregrasp.is_empty() { vec![] } else { hand.open_shapes(plan.preshape)? };
+    // Nothing moves before the physics starts: one set of obstacles.
+    let (names, obstacles) = watch.obstacles(&sim);
     for q in densified(&plan.to_pregrasp, PATH_CHECK_STEP) {
         watch.report.checks += 1;
         watch.q = q;
-        watch.collide(&sim);
-        watch.collide_open_hand(&sim, &open_hand);
+        watch.collide_arm(&names, &obstacles);
+        watch.collide_open_hand(&names, &obstacles, &open_hand);
     }
     watch.q = seed_q;
     watch.phase = "grasp";
