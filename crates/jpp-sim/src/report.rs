@@ -922,6 +922,29 @@ mod tests {
         }
     }
 
+    /// A likelihood plot, decoded.
+    struct Plot {
+        width: usize,
+        height: usize,
+        rgb: Vec<u8>,
+    }
+
+    impl Plot {
+        fn of(records: &[TrialRecord]) -> Self {
+            let bytes = likelihood_png(records).unwrap();
+            let mut reader = png::Decoder::new(std::io::Cursor::new(bytes)).read_info().unwrap();
+            let mut rgb = vec![0; reader.output_buffer_size().unwrap()];
+            let info = reader.next_frame(&mut rgb).unwrap();
+            Self { width: info.width as usize, height: info.height as usize, rgb }
+        }
+
+        /// The colour at pixel (x, y).
+        fn at(&self, x: usize, y: usize) -> [u8; 3] {
+            let k = 3 * (y * self.width + x);
+            [self.rgb[k], self.rgb[k + 1], self.rgb[k + 2]]
+        }
+    }
+
     #[test]
     fn the_likelihood_plot_puts_each_step_where_its_likelihood_is() {
         // Two trials of one step: joint 1.0 and sequential 0.0 in trial 0,
@@ -935,15 +958,9 @@ mod tests {
         for (r, l) in records.iter_mut().zip([1.0, 0.0, 0.5]) {
             r.steps[0].likelihood = l;
         }
-        let bytes = likelihood_png(&records).unwrap();
-        let mut reader = png::Decoder::new(std::io::Cursor::new(bytes)).read_info().unwrap();
-        let mut buf = vec![0; reader.output_buffer_size().unwrap()];
-        let info = reader.next_frame(&mut buf).unwrap();
-        assert_eq!((info.width, info.height), (40 + 2 * 14 + 20, 16 + 200 + 40));
-        let at = |x: usize, y: usize| {
-            let k = 3 * (y * info.width as usize + x);
-            [buf[k], buf[k + 1], buf[k + 2]]
-        };
+        let plot = Plot::of(&records);
+        assert_eq!((plot.width, plot.height), (40 + 2 * 14 + 20, 16 + 200 + 40));
+        let at = |x, y| plot.at(x, y);
         let (joint, sequential) = (colour("joint"), colour("sequential"));
         assert_eq!(at(43, 16), joint, "trial 0, joint, 1.0 at the top");
         assert_eq!(at(46, 216), sequential, "trial 0, sequential, 0 at the bottom");
@@ -968,15 +985,9 @@ mod tests {
         for (r, l) in records.iter_mut().zip([1.0, 0.0, 1.0, 1.0]) {
             r.steps[0].likelihood = l;
         }
-        let bytes = likelihood_png(&records).unwrap();
-        let mut reader = png::Decoder::new(std::io::Cursor::new(bytes)).read_info().unwrap();
-        let mut buf = vec![0; reader.output_buffer_size().unwrap()];
-        let info = reader.next_frame(&mut buf).unwrap();
-        assert_eq!(info.width, 40 + 17 + 20);
-        let at = |x: usize, y: usize| {
-            let k = 3 * (y * info.width as usize + x);
-            [buf[k], buf[k + 1], buf[k + 2]]
-        };
+        let plot = Plot::of(&records);
+        assert_eq!(plot.width, 40 + 17 + 20);
+        let at = |x, y| plot.at(x, y);
         let (joint, sequential) = (colour("joint"), colour("sequential"));
         assert_eq!(at(43, 216), joint, "joint, seed 0: failed, at the bottom");
         assert_eq!(at(46, 16), joint, "joint, seed 1: 1.0 at the top");
