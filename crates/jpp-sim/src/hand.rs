@@ -114,9 +114,7 @@ impl HandModel {
         let preshape_limits = preshape_limits.unwrap_or([0.0, 0.0]);
         Ok(Self { palm: model.links[palm].collision.clone(), fingers, preshape_limits })
     }
-}
 
-impl HandModel {
     /// The open hand's collision shapes in the palm frame, at a preshape
     /// and every finger at zero flexion (as the physics starts it), each
     /// named: `palm`, then `finger_k` (k from 1) for both of a finger's

@@ -1143,7 +1143,7 @@ impl Planner {
                 // seen surface, the hidden side filled), as the solve
                 // keeps it at the grasp.
                 if let Some(min) = object.hand()
-                    && scene::scene_distance(sh.scene.object_sdf.as_ref(), c, free).0 - r < min
+                    && object_model_clearance(sh, c, r) < min
                 {
                     return false;
                 }
@@ -1175,12 +1175,11 @@ impl Planner {
         if self.robot.spheres(q, s, &mut sp).is_err() {
             return f64::INFINITY;
         }
-        let free = sh.scene.options.truncation;
         sp.centers
             .iter()
             .enumerate()
             .filter(|&(i, _)| self.robot.on_hand[i])
-            .map(|(i, c)| scene::scene_distance(sh.scene.object_sdf.as_ref(), c, free).0 - self.robot.radii()[i])
+            .map(|(i, c)| object_model_clearance(sh, c, self.robot.radii()[i]))
             .fold(f64::INFINITY, f64::min)
     }
 
@@ -1521,6 +1520,12 @@ impl Planner {
     }
 }
 
+/// How far a sphere at `c` of radius `r` is from the object model (its
+/// SDF: the seen surface, the hidden side filled; m, negative inside).
+fn object_model_clearance(sh: &Shared, c: &Point3<f64>, r: f64) -> f64 {
+    scene::scene_distance(sh.scene.object_sdf.as_ref(), c, sh.scene.options.truncation).0 - r
+}
+
 /// What of the robot a motion check keeps off the object still to be
 /// picked (the pick scene's SDF leaves the object out).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -1586,6 +1591,16 @@ mod tests {
     use super::*;
     use nalgebra::{UnitQuaternion, Vector3};
 
+    /// The arm's configuration with the palm `z` high over the Pack test
+    /// scene's object, pointing down (its x axis), the fingers spread
+    /// along x, clear of the box beside the object at x > 0.55.
+    fn palm_down_over_the_object(sh: &Shared, z: f64) -> Vec<f64> {
+        let yaw = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::FRAC_PI_2);
+        let down = yaw * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f64::consts::FRAC_PI_2);
+        let palm = Isometry3::from_parts(Translation3::new(0.5, -0.4, z), down);
+        sh.robot.ik(&palm, &sh.robot.home, 8, 1).unwrap()
+    }
+
     /// The motion's check keeps the open hand off the object still to be
     /// picked (the pick scene's SDF leaves it out): over the test box
     /// (17.5 cm tall), a top grasp's palm 24 cm up has its open fingers
@@ -1597,14 +1612,7 @@ mod tests {
     fn the_way_to_the_pregrasp_keeps_the_open_hand_off_the_object() {
         let sh = problem::tests::shared(&Task::Pack);
         let planner = Planner::new(sh.robot.clone(), sh.model.clone());
-        // Palm x down, its fingers spread along x, clear of the box
-        // beside the object at x > 0.55.
-        let yaw = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::FRAC_PI_2);
-        let down = yaw * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f64::consts::FRAC_PI_2);
-        let at = |z: f64| {
-            let palm = Isometry3::from_parts(Translation3::new(0.5, -0.4, z), down);
-            sh.robot.ik(&palm, &sh.robot.home, 8, 1).unwrap()
-        };
+        let at = |z: f64| palm_down_over_the_object(&sh, z);
         let clear = |q: &[f64], check| planner.clear(&sh, q, 0.5, None, check, None);
         let (inside, above) = (at(0.24), at(0.54));
         assert!(clear(&inside, ObjectCheck::Off), "the fingers in the object are clear of the rest of the scene");
@@ -1625,14 +1633,11 @@ mod tests {
     fn the_hands_clearance_from_the_object_model_is_the_one_the_check_tests() {
         let sh = problem::tests::shared(&Task::Pack);
         let planner = Planner::new(sh.robot.clone(), sh.model.clone());
-        let yaw = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::FRAC_PI_2);
-        let down = yaw * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f64::consts::FRAC_PI_2);
         let voxel = sh.scene.options.object_voxel;
         let mut sp = SpherePoses::default();
         let mut last: Option<f64> = None;
         for z in [0.54, 0.45, 0.38, 0.32, 0.28, 0.24] {
-            let palm = Isometry3::from_parts(Translation3::new(0.5, -0.4, z), down);
-            let q = sh.robot.ik(&palm, &sh.robot.home, 8, 1).unwrap();
+            let q = palm_down_over_the_object(&sh, z);
             let c = planner.hand_model_clearance(&sh, &q, 0.5);
             let clear = |min: f64| planner.clear(&sh, &q, 0.5, None, ObjectCheck::Robot(Some(min)), None);
             assert!(clear(c - 1e-9) && !clear(c + 1e-6), "z {z}: clearance {c}");
