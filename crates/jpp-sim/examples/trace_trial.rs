@@ -3,8 +3,11 @@
 //! motion phase by phase: where the palm and the moved object were, and
 //! the object's pose in the palm, against the plan's, and the open hand's
 //! spheres nearest the true object at the planned grasp (their clearance
-//! from the true shapes and from the planner's object model). The loop
-//! for finding out why one failure of `sweep` happened.
+//! from the true shapes and from the planner's object model), and whether
+//! the plan's own joints, segment by segment, touch the scene as it was at
+//! the start (so that an arm collision jpp-sim reports can be told apart
+//! from one of the arm jpp-sim's IK finds along the executed palm path).
+//! The loop for finding out why one failure of `sweep` happened.
 //!
 //! ```sh
 //! cargo run -p jpp-sim --example trace_trial -- unreachable-target joint 10 7 0
@@ -185,6 +188,50 @@ fn main() -> anyhow::Result<()> {
                     path.len(),
                     seg.positions.len()
                 );
+            }
+        }
+        // The plan's own joints, segment by segment, against the scene as
+        // it was at the start (jpp-sim's exact link shapes; the object in
+        // the hand left out where the segment carries it): whether a
+        // collision jpp-sim reports is the plan's or comes from the arm
+        // jpp-sim found by IK of the palm path.
+        let arm = jpp_sim::arm::ArmModel::bundled()?;
+        let base = trace.start.robot_base.iso();
+        let mut names: Vec<String> = Vec::new();
+        let mut solids: Vec<jpp_sim::arm::PosedSolid> = Vec::new();
+        for table in &trace.start.tables {
+            let h = table.half_extents();
+            let tb = jpp_sim::solid::Solid::of(&rapier3d::parry::shape::Cuboid::new(rapier3d::math::Vector::new(
+                h[0] as f32,
+                h[1] as f32,
+                h[2] as f32,
+            )))?;
+            solids.push((tb, table.box_pose()));
+            names.push(table.name.clone());
+        }
+        for other in &trace.start.objects {
+            for (b, part) in other.object.shapes() {
+                solids.push((jpp_sim::solid::Solid::of(b.as_ref())?, other.pose.iso() * part));
+                names.push(other.id.clone());
+            }
+        }
+        for seg in &plan.trajectory {
+            let keep: Vec<usize> = (0..solids.len()).filter(|&j| !(seg.carrying && &names[j] == id)).collect();
+            let obstacles: Vec<_> = keep.iter().map(|&j| solids[j].clone()).collect();
+            let path = jpp_sim::exec::densified(&seg.positions, jpp_sim::exec::PATH_CHECK_STEP);
+            let hit = path.iter().enumerate().find_map(|(j, q)| {
+                let hits = arm.collisions(&base, q, &obstacles).ok()?;
+                (!hits.is_empty()).then(|| {
+                    let pairs: Vec<String> =
+                        hits.iter().map(|(link, o)| format!("{link}-{}", names[keep[*o]])).collect();
+                    (j, pairs.join(", "))
+                })
+            });
+            match hit {
+                Some((j, pairs)) => {
+                    println!("plan's joints, {:>11}: first touch at {j} of {}: {pairs}", seg.name, path.len())
+                }
+                None => println!("plan's joints, {:>11}: clear ({} checks)", seg.name, path.len()),
             }
         }
         for p in &out.phases {

@@ -75,18 +75,18 @@ pub fn observe(scene: &Scene, object: &str, place_table: &str, seed: u64) -> Res
 /// The plan as jpp-sim executes it: grasp and place at the planned joint
 /// configurations, the transfer through via points. jpp-sim moves the palm
 /// on straight lines between via points, so a joint-space transfer (RRT-Connect)
-/// is passed densely — its timed samples every [`VIA_SPACING`] radians — and
-/// a straight palm path needs none.
+/// is passed densely — its timed samples every [`VIA_SPACING`] radians.
+/// So is a straight palm line: its via points lie on the line, and the arm's
+/// check goes on from the plan's joints at each. Without them the check
+/// followed IK from the lift alone, which can leave the plan's branch of the
+/// redundant arm (the planner seeds its IK along the line towards the
+/// pre-place configuration) and lose poses the plan's joints reach.
 pub fn exec_plan(plan: &Plan, object: &str) -> Result<ExecPlan> {
     if !plan.succeeded() {
         return Err(Error::Invalid(format!("plan did not succeed: {} ({})", plan.status.name(), plan.reason)));
     }
-    let transfer = plan
-        .trajectory
-        .iter()
-        .find(|s| s.name == "transfer" && !s.cartesian)
-        .map(|s| via_points(&s.positions))
-        .unwrap_or_default();
+    let transfer =
+        plan.trajectory.iter().find(|s| s.name == "transfer").map(|s| via_points(&s.positions)).unwrap_or_default();
     Ok(ExecPlan {
         object: object.to_string(),
         preshape: plan.preshape,
@@ -136,10 +136,9 @@ pub fn exec_plan_json(plan: &serde_json::Value, object: &str) -> Result<ExecPlan
             .ok_or_else(|| Error::Invalid(format!("plan: '{what}' must be an array of numbers")))
     };
     // The joint positions of the trajectory's first segment named `name`
-    // that `keep` accepts (empty without one).
-    let positions = |name: &str, keep: &dyn Fn(&serde_json::Value) -> bool| -> Result<Vec<Vec<f64>>> {
-        let Some(seg) = plan["trajectory"].as_array().and_then(|t| t.iter().find(|s| s["segment"] == name && keep(s)))
-        else {
+    // (empty without one).
+    let positions = |name: &str| -> Result<Vec<Vec<f64>>> {
+        let Some(seg) = plan["trajectory"].as_array().and_then(|t| t.iter().find(|s| s["segment"] == name)) else {
             return Ok(vec![]);
         };
         let what = format!("{name} position");
@@ -149,8 +148,8 @@ pub fn exec_plan_json(plan: &serde_json::Value, object: &str) -> Result<ExecPlan
             .transpose()?
             .unwrap_or_default())
     };
-    let transfer = via_points(&positions("transfer", &|s| s["cartesian"] == false)?);
-    let to_pregrasp = positions("to_pregrasp", &|_| true)?;
+    let transfer = via_points(&positions("transfer")?);
+    let to_pregrasp = positions("to_pregrasp")?;
     Ok(ExecPlan {
         object: object.to_string(),
         preshape: plan["preshape"]
@@ -162,4 +161,39 @@ pub fn exec_plan_json(plan: &serde_json::Value, object: &str) -> Result<ExecPlan
         object_pose: None,
         to_pregrasp,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    /// A successful plan's JSON whose transfer moves every joint 0.02 rad
+    /// a position, from 0 to 0.2 rad (11 positions).
+    fn plan_json(cartesian: bool) -> serde_json::Value {
+        let positions: Vec<Vec<f64>> = (0..=10).map(|k| vec![0.02 * k as f64; 7]).collect();
+        json!({
+            "status": "success", "preshape": 0.0, "q_grasp": vec![0.0; 7], "q_place": vec![0.2; 7],
+            "trajectory": [{"segment": "transfer", "cartesian": cartesian, "positions": positions}],
+        })
+    }
+
+    #[test]
+    fn a_transfer_reaches_the_executor_as_the_plans_joints_straight_or_searched() {
+        for cartesian in [false, true] {
+            let plan = exec_plan_json(&plan_json(cartesian), "o").unwrap();
+            let via: Vec<Vec<f64>> = plan
+                .transfer
+                .iter()
+                .map(|w| match w {
+                    Waypoint::Joints { q } => q.clone(),
+                    Waypoint::Palm { .. } => panic!("a palm waypoint where the plan has joints"),
+                })
+                .collect();
+            // The interior positions at least VIA_SPACING (0.05 rad) from
+            // the last one kept: 0.06, 0.12 and 0.18 rad.
+            let expected: Vec<Vec<f64>> = [3, 6, 9].iter().map(|&k| vec![0.02 * k as f64; 7]).collect();
+            assert_eq!(via, expected, "cartesian: {cartesian}");
+        }
+    }
 }
