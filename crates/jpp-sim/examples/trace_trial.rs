@@ -17,13 +17,16 @@
 //! the last in metres (`Thresholds::in_hand_correction`; default: jpp-sim's).
 
 use jpp_core::planner::{HandArm, SceneModel, SpherePoses};
+use jpp_sim::arm::{ArmModel, PosedSolid};
 use jpp_sim::bench::{Bench, Contender, Suite, observe_seed, trial_scene};
 use jpp_sim::bridge::observe;
 use jpp_sim::object::ObjectSpec;
 use jpp_sim::pose::to_rapier;
+use jpp_sim::scene::Scene;
+use jpp_sim::solid::{self, Solid};
 use nalgebra::{Isometry3, Point3, Vector3};
 use rapier3d::parry::query;
-use rapier3d::parry::shape::Ball;
+use rapier3d::parry::shape::{Ball, Cuboid};
 
 /// Signed distance (negative: how deep inside) from a ball at `c` of
 /// radius `r` to the object's true shapes at `pose`.
@@ -38,6 +41,25 @@ fn true_clearance(object: &ObjectSpec, pose: &Isometry3<f64>, c: &Point3<f64>, r
         })
         .map(|contact| contact.dist as f64)
         .fold(f64::INFINITY, f64::min)
+}
+
+/// The scene's tables and every part of every object, as jpp-sim's exact
+/// solids where they stand, each named by its table or object.
+type Named = Vec<(String, PosedSolid)>;
+fn named_solids(scene: &Scene) -> anyhow::Result<(Named, Named)> {
+    let mut tables = Vec::new();
+    for table in &scene.tables {
+        let h = table.half_extents();
+        let cuboid = Cuboid::new(rapier3d::math::Vector::new(h[0] as f32, h[1] as f32, h[2] as f32));
+        tables.push((table.name.clone(), (Solid::of(&cuboid)?, table.box_pose())));
+    }
+    let mut parts = Vec::new();
+    for o in &scene.objects {
+        for (b, part) in o.object.shapes() {
+            parts.push((o.id.clone(), (Solid::of(b.as_ref())?, o.pose.iso() * part)));
+        }
+    }
+    Ok((tables, parts))
 }
 
 fn show(what: &str, x: &Isometry3<f64>) -> String {
@@ -75,6 +97,7 @@ fn main() -> anyhow::Result<()> {
         println!("  {:>20} {}", c.object.name, show("", &c.pose.iso()));
     }
     let (record, traces) = bench.trace_trial(suite, k, seed, kind)?;
+    let arm = ArmModel::bundled()?;
     // The bench's robot (`Planner::bundled` builds it so), without loading the networks again.
     let robot = HandArm::bundled(Isometry3::identity())?;
     for (n, (step, trace)) in record.steps.iter().zip(&traces).enumerate() {
@@ -128,6 +151,7 @@ fn main() -> anyhow::Result<()> {
         // The way to the pre-grasp: where along it the open hand comes
         // nearest the true object (its spheres, against the true shapes and
         // the planner's model, and jpp-sim's exact hand shapes).
+        let (tables, parts) = named_solids(&trace.start)?;
         if let Some(seg) = plan.trajectory.iter().find(|s| s.name == "to_pregrasp") {
             let hand = jpp_sim::hand::HandModel::bundled()?;
             let shapes = hand.open_shapes(plan.preshape)?;
@@ -145,38 +169,22 @@ fn main() -> anyhow::Result<()> {
                     m = m.min(d);
                 }
                 let palm = robot.palm(q)?;
-                // Every object of the scene, the one to be picked too.
-                for other in &trace.start.objects {
-                    let at = other.pose.iso();
-                    let parts: Vec<_> = other
-                        .object
-                        .shapes()
-                        .into_iter()
-                        .map(|(b, part)| Ok((jpp_sim::solid::Solid::of(b.as_ref())?, at * part)))
-                        .collect::<anyhow::Result<_>>()?;
-                    let exact = shapes
-                        .iter()
-                        .flat_map(|(_, (sh, x))| {
-                            let xw = palm * x;
-                            parts.iter().map(move |(b, xb)| jpp_sim::solid::distance(sh, &xw, b, xb))
-                        })
-                        .fold(f64::INFINITY, f64::min);
+                // Every object of the scene, the one to be picked too, and
+                // the tables (the signed distance: negative, how deep).
+                let nearest = |gap: &dyn Fn(&Solid, &Isometry3<f64>) -> f64| {
+                    shapes.iter().map(|(_, (sh, x))| gap(sh, &(palm * x))).fold(f64::INFINITY, f64::min)
+                };
+                let gaps = parts
+                    .iter()
+                    .map(|(name, (b, xb))| (name, nearest(&|sh, xw| solid::distance(sh, xw, b, xb))))
+                    .chain(
+                        tables
+                            .iter()
+                            .map(|(name, (tb, xt))| (name, nearest(&|sh, xw| solid::signed_distance(sh, xw, tb, xt)))),
+                    );
+                for (name, exact) in gaps {
                     if worst.as_ref().is_none_or(|w| exact < w.2) {
-                        worst = Some((t, m, exact, j, other.id.clone()));
-                    }
-                }
-                // The tables too (the signed distance: negative, how deep).
-                for table in &trace.start.tables {
-                    let h = table.half_extents();
-                    let tb = jpp_sim::solid::Solid::of(&rapier3d::parry::shape::Cuboid::new(
-                        rapier3d::math::Vector::new(h[0] as f32, h[1] as f32, h[2] as f32),
-                    ))?;
-                    let exact = shapes
-                        .iter()
-                        .map(|(_, (sh, x))| jpp_sim::solid::signed_distance(sh, &(palm * x), &tb, &table.box_pose()))
-                        .fold(f64::INFINITY, f64::min);
-                    if worst.as_ref().is_none_or(|w| exact < w.2) {
-                        worst = Some((t, m, exact, j, table.name.clone()));
+                        worst = Some((t, m, exact, j, name.clone()));
                     }
                 }
             }
@@ -195,35 +203,19 @@ fn main() -> anyhow::Result<()> {
         // the hand left out where the segment carries it): whether a
         // collision jpp-sim reports is the plan's or comes from the arm
         // jpp-sim found by IK of the palm path.
-        let arm = jpp_sim::arm::ArmModel::bundled()?;
         let base = trace.start.robot_base.iso();
-        let mut names: Vec<String> = Vec::new();
-        let mut solids: Vec<jpp_sim::arm::PosedSolid> = Vec::new();
-        for table in &trace.start.tables {
-            let h = table.half_extents();
-            let tb = jpp_sim::solid::Solid::of(&rapier3d::parry::shape::Cuboid::new(rapier3d::math::Vector::new(
-                h[0] as f32,
-                h[1] as f32,
-                h[2] as f32,
-            )))?;
-            solids.push((tb, table.box_pose()));
-            names.push(table.name.clone());
-        }
-        for other in &trace.start.objects {
-            for (b, part) in other.object.shapes() {
-                solids.push((jpp_sim::solid::Solid::of(b.as_ref())?, other.pose.iso() * part));
-                names.push(other.id.clone());
-            }
-        }
         for seg in &plan.trajectory {
-            let keep: Vec<usize> = (0..solids.len()).filter(|&j| !(seg.carrying && &names[j] == id)).collect();
-            let obstacles: Vec<_> = keep.iter().map(|&j| solids[j].clone()).collect();
+            let (names, obstacles): (Vec<&String>, Vec<PosedSolid>) = tables
+                .iter()
+                .chain(&parts)
+                .filter(|(name, _)| !(seg.carrying && name == id))
+                .map(|(name, s)| (name, s.clone()))
+                .unzip();
             let path = jpp_sim::exec::densified(&seg.positions, jpp_sim::exec::PATH_CHECK_STEP);
             let hit = path.iter().enumerate().find_map(|(j, q)| {
                 let hits = arm.collisions(&base, q, &obstacles).ok()?;
                 (!hits.is_empty()).then(|| {
-                    let pairs: Vec<String> =
-                        hits.iter().map(|(link, o)| format!("{link}-{}", names[keep[*o]])).collect();
+                    let pairs: Vec<String> = hits.iter().map(|(link, o)| format!("{link}-{}", names[*o])).collect();
                     (j, pairs.join(", "))
                 })
             });
