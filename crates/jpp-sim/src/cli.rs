@@ -143,6 +143,10 @@ pub enum Command {
         /// How each labelled approach ends.
         #[arg(long, value_enum, default_value_t = ApproachArg::FirstTouch)]
         approach: ApproachArg,
+        /// Physics settings file (`SimParams` JSON; fields left out keep
+        /// their defaults).
+        #[arg(long)]
+        params: Option<PathBuf>,
         /// Output directory.
         #[arg(long)]
         out: PathBuf,
@@ -164,6 +168,10 @@ pub enum Command {
         /// Thresholds file (defaults otherwise).
         #[arg(long)]
         thresholds: Option<PathBuf>,
+        /// Physics settings file (`SimParams` JSON; fields left out keep
+        /// their defaults).
+        #[arg(long)]
+        params: Option<PathBuf>,
     },
 }
 
@@ -178,6 +186,15 @@ fn read(path: &Path) -> anyhow::Result<String> {
 
 fn parse<T: serde::de::DeserializeOwned>(path: &Path, what: &str) -> anyhow::Result<T> {
     serde_json::from_str(&read(path)?).with_context(|| format!("{what} {}", path.display()))
+}
+
+/// The physics settings of `path` (a `SimParams` JSON, checked), or the
+/// defaults.
+fn sim_params(path: Option<&Path>) -> anyhow::Result<SimParams> {
+    let Some(p) = path else { return Ok(SimParams::default()) };
+    let params: SimParams = parse(p, "sim params")?;
+    params.validate().with_context(|| p.display().to_string())?;
+    Ok(params)
 }
 
 /// An object by library name or in full.
@@ -305,7 +322,7 @@ pub fn run(cli: &Cli) -> anyhow::Result<String> {
                 .collect::<crate::Result<Vec<_>>>()?;
             Ok(serde_json::to_string(&outcomes)?)
         }
-        Command::Dataset { split, objects, views, grasps, seed, approach, out } => {
+        Command::Dataset { split, objects, views, grasps, seed, approach, params, out } => {
             let split: Split = (*split).into();
             let mut lib = crate::object::in_split(&standard_library(), split);
             if let Some(n) = objects {
@@ -322,6 +339,7 @@ pub fn run(cli: &Cli) -> anyhow::Result<String> {
                 views_per_object: *views,
                 grasps_per_view: *grasps,
                 approach: (*approach).into(),
+                params: sim_params(params.as_deref())?,
                 ..DatasetConfig::default()
             };
             let t = std::time::Instant::now();
@@ -330,7 +348,7 @@ pub fn run(cli: &Cli) -> anyhow::Result<String> {
             dataset::write(out, &data, &summary)?;
             Ok(summary.to_string())
         }
-        Command::Execute { scene, plan, jpp_plan, object, thresholds } => {
+        Command::Execute { scene, plan, jpp_plan, object, thresholds, params } => {
             let scene = Scene::from_json(&read(scene)?).with_context(|| format!("scene {}", scene.display()))?;
             let plan: ExecPlan = match (plan, jpp_plan) {
                 (Some(p), _) => parse(p, "plan")?,
@@ -348,8 +366,8 @@ pub fn run(cli: &Cli) -> anyhow::Result<String> {
                 Some(p) => parse(p, "thresholds")?,
                 None => Thresholds::default(),
             };
-            let outcome =
-                execute(&scene, &plan, &HandModel::bundled()?, &ArmModel::bundled()?, &SimParams::default(), &th)?;
+            let params = sim_params(params.as_deref())?;
+            let outcome = execute(&scene, &plan, &HandModel::bundled()?, &ArmModel::bundled()?, &params, &th)?;
             Ok(serde_json::to_string_pretty(&outcome)?)
         }
     }

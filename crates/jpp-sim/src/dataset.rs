@@ -37,6 +37,7 @@ use crate::grasps::{HandReach, side_grasp, top_grasp};
 use crate::hand::HandModel;
 use crate::object::{ObjectSpec, Split};
 use crate::pose::Pose;
+use crate::world::SimParams;
 use crate::{Error, Result};
 
 /// What to generate.
@@ -53,6 +54,9 @@ pub struct DatasetConfig {
     /// How each labelled grasp's approach ends.
     #[serde(default)]
     pub approach: LabelApproach,
+    /// The physics the grasps are labelled in.
+    #[serde(default)]
+    pub params: SimParams,
 }
 
 impl Default for DatasetConfig {
@@ -63,6 +67,7 @@ impl Default for DatasetConfig {
             grasps_per_view: 32,
             image: [200, 150],
             approach: LabelApproach::default(),
+            params: SimParams::default(),
         }
     }
 }
@@ -179,7 +184,12 @@ pub fn make_view(hand: &HandModel, object: &ObjectSpec, cfg: &DatasetConfig, see
     let grasps = sample_grasps(&reach, &cloud, &frame, &mut rng, cfg.grasps_per_view);
     let mut out = Vec::with_capacity(grasps.len());
     for (g, family) in grasps {
-        let opts = LabelOptions { seed: rng.random(), approach: cfg.approach, ..LabelOptions::default() };
+        let opts = LabelOptions {
+            seed: rng.random(),
+            approach: cfg.approach,
+            params: cfg.params.clone(),
+            ..LabelOptions::default()
+        };
         let label = label_grasp(hand, object, &pose, &g, &opts)?;
         let v = GraspConfig::from_world(&frame, &g.palm.iso(), g.preshape).to_vector();
         out.push((v.map(|x| x as f32), label.success, family));
@@ -227,8 +237,8 @@ pub fn summary(
         by_family[f][0] += 1;
         by_family[f][1] += usize::from(*ok);
     }
-    let mut labelling = serde_json::to_value(LabelOptions { approach: cfg.approach, ..LabelOptions::default() })
-        .unwrap_or(serde_json::Value::Null);
+    let labelling = LabelOptions { approach: cfg.approach, params: cfg.params.clone(), ..LabelOptions::default() };
+    let mut labelling = serde_json::to_value(labelling).unwrap_or(serde_json::Value::Null);
     if let Some(o) = labelling.as_object_mut() {
         o.remove("seed");
     }

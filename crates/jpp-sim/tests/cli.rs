@@ -89,6 +89,65 @@ fn bad_input_gives_one_line_errors() {
 }
 
 #[test]
+fn the_physics_settings_file_reaches_the_labeller_and_is_checked() {
+    let dir = tempfile::tempdir().unwrap();
+    let params = dir.path().join("params.json");
+    // Fields left out keep their defaults.
+    std::fs::write(&params, r#"{"flex_torque": 0.4}"#).unwrap();
+    let out_dir = dir.path().join("data");
+    let (ok, out, err) = jpp_sim(&[
+        "dataset",
+        "--objects",
+        "1",
+        "--views",
+        "1",
+        "--grasps",
+        "2",
+        "--params",
+        params.to_str().unwrap(),
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let v: Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["labelling"]["params"]["flex_torque"], 0.4, "{out}");
+    assert_eq!(v["labelling"]["params"]["distal_torque"], 0.3, "{out}");
+    assert_eq!(v["config"]["params"]["flex_torque"], 0.4, "{out}");
+    // The bundled hand-made plan executes with the defaults (an empty
+    // file is the defaults), and not with fingers too weak to squeeze.
+    let bundled = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/scenes/pick_place");
+    let (scene, plan) = (bundled.join("scene.json"), bundled.join("plan.json"));
+    let execute = |settings: &str| {
+        std::fs::write(&params, settings).unwrap();
+        let (s, p, f) = (scene.to_str().unwrap(), plan.to_str().unwrap(), params.to_str().unwrap());
+        let (ok, out, err) = jpp_sim(&["execute", "--scene", s, "--plan", p, "--params", f]);
+        assert!(ok, "{err}");
+        serde_json::from_str::<Value>(&out).unwrap()
+    };
+    let (defaults, weak) = (execute("{}"), execute(r#"{"flex_torque": 0.001}"#));
+    assert_eq!(defaults["success"], true, "{defaults}");
+    assert_eq!(weak["grasp"]["success"], false, "{weak}");
+    // A setting rapier cannot work with is refused, by name, in one line.
+    std::fs::write(&params, r#"{"flex_torque": -1.0}"#).unwrap();
+    for args in [
+        vec!["dataset", "--objects", "1", "--params", params.to_str().unwrap(), "--out", out_dir.to_str().unwrap()],
+        vec![
+            "execute",
+            "--scene",
+            scene.to_str().unwrap(),
+            "--plan",
+            plan.to_str().unwrap(),
+            "--params",
+            params.to_str().unwrap(),
+        ],
+    ] {
+        let (ok, _, err) = jpp_sim(&args);
+        assert!(!ok && err.starts_with("error: ") && err.contains("flex_torque"), "{err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    }
+}
+
+#[test]
 fn objects_lists_the_library_by_split() {
     let (ok, out, _) = jpp_sim(&["objects", "--split", "test"]);
     assert!(ok);

@@ -45,6 +45,22 @@ fn views_are_deterministic_and_grasps_sit_near_the_object() {
 }
 
 #[test]
+fn the_grasps_are_labelled_in_the_configured_physics() {
+    // Flexion motors too weak to squeeze (1 mN·m where 0.6 N·m is the
+    // default): the same views and grasps, and none of them holds.
+    let (hand, objects, cfg) = small();
+    let weak =
+        DatasetConfig { params: jpp_sim::world::SimParams { flex_torque: 1e-3, ..Default::default() }, ..cfg.clone() };
+    let held = |c: &DatasetConfig| {
+        let views = generate(&hand, &objects, c).unwrap();
+        views.iter().flat_map(|v| &v.grasps).filter(|g| g.1).count()
+    };
+    let (strong, weak) = (held(&cfg), held(&weak));
+    assert!(strong > 0, "some of the default physics' grasps hold");
+    assert_eq!(weak, 0, "fingers that cannot squeeze hold nothing ({strong} held with the defaults)");
+}
+
+#[test]
 fn files_have_the_documented_shapes() {
     let (hand, objects, cfg) = small();
     let views = generate(&hand, &objects, &cfg).unwrap();
