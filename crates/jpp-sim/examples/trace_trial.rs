@@ -20,13 +20,14 @@ use jpp_core::planner::{HandArm, SceneModel, SpherePoses};
 use jpp_sim::arm::{ArmModel, PosedSolid};
 use jpp_sim::bench::{Bench, Contender, Suite, observe_seed, trial_scene};
 use jpp_sim::bridge::observe;
+use jpp_sim::camera::{Hit, scene_shapes};
 use jpp_sim::object::ObjectSpec;
 use jpp_sim::pose::to_rapier;
 use jpp_sim::scene::Scene;
 use jpp_sim::solid::{self, Solid};
 use nalgebra::{Isometry3, Point3, Vector3};
 use rapier3d::parry::query;
-use rapier3d::parry::shape::{Ball, Cuboid};
+use rapier3d::parry::shape::Ball;
 
 /// Signed distance (negative: how deep inside) from a ball at `c` of
 /// radius `r` to the object's true shapes at `pose`.
@@ -44,19 +45,17 @@ fn true_clearance(object: &ObjectSpec, pose: &Isometry3<f64>, c: &Point3<f64>, r
 }
 
 /// The scene's tables and every part of every object, as jpp-sim's exact
-/// solids where they stand, each named by its table or object.
+/// solids where they stand (`camera::scene_shapes`, the shapes the camera
+/// renders), each named by its table or object.
 type Named = Vec<(String, PosedSolid)>;
 fn named_solids(scene: &Scene) -> anyhow::Result<(Named, Named)> {
-    let mut tables = Vec::new();
-    for table in &scene.tables {
-        let h = table.half_extents();
-        let cuboid = Cuboid::new(rapier3d::math::Vector::new(h[0] as f32, h[1] as f32, h[2] as f32));
-        tables.push((table.name.clone(), (Solid::of(&cuboid)?, table.box_pose())));
-    }
-    let mut parts = Vec::new();
-    for o in &scene.objects {
-        for (b, part) in o.object.shapes() {
-            parts.push((o.id.clone(), (Solid::of(b.as_ref())?, o.pose.iso() * part)));
+    let (mut tables, mut parts) = (Vec::new(), Vec::new());
+    for (hit, shape, x) in scene_shapes(scene) {
+        let solid = (Solid::of(shape.as_ref())?, x);
+        match hit {
+            Hit::Table(i) => tables.push((scene.tables[i].name.clone(), solid)),
+            Hit::Object(i) => parts.push((scene.objects[i].id.clone(), solid)),
+            _ => {}
         }
     }
     Ok((tables, parts))
