@@ -361,7 +361,8 @@ struct PlaceSide {
 impl PlaceSide {
     /// The planner's scene for a pick of `object` with this place side. The
     /// pick camera (the grasp cloud's) saw the object too: its origin
-    /// carves the object's mirrored back.
+    /// carves the object's guessed back (completed about a round object's
+    /// axis, or mirrored).
     fn scene(&self, object: Vec<Point3<f64>>) -> Scene {
         Scene {
             object,
@@ -706,7 +707,8 @@ impl Planner {
     /// `"sequential"` or `"sampling"`. `camera` (x, y, z) is where the
     /// clouds were seen from, if known; `grasp_camera`, where the grasp
     /// cloud and the object were, if another camera saw them (the object's
-    /// mirrored back then loses what that camera saw through).
+    /// guessed back, completed about a round object's axis or mirrored,
+    /// then loses what that camera saw through).
     /// `place_labels`, one whole number per point of `place_cloud`, is an
     /// instance segmentation of it (the same label for one object's
     /// points): the fill of the clutter's hidden parts then keeps to each

@@ -1,7 +1,8 @@
 //! How far the planner's object model, completed from one partial view,
 //! lies from the true object: the benchmark's scenes observed as `jpp
 //! bench` observes them, the model built as the planner builds it
-//! (`SceneModel::build`: the seen cloud mirrored through the centre of its
+//! (`SceneModel::build`: the seen cloud completed about the axis of its
+//! seen side where that is round, else mirrored through the centre of its
 //! box, filled down to its support), and its SDF read on a 4 mm grid over
 //! the true object's shapes.
 //!
@@ -17,7 +18,12 @@
 //! ```
 //!
 //! Arguments: SUITE TRIALS SEEDS (comma-separated), then `mirror=0` to
-//! measure the model without the mirrored back, `carve=0` to keep the
+//! measure the model without the mirrored back, `round=0` to mirror round
+//! objects through their box's centre too (`SceneOptions::round_object`;
+//! the last column counts the trials completed about a round fit),
+//! `round_span=DEG` to complete seen sides up to DEG wide about their
+//! axis (`SceneOptions::round_max_span`, 135° by default),
+//! `carve=0` to keep the
 //! mirrored points the pick camera saw through (no `object_camera`),
 //! `shadow=1` to fill the object's self-shadow (`SceneOptions::fill_shadow`),
 //! `place=1` to measure every place clutter object against the place SDF
@@ -43,8 +49,9 @@ use rayon::prelude::*;
 const STEP: f64 = 0.004;
 
 /// One object's figures: its name, the share of its volume left out, the
-/// deepest point left out (metres), the model's volume over the true one.
-type Row = (String, f64, f64, f64);
+/// deepest point left out (metres), the model's volume over the true one,
+/// whether its back was completed about a round fit.
+type Row = (String, f64, f64, f64, bool);
 
 /// Whether `p` (object frame) lies inside the object's true shapes.
 fn inside(object: &ObjectSpec, p: &Point3<f64>) -> bool {
@@ -159,7 +166,7 @@ fn measure(
         .map(|j| {
             let o = &scene.objects[j];
             let (out, deep, volume) = grid_error(&o.object, &o.pose.iso(), sdf);
-            (o.object.name.clone(), out, deep, volume)
+            (o.object.name.clone(), out, deep, volume, !place && model.object.round.is_some())
         })
         .collect();
     Ok((rows, if place { phantom(&scene, &model.table, sdf) } else { 0.0 }))
@@ -169,7 +176,7 @@ fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let [suite, trials, seeds, rest @ ..] = args.as_slice() else {
         anyhow::bail!(
-            "usage: object_model_error SUITE TRIALS SEEDS [mirror=0|1] [carve=0|1] [shadow=0|1] [place=0|1] [occlusion=T]"
+            "usage: object_model_error SUITE TRIALS SEEDS [mirror=0|1] [round=0|1] [round_span=DEG] [carve=0|1] [shadow=0|1] [place=0|1] [occlusion=T]"
         );
     };
     let suite = Suite::parse(suite)?;
@@ -180,6 +187,8 @@ fn main() -> anyhow::Result<()> {
     for kv in rest {
         match kv.split_once('=') {
             Some(("mirror", v)) => opts.mirror_object = v != "0",
+            Some(("round", v)) => opts.round_object = v != "0",
+            Some(("round_span", v)) => opts.round_max_span = v.parse::<f64>()?.to_radians(),
             Some(("carve", v)) => carve = v != "0",
             Some(("shadow", v)) => opts.fill_shadow = v != "0",
             Some(("place", v)) => place = v != "0",
@@ -197,20 +206,21 @@ fn main() -> anyhow::Result<()> {
         by.entry(r.0.as_str()).or_default().push(r);
     }
     println!(
-        "| object | trials | volume left out (mean) | deepest left out (median, max) | model volume / true (mean) |"
+        "| object | trials | volume left out (mean) | deepest left out (median, max) | model volume / true (mean) | round fits |"
     );
-    println!("|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|");
     let line = |name: &str, v: &[&Row]| {
         let m = v.len() as f64;
         let deep: Vec<f64> = v.iter().map(|r| r.2).collect();
         let deepest = deep.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         println!(
-            "| {name} | {} | {:.1} % | {:.1} cm, {:.1} cm | {:.2} |",
+            "| {name} | {} | {:.1} % | {:.1} cm, {:.1} cm | {:.2} | {} |",
             v.len(),
             100.0 * v.iter().map(|r| r.1).sum::<f64>() / m,
             100.0 * median(&deep),
             100.0 * deepest,
-            v.iter().map(|r| r.3).sum::<f64>() / m
+            v.iter().map(|r| r.3).sum::<f64>() / m,
+            v.iter().filter(|r| r.4).count()
         );
     };
     for (name, v) in &by {

@@ -27,6 +27,7 @@ mod plan;
 mod prior;
 mod problem;
 mod robot;
+mod round;
 mod scene;
 
 use std::sync::Arc;
@@ -41,6 +42,7 @@ pub use costs::{InlineCost, PackCost, PlaceCost, PoseGradient, StackCost, Target
 pub use plan::{Margin, Plan, PlanStatus, PlannerKind, Segment, Timings, pose_json};
 pub use prior::YAWS;
 pub use robot::{HandArm, RobotLinks, SpherePoses};
+pub use round::{Band, RoundFit};
 pub use scene::{ObjectModel, Scene, SceneModel, SceneOptions, Table, check_place_span};
 
 use crate::grasp::{GraspConfig, GraspModel};

@@ -6,6 +6,7 @@ use std::time::Instant;
 
 use nalgebra::{Point3, Vector2, Vector3};
 
+use super::round::RoundFit;
 use crate::grasp::{ObjectFrame, VoxelGrid, voxelize};
 use crate::sdf::{Fill, Grid, Sdf};
 use crate::{Error, Result};
@@ -132,6 +133,28 @@ pub struct SceneOptions {
     /// [`Scene::object_camera`], mirrored points in space the camera saw
     /// empty are dropped.
     pub mirror_object: bool,
+    /// With `mirror_object`, complete a round object about the axis of its
+    /// seen side instead ([`RoundFit`]: one vertical axis and a radius per
+    /// band of `object_voxel` height fitted to the cloud below its top):
+    /// the cloud mirrored through that axis, and each band's circle where
+    /// the seen side and its mirror image leave more than an eighth of it
+    /// open (what clutter hid). A cloud that is not round within
+    /// `round_tolerance`, or whose seen side is wider than
+    /// `round_max_span`, is mirrored through its box's centre.
+    pub round_object: bool,
+    /// RMS distance from the fitted circles (metres) within which a seen
+    /// side counts as round (jpp-sim's depth noise is 1 mm).
+    pub round_tolerance: f64,
+    /// With `round_object`, the widest seen side (radians around the
+    /// fitted axis) completed about that axis; a wider one is mirrored
+    /// through its box's centre. A clear view of a can sees 150–170° of it,
+    /// and its box's centre is then the axis to a millimetre; where clutter
+    /// hid part of it the view saw 65–85°, and the box's centre was up to
+    /// 8 mm off in jpp-sim. On every seen side (2π) the completion moved
+    /// the cans' modelled backs out by that millimetre's double, and the
+    /// joint planner placed a clearly seen chips can in 7 runs fewer and 1
+    /// more (`docs/results_analysis.md`, change 21).
+    pub round_max_span: f64,
     /// How much nearer the camera than what it saw along the ray a
     /// mirrored point must lie to be dropped as seen-empty (metres).
     pub carve_tolerance: f64,
@@ -175,6 +198,9 @@ impl Default for SceneOptions {
             max_voxels: 32_000_000,
             max_object_points: 160,
             mirror_object: true,
+            round_object: true,
+            round_tolerance: 0.0015,
+            round_max_span: 0.75 * std::f64::consts::PI,
             carve_tolerance: 0.015,
             fill_shadow: false,
             fill_place_shadow: true,
@@ -199,6 +225,10 @@ pub struct ObjectModel {
     pub voxels: VoxelGrid,
     /// A sphere around `points` (centre, radius), to skip exact checks far away.
     pub bound: (Point3<f64>, f64),
+    /// The round fit its unseen back was completed from
+    /// ([`SceneOptions::round_object`]); `None`: mirrored through its box's
+    /// centre, or not completed.
+    pub round: Option<RoundFit>,
 }
 
 /// A scene made ready for planning.
@@ -562,6 +592,8 @@ impl SceneModel {
             ("object_voxel", opts.object_voxel),
             ("plane_band", opts.plane_band),
             ("carve_tolerance", opts.carve_tolerance),
+            ("round_tolerance", opts.round_tolerance),
+            ("round_max_span", opts.round_max_span),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(Error::InvalidInput(format!("scene option {name} must be > 0, got {v}")));
@@ -594,7 +626,13 @@ impl SceneModel {
             SeenDepth::new(camera, &centre, [scene.object.as_slice(), background])
         });
         let unseen = |p: &Point3<f64>| seen.as_ref().is_none_or(|s| !s.saw_through(p, opts.carve_tolerance));
-        if opts.mirror_object {
+        let round = (opts.mirror_object && opts.round_object)
+            .then(|| RoundFit::fit(&scene.object, opts.object_voxel, opts.round_tolerance))
+            .flatten()
+            .filter(|fit| fit.span <= opts.round_max_span);
+        if let Some(fit) = &round {
+            solid.extend(fit.completion(&scene.object, 0.5 * opts.object_voxel).into_iter().filter(unseen));
+        } else if opts.mirror_object {
             let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
             for p in &scene.object {
                 lo = [lo[0].min(p.x), lo[1].min(p.y)];
@@ -624,7 +662,7 @@ impl SceneModel {
         let centre = points.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / points.len().max(1) as f64;
         let radius = points.iter().map(|p| (p.coords - centre).norm()).fold(0.0, f64::max);
         let bound = (Point3::from(centre), radius);
-        let object = ObjectModel { cloud: scene.object.clone(), frame, support_z, points, voxels, bound };
+        let object = ObjectModel { cloud: scene.object.clone(), frame, support_z, points, voxels, bound, round };
         let object_sdf = scene_sdf(&solid, Fill::Support { table_z: support_z }, opts)?;
 
         let table = scene.table;
@@ -955,6 +993,11 @@ mod tests {
         let can_scene = Scene { object: can(0.5, 0.5, 0.03, 0.1), ..empty.clone() };
         let e = SceneModel::build(&can_scene, &carve).unwrap_err();
         assert!(e.to_string().contains("scene option carve_tolerance must be > 0"), "{e}");
+        for tolerance in [f64::NAN, 0.0, -0.001] {
+            let opts = SceneOptions { round_tolerance: tolerance, ..SceneOptions::default() };
+            let e = SceneModel::build(&can_scene, &opts).unwrap_err();
+            assert!(e.to_string().contains("scene option round_tolerance must be > 0"), "{e}");
+        }
         for gap in [f64::NAN, 0.0] {
             let opts = SceneOptions { place_shadow_max_gap: gap, ..SceneOptions::default() };
             let e = SceneModel::build(&can_scene, &opts).unwrap_err();
