@@ -203,6 +203,19 @@ fn residual(u: &DVector<f64>, q: &[f64; 2], b: usize) -> f64 {
     (q[0] - u[0]).hypot(q[1] - u[1]) - u[2 + b]
 }
 
+/// Adds one row of a least-squares problem in (cx, cy, r₀, r₁, …) to its
+/// normal equations: `row` holds its entries at cx, cy and band `b`'s
+/// unknown (the others are 0), `rhs` its right-hand side.
+fn add_row(normal: &mut DMatrix<f64>, rhs: &mut DVector<f64>, row: [f64; 3], b: usize, value: f64) {
+    let at = [0, 1, 2 + b];
+    for (i, &ri) in at.iter().zip(&row) {
+        for (j, &rj) in at.iter().zip(&row) {
+            normal[(*i, *j)] += ri * rj;
+        }
+        rhs[*i] += ri * value;
+    }
+}
+
 /// The algebraic (Kåsa) fit as the start: x² + y² = 2 cx x + 2 cy y + d_b,
 /// linear in (cx, cy, d_b), with r_b² = d_b + cx² + cy². Solved about the
 /// points' mean, for conditioning.
@@ -213,12 +226,7 @@ fn kasa(points: &[([f64; 2], usize, f64)], bands: usize) -> Option<DVector<f64>>
     let (mut ata, mut atb) = (DMatrix::<f64>::zeros(dim, dim), DVector::<f64>::zeros(dim));
     for (q, b, _) in points {
         let (x, y) = (q[0] - m[0], q[1] - m[1]);
-        let mut row = DVector::<f64>::zeros(dim);
-        row[0] = 2.0 * x;
-        row[1] = 2.0 * y;
-        row[2 + b] = 1.0;
-        ata += &row * row.transpose();
-        atb += &row * (x * x + y * y);
+        add_row(&mut ata, &mut atb, [2.0 * x, 2.0 * y, 1.0], *b, x * x + y * y);
     }
     let s = ata.cholesky()?.solve(&atb);
     let mut u = DVector::<f64>::zeros(dim);
@@ -251,12 +259,7 @@ fn gauss_newton(
             if d < 1e-9 {
                 continue;
             }
-            let mut row = DVector::<f64>::zeros(dim);
-            row[0] = -dx / d;
-            row[1] = -dy / d;
-            row[2 + b] = -1.0;
-            jtj += &row * row.transpose();
-            jte += &row * (d - u[2 + b]);
+            add_row(&mut jtj, &mut jte, [-dx / d, -dy / d, -1.0], *b, d - u[2 + b]);
         }
         let step = jtj.cholesky()?.solve(&(-jte));
         u += &step;
