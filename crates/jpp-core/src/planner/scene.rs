@@ -150,10 +150,10 @@ pub struct SceneOptions {
     /// through its box's centre. A clear view of a can sees 150–170° of it,
     /// and its box's centre is then the axis to a millimetre; where clutter
     /// hid part of it the view saw 65–85°, and the box's centre was up to
-    /// 8 mm off in jpp-sim. On every seen side (2π) the completion moved
-    /// the cans' modelled backs out by that millimetre's double, and the
-    /// joint planner placed a clearly seen chips can in 7 runs fewer and 1
-    /// more (`docs/results_analysis.md`, change 21).
+    /// 8 mm off in jpp-sim. With every round seen side completed (2π) the
+    /// chips can, always seen clearly there, was modelled 4 % larger and
+    /// the joint planner placed it in 7 runs fewer and 1 more
+    /// (`docs/results_analysis.md`, change 21).
     pub round_max_span: f64,
     /// How much nearer the camera than what it saw along the ray a
     /// mirrored point must lie to be dropped as seen-empty (metres).
