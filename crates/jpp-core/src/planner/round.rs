@@ -31,7 +31,7 @@ const MIN_BULGE: f64 = 3.0;
 /// clear view of a can leaves up to about 30° at each silhouette in most
 /// 1 cm bands (the grazing side returns few points), which the mirror
 /// never filled; clutter hiding part of the near side left 95–115°.
-pub const HOLE: f64 = std::f64::consts::FRAC_PI_4;
+const HOLE: f64 = std::f64::consts::FRAC_PI_4;
 /// Gauss–Newton steps of the geometric fit.
 const STEPS: usize = 8;
 
@@ -142,14 +142,14 @@ impl RoundFit {
         round.then(|| Self { centre: [u[0], u[1]], bands, rms, inliers, span, top })
     }
 
-    /// The guessed back: the cloud mirrored through the axis (as the box's
-    /// centre would be used, for an object seen whole enough for that to
-    /// be the axis), and each band's circle where the seen points of the
-    /// band and their mirror images leave more than [`HOLE`] of it
-    /// uncovered: the side clutter hid, and its mirror image, rather than
-    /// the strip at each silhouette that a view grazes (the mirror leaves
-    /// those as they were). Points at most `step` apart along the circle
-    /// and up the band.
+    /// The guessed back: the cloud mirrored through the fitted axis (where
+    /// the planner otherwise mirrors through its box's centre), and each
+    /// band's circle where the seen points of the band and their mirror
+    /// images leave more than 45° of it uncovered (`HOLE`): the side
+    /// clutter hid, and its mirror image, rather than the strip at each
+    /// silhouette that a view grazes (left open, as the box's mirror
+    /// leaves it). Points at most `step` apart along the circle and up the
+    /// band.
     pub fn completion(&self, cloud: &[Point3<f64>], step: f64) -> Vec<Point3<f64>> {
         use std::f64::consts::{PI, TAU};
         let [cx, cy] = self.centre;
