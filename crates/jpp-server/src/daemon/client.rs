@@ -155,7 +155,7 @@ impl Client {
     /// answers, again until `retry_for` has passed. A plan in a stored
     /// scene goes only to the daemons that hold it, where any does (one
     /// started after the scene was sent holds none). Each daemon gets
-    /// [`plan_wait`]: `timeout`, or the plan's deadline and 5 s if longer.
+    /// `timeout`, or the plan's deadline and 5 s if longer (`plan_wait`).
     pub fn plan(&self, req: &pb::PlanRequest) -> Result<pb::PlanResponse, ClientError> {
         let code = |r: &pb::PlanResponse| r.status.as_ref().map_or(pb::Code::Ok as i32, |s| s.code);
         let payload = req.encode_to_vec();
