@@ -57,8 +57,6 @@ pub struct RoundFit {
     pub inliers: f64,
     /// Angle around the axis the inliers cover (radians).
     pub span: f64,
-    /// Points above this height are the top (the fit leaves them out).
-    pub top: f64,
 }
 
 impl RoundFit {
@@ -139,7 +137,7 @@ impl RoundFit {
             && span >= MIN_SPAN
             && bulge >= MIN_BULGE * tolerance
             && bands.iter().all(|b| b.radius.is_finite() && b.radius > 0.0 && b.z[0] <= b.z[1]);
-        round.then(|| Self { centre: [u[0], u[1]], bands, rms, inliers, span, top })
+        round.then(|| Self { centre: [u[0], u[1]], bands, rms, inliers, span })
     }
 
     /// The guessed back: the cloud mirrored through the fitted axis (where
@@ -348,7 +346,7 @@ mod tests {
                     assert!(boxed > 0.005, "the box's centre is {boxed} m off");
                 }
                 // The completion's circles lie on the true side all round.
-                for p in fit.completion(seen, 0.005).iter().filter(|p| p.z < fit.top) {
+                for p in fit.completion(seen, 0.005).iter().filter(|p| p.z < h - 0.01) {
                     assert!(((p.x - c[0]).hypot(p.y - c[1]) - r).abs() < 0.003, "{p}");
                 }
             }
