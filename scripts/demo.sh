@@ -20,21 +20,33 @@ bin="${CARGO_TARGET_DIR:-target}/debug"
     > out/demo/outcome.json
 # One line per outcome; where Python cannot read it, says why (the last
 # line of Python's error) and shows the outcome's success line instead.
+# Returns 0 when the outcome is a success, 1 when it is not: the demo goes
+# on to its other parts and exits with status 1 at the end if either plan
+# failed in physics (jpp-sim's `execute` itself exits 0 with any outcome:
+# a failed execution is data, not an error of the command).
 summary() {
-if ! python3 - "$1" "$2" 2> out/summary.err <<'PY'
+local status=0
+python3 - "$1" "$2" 2> out/summary.err <<'PY' || status=$?
 import json, sys
 o = json.load(open(sys.argv[2]))
 p = o["place"] or {}
 print(f"{sys.argv[1]} in jpp-sim: success={o['success']} grasp={o['grasp']['success']} "
       f"place={p.get('success')} error={p.get('position_error', float('nan')):.3f} m "
       f"arm collisions={len(o['arm']['collisions'])}")
+sys.exit(0 if o["success"] is True else 3)
 PY
-then
-    echo "$1: could not summarise $2 ($(tail -n 1 out/summary.err)); its success line:" >&2
-    grep -m1 '"success"' "$2"
-fi
+case "$status" in
+    0) return 0 ;;
+    3) return 1 ;;
+esac
+echo "$1: could not summarise $2 ($(tail -n 1 out/summary.err)); its success line:" >&2
+local line
+line=$(grep -m1 '"success"' "$2") || true
+echo "$line" >&2
+[[ "$line" == *true* ]]
 }
-summary "jpp demo plan executed" out/demo/outcome.json
+failed=()
+summary "jpp demo plan executed" out/demo/outcome.json || failed+=("the jpp demo plan (out/demo/outcome.json)")
 # The exact signed distance field of the bundled tabletop scene (a
 # partial-view depth cloud, see assets/scenes/tabletop/scene.json for its
 # camera and workspace), with an occlusion fill: out/tabletop_sdf.{npy,json}
@@ -51,4 +63,8 @@ summary "jpp demo plan executed" out/demo/outcome.json
 "$bin/jpp-sim" execute \
     --scene assets/scenes/pick_place/scene.json --plan assets/scenes/pick_place/plan.json \
     > out/pick_place_outcome.json
-summary "hand-made plan" out/pick_place_outcome.json
+summary "hand-made plan" out/pick_place_outcome.json || failed+=("the hand-made plan (out/pick_place_outcome.json)")
+if [ "${#failed[@]}" -gt 0 ]; then
+    for f in "${failed[@]}"; do echo "demo: $f failed in physics" >&2; done
+    exit 1
+fi

@@ -1,6 +1,8 @@
 //! A client of a running `jpp serve`: sends the bundled scene's clouds as a
 //! persistent scene, asks for a plan, reports the executed placement back
-//! and prints what the daemon said.
+//! and prints what the daemon said. Exits with status 1 when the daemon
+//! answers with no successful plan (the scene is the bundled one, which
+//! plans), so a script can tell.
 //!
 //! ```text
 //! jpp serve &                                   # loopback, tcp/127.0.0.1:7447
@@ -73,7 +75,8 @@ fn main() -> Result<()> {
         plan.place_likelihood,
         if plan.reason.is_empty() { String::new() } else { format!(" ({})", plan.reason) }
     );
-    if plan.status == pb::PlanStatus::Success as i32 {
+    let success = plan.status == pb::PlanStatus::Success as i32;
+    if success {
         // As if the robot had executed it: the object now stands at its place.
         let placed = pb::SceneUpdate {
             scene_id: "demo".into(),
@@ -86,5 +89,8 @@ fn main() -> Result<()> {
         println!("scene 'demo': {} placed object(s), {} place points", info.placed_objects, info.place_points);
     }
     client.close()?;
+    if !success {
+        bail!("the daemon found no plan for the bundled scene: {status} ({})", plan.reason);
+    }
     Ok(())
 }
