@@ -32,16 +32,8 @@ fn bench(c: &mut Criterion) {
     let cloud = partly_hidden_can();
     assert!(RoundFit::fit(&cloud, 0.01, 0.0015).is_some());
     c.bench_function("scene/round fit, 2 747 points", |b| b.iter(|| RoundFit::fit(black_box(&cloud), 0.01, 0.0015)));
-    let scene = Scene {
-        object: cloud,
-        place: vec![],
-        grasp: None,
-        place_labels: None,
-        table: Table { min: [0.5, -0.2], max: [0.9, 0.2], z: 0.0 },
-        camera: None,
-        grasp_camera: None,
-        object_camera: Some(Point3::new(0.1, 0.05, 0.5)),
-    };
+    let table = Table { min: [0.5, -0.2], max: [0.9, 0.2], z: 0.0 };
+    let scene = Scene { object_camera: Some(Point3::new(0.1, 0.05, 0.5)), ..Scene::new(cloud, vec![], table) };
     for (name, round_object) in [("box's mirror (baseline)", false), ("round completion", true)] {
         let opts = SceneOptions { round_object, ..SceneOptions::default() };
         assert_eq!(SceneModel::build(&scene, &opts).unwrap().object.round.is_some(), round_object);

@@ -124,14 +124,8 @@ pub fn run(args: &PlanArgs) -> Result<(Plan, String)> {
     let kind: PlannerKind = args.planner.parse().map_err(anyhow::Error::msg)?;
     let read = |p: &Path| read_cloud(p).with_context(|| format!("cloud {}", p.display()));
     let scene = Scene {
-        object: read(&args.object_cloud)?,
-        place: read(&args.place_cloud)?,
         grasp: args.grasp_cloud.as_deref().map(read).transpose()?,
-        table,
-        camera: None,
-        grasp_camera: None,
-        object_camera: None,
-        place_labels: None,
+        ..Scene::new(read(&args.object_cloud)?, read(&args.place_cloud)?, table)
     };
     let model = match &args.robot {
         Some(urdf) => RobotModel::from_urdf_file(urdf, &[]).with_context(|| format!("robot {}", urdf.display()))?,

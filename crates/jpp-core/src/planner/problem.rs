@@ -838,15 +838,13 @@ pub(crate) mod tests {
 
     fn shared_with(task: &Task, opts: super::super::PlannerOptions) -> Arc<Shared> {
         let scene = Scene {
-            object: box_cloud([0.5, -0.4, 0.0], [0.02, 0.045, 0.0875]),
-            place: [box_cloud([0.45, 0.4, 0.0], [0.04, 0.04, 0.06]), box_cloud([0.62, 0.25, 0.0], [0.03, 0.05, 0.1])]
-                .concat(),
             grasp: Some(box_cloud([0.58, -0.45, 0.0], [0.03, 0.03, 0.05])),
-            table: Table { min: [0.25, 0.1], max: [0.75, 0.6], z: 0.0 },
-            camera: None,
-            grasp_camera: None,
-            object_camera: None,
-            place_labels: None,
+            ..Scene::new(
+                box_cloud([0.5, -0.4, 0.0], [0.02, 0.045, 0.0875]),
+                [box_cloud([0.45, 0.4, 0.0], [0.04, 0.04, 0.06]), box_cloud([0.62, 0.25, 0.0], [0.03, 0.05, 0.1])]
+                    .concat(),
+                Table { min: [0.25, 0.1], max: [0.75, 0.6], z: 0.0 },
+            )
         };
         let scene = SceneModel::build(&scene, &SceneOptions::default()).unwrap();
         let model = Arc::new(GraspModel::bundled().unwrap());

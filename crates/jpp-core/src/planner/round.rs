@@ -369,16 +369,8 @@ mod tests {
             .filter(|p| view[0] * (p.y - c[1]) - view[1] * (p.x - c[0]) > -0.01)
             .collect();
         let build = |cloud: &[Point3<f64>], opts: &SceneOptions| {
-            let scene = Scene {
-                object: cloud.to_vec(),
-                place: vec![],
-                grasp: None,
-                place_labels: None,
-                table: Table { min: [0.5, -0.2], max: [0.9, 0.2], z: 0.0 },
-                camera: None,
-                grasp_camera: None,
-                object_camera: Some(eye),
-            };
+            let table = Table { min: [0.5, -0.2], max: [0.9, 0.2], z: 0.0 };
+            let scene = Scene { object_camera: Some(eye), ..Scene::new(cloud.to_vec(), vec![], table) };
             SceneModel::build(&scene, opts).unwrap()
         };
         let model = |cloud: &[Point3<f64>], round_object: bool| {

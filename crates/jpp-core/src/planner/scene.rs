@@ -101,6 +101,25 @@ pub struct Scene {
     pub place_labels: Option<Vec<u32>>,
 }
 
+impl Scene {
+    /// The object and the place cloud on `table`, and nothing else known:
+    /// no clutter at the pick, no cameras, no labels. Set the fields that
+    /// are known with struct update syntax:
+    /// `Scene { grasp: Some(clutter), ..Scene::new(object, place, table) }`.
+    pub fn new(object: Vec<Point3<f64>>, place: Vec<Point3<f64>>, table: Table) -> Scene {
+        Scene {
+            object,
+            place,
+            grasp: None,
+            table,
+            camera: None,
+            grasp_camera: None,
+            object_camera: None,
+            place_labels: None,
+        }
+    }
+}
+
 /// Sizes used to build a [`SceneModel`].
 #[derive(Clone, Copy, Debug)]
 pub struct SceneOptions {
@@ -836,16 +855,7 @@ mod tests {
                 place.push(Point3::new(0.25 + i as f64 * 0.0125, 0.1 + j as f64 * 0.0125, 0.001));
             }
         }
-        let scene = Scene {
-            object,
-            place,
-            grasp: None,
-            table: Table { min: [0.25, 0.1], max: [0.75, 0.6], z: 0.0 },
-            camera: None,
-            grasp_camera: None,
-            object_camera: None,
-            place_labels: None,
-        };
+        let scene = Scene::new(object, place, Table { min: [0.25, 0.1], max: [0.75, 0.6], z: 0.0 });
         let m = SceneModel::build(&scene, &SceneOptions::default()).unwrap();
         // The back half (x > centre) was never seen; the filled shell covers it.
         assert!(m.object.points.iter().any(|p| p.y > -0.4 + 0.02));
@@ -870,15 +880,15 @@ mod tests {
             }
         }
         let scene = |grasp_camera: Option<Point3<f64>>| Scene {
-            object: can(0.45, -0.4, 0.03, 0.1),
-            place: can(0.5, 0.35, 0.04, 0.12),
             grasp: Some(wall.clone()),
-            table: Table { min: [0.25, 0.1], max: [0.75, 0.6], z: 0.0 },
             // The place camera looks from the far side (+x) of the pick.
             camera: Some(Point3::new(1.2, -0.4, 0.07)),
             grasp_camera,
-            place_labels: None,
-            object_camera: None,
+            ..Scene::new(
+                can(0.45, -0.4, 0.03, 0.1),
+                can(0.5, 0.35, 0.04, 0.12),
+                Table { min: [0.25, 0.1], max: [0.75, 0.6], z: 0.0 },
+            )
         };
         let at = |grasp_camera, x: f64| {
             let m = SceneModel::build(&scene(grasp_camera), &SceneOptions::default()).unwrap();
@@ -904,14 +914,8 @@ mod tests {
         // The half of a can's side that faces −x, seen from −x and above.
         let shell: Vec<Point3<f64>> = can(0.5, 0.35, 0.04, 0.12).into_iter().filter(|p| p.z < 0.119).collect();
         let scene = |camera| Scene {
-            object: can(0.5, -0.4, 0.03, 0.1),
-            place: shell.clone(),
-            grasp: None,
-            table: Table { min: [0.1, 0.1], max: [0.75, 0.6], z: 0.0 },
             camera,
-            place_labels: None,
-            grasp_camera: None,
-            object_camera: None,
+            ..Scene::new(can(0.5, -0.4, 0.03, 0.1), shell.clone(), Table { min: [0.1, 0.1], max: [0.75, 0.6], z: 0.0 })
         };
         // Under 2 cm behind the seen side (x = 0.46 here), inside the real
         // can; the 3 cm fill along the camera's rays reaches it.
@@ -973,16 +977,7 @@ mod tests {
     #[test]
     fn bad_clouds_are_errors() {
         let t = Table { min: [0.0, 0.0], max: [1.0, 1.0], z: 0.0 };
-        let empty = Scene {
-            object: vec![],
-            place: vec![],
-            grasp: None,
-            table: t,
-            place_labels: None,
-            camera: None,
-            grasp_camera: None,
-            object_camera: None,
-        };
+        let empty = Scene::new(vec![], vec![], t);
         let e = SceneModel::build(&empty, &SceneOptions::default()).unwrap_err();
         assert!(e.to_string().contains("object cloud is empty"), "{e}");
         let mut nan = Scene { object: can(0.5, 0.5, 0.03, 0.1), ..empty.clone() };
@@ -1081,14 +1076,9 @@ mod tests {
     ) -> SceneModel {
         let (object, table) = cast(eye, boxes);
         let scene = Scene {
-            object,
-            place: vec![],
             grasp: Some(table),
-            place_labels: None,
-            table: Table { min: [0.5, -0.2], max: [0.9, 0.2], z: 0.0 },
-            camera: None,
-            grasp_camera: None,
             object_camera,
+            ..Scene::new(object, vec![], Table { min: [0.5, -0.2], max: [0.9, 0.2], z: 0.0 })
         };
         SceneModel::build(&scene, opts).unwrap()
     }
@@ -1170,14 +1160,12 @@ mod tests {
         let model = |boxes: &[([f64; 3], [f64; 3])], fill_place_shadow: bool, place_shadow_max_gap: f64| {
             let (clutter, table) = cast(eye, boxes);
             let scene = Scene {
-                object: can(0.0, -0.5, 0.03, 0.1),
-                place: clutter.into_iter().chain(table).collect(),
-                place_labels: None,
-                grasp: None,
-                table: Table { min: [-0.3, -0.3], max: [0.3, 0.3], z: 0.0 },
                 camera: Some(eye),
-                grasp_camera: None,
-                object_camera: None,
+                ..Scene::new(
+                    can(0.0, -0.5, 0.03, 0.1),
+                    clutter.into_iter().chain(table).collect(),
+                    Table { min: [-0.3, -0.3], max: [0.3, 0.3], z: 0.0 },
+                )
             };
             let opts = SceneOptions { fill_place_shadow, place_shadow_max_gap, ..SceneOptions::default() };
             SceneModel::build(&scene, &opts).unwrap()
