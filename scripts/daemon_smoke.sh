@@ -3,12 +3,13 @@
 # scouting off, as by default), the plan_client example sends the bundled
 # scene and asks for a plan, SIGTERM stops the daemon, and its MCAP log is
 # read by the official MCAP Python reader (the `mcap` and
-# `mcap-protobuf-support` Python packages, installed here with pip).
+# `mcap-protobuf-support` Python packages, installed here with pip into the
+# build's own virtual environment or the active one: scripts/python_env.sh).
 # Writes out/serve/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore \
-    mcap==1.6.0 mcap-protobuf-support==0.6.0
+. scripts/python_env.sh
+pip_install mcap==1.6.0 mcap-protobuf-support==0.6.0
 rm -rf out/serve && mkdir -p out/serve
 # All binaries and examples, as in scripts/demo.sh (one build for CI).
 cargo build --locked --quiet --bins --examples
@@ -58,4 +59,4 @@ trap 'trap - EXIT; stop || true' EXIT
 "$target/examples/plan_client" "$endpoint" smoke
 trap - EXIT
 stop
-python3 scripts/check_mcap.py out/serve/logs/*.mcap
+"$py" scripts/check_mcap.py out/serve/logs/*.mcap

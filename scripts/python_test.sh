@@ -2,18 +2,19 @@
 # The Python package: build the wheel of crates/jpp-py (dev profile, sharing
 # the build cache with `cargo test`), install it, check its type stubs
 # against the extension and run its pytest suite (which starts a daemon on
-# loopback). Installs what it needs with pip (crates/jpp-py/requirements-dev.txt).
+# loopback). Installs what it needs with pip (crates/jpp-py/requirements-dev.txt)
+# into the build's own virtual environment, or the active one
+# (scripts/python_env.sh).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-
-pip=(python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore)
-"${pip[@]}" -r crates/jpp-py/requirements-dev.txt
+. scripts/python_env.sh
+pip_install -r crates/jpp-py/requirements-dev.txt
 
 target="${CARGO_TARGET_DIR:-target}"
 wheels="$target/wheels/jpp"
 rm -rf "$wheels"
-maturin build --manifest-path crates/jpp-py/Cargo.toml --profile dev --out "$wheels" --quiet
-"${pip[@]}" --force-reinstall --no-deps "$wheels"/jpp-*.whl
+"$py" -m maturin build --manifest-path crates/jpp-py/Cargo.toml --profile dev --interpreter "$py" --out "$wheels" --quiet
+pip_install --force-reinstall --no-deps "$wheels"/jpp-*.whl
 
 # The daemon binary the client tests start (all binaries and examples, as
 # in scripts/demo.sh, so that the build is the one `cargo test` made).
@@ -21,6 +22,6 @@ cargo build --locked --quiet --bins --examples
 export JPP_BIN="$target/debug/jpp"
 
 # The stubs against the installed extension, then the package and tests typed.
-python3 -m mypy.stubtest jpp._jpp
-(cd crates/jpp-py && python3 -m mypy python/jpp tests)
-python3 -m pytest -q -p no:cacheprovider crates/jpp-py/tests "$@"
+"$py" -m mypy.stubtest jpp._jpp
+(cd crates/jpp-py && "$py" -m mypy python/jpp tests)
+"$py" -m pytest -q -p no:cacheprovider crates/jpp-py/tests "$@"
