@@ -136,7 +136,9 @@ pub struct PlannerOptions {
     /// off (samples stay where drawn and the solve has to move them out).
     pub grasp_backoff: f64,
     /// The grasp stays inside the prior's level set holding this share of
-    /// its samples (where the classifier was trained).
+    /// its samples (where the classifier was trained). 0.75 (over two sets of
+    /// planner seeds) and 0.6 placed no more in jpp-sim's unreachable-target
+    /// trials (`docs/results_analysis.md`, "Measured and not kept").
     pub prior_mass: f64,
     /// Best grasps used as starts (joint, sequential).
     pub grasp_starts: usize,
