@@ -7,7 +7,8 @@
 # made from went away), so the tests never install into the system's or the
 # user's own Python.
 if [ -n "${VIRTUAL_ENV:-}" ]; then
-    py=python3
+    py="$VIRTUAL_ENV/bin/python"
+    [ -x "$py" ] || py=python3
 else
     venv="${CARGO_TARGET_DIR:-target}/python-venv"
     # Absolute, as the scripts run it from other folders too.

@@ -90,7 +90,7 @@ fn main() -> Result<()> {
     }
     client.close()?;
     if !success {
-        bail!("the daemon found no plan for the bundled scene: {status} ({})", plan.reason);
+        bail!("the daemon found no plan for the bundled scene: {status} {}", plan.reason);
     }
     Ok(())
 }
