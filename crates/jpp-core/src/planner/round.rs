@@ -122,10 +122,8 @@ impl RoundFit {
             .chain(std::iter::once(angles[0] + std::f64::consts::TAU - angles[angles.len() - 1]))
             .fold(0.0, f64::max);
         let span = std::f64::consts::TAU - widest_gap;
-        let mut bands = vec![Band { z: [f64::INFINITY, f64::NEG_INFINITY], radius: 0.0 }; kept];
-        for (b, band) in bands.iter_mut().enumerate() {
-            band.radius = u[2 + b];
-        }
+        let mut bands: Vec<Band> =
+            (0..kept).map(|b| Band { z: [f64::INFINITY, f64::NEG_INFINITY], radius: u[2 + b] }).collect();
         for (_, b, z) in &on {
             bands[*b].z = [bands[*b].z[0].min(*z), bands[*b].z[1].max(*z)];
         }
@@ -151,8 +149,7 @@ impl RoundFit {
     pub fn completion(&self, cloud: &[Point3<f64>], step: f64) -> Vec<Point3<f64>> {
         use std::f64::consts::{PI, TAU};
         let [cx, cy] = self.centre;
-        let mut out: Vec<Point3<f64>> =
-            cloud.iter().map(|p| Point3::new(2.0 * cx - p.x, 2.0 * cy - p.y, p.z)).collect();
+        let mut out: Vec<Point3<f64>> = mirrored(cloud, self.centre).collect();
         for band in &self.bands {
             // Angles of the band's seen side and of its mirror image.
             let mut covered: Vec<f64> = cloud
@@ -193,6 +190,12 @@ impl RoundFit {
         }
         out
     }
+}
+
+/// `cloud` mirrored through the vertical axis at `centre` (world x, y):
+/// each point turned half a turn about it.
+pub(crate) fn mirrored(cloud: &[Point3<f64>], centre: [f64; 2]) -> impl Iterator<Item = Point3<f64>> + '_ {
+    cloud.iter().map(move |p| Point3::new(2.0 * centre[0] - p.x, 2.0 * centre[1] - p.y, p.z))
 }
 
 /// Signed distance of `q` (x, y) from band `b`'s circle in `u` = (cx, cy,

@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use nalgebra::{Point3, Vector2, Vector3};
 
-use super::round::RoundFit;
+use super::round::{RoundFit, mirrored};
 use crate::grasp::{ObjectFrame, VoxelGrid, voxelize};
 use crate::sdf::{Fill, Grid, Sdf};
 use crate::{Error, Result};
@@ -658,8 +658,7 @@ impl SceneModel {
                 hi = [hi[0].max(p.x), hi[1].max(p.y)];
             }
             let c = [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])];
-            let mirrored = scene.object.iter().map(|p| Point3::new(2.0 * c[0] - p.x, 2.0 * c[1] - p.y, p.z));
-            solid.extend(mirrored.filter(unseen));
+            solid.extend(mirrored(&scene.object, c).filter(unseen));
         }
         if opts.fill_shadow
             && let Some(camera) = scene.object_camera
