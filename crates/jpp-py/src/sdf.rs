@@ -180,9 +180,20 @@ impl Sdf {
     /// Distances `(N,)` and gradients `(N, 3)` at `points` ((N, 3)),
     /// trilinearly interpolated. Beyond the grid the world is free: the
     /// distance grows with the distance to the grid, up to the truncation.
-    fn query<'py>(&self, py: Python<'py>, points: &Bound<'py, PyAny>) -> PyResult<Samples<'py>> {
-        let samples =
-            arrays::with_points(points, "points", true, |pts| py.detach(|| self.read().sdf.field().sample_all(pts)))?;
+    /// `gradient="blended"` interpolates the voxels' finite-difference
+    /// gradients (continuous across voxels; what the planner uses);
+    /// `"slope"` is the derivative of the interpolated distance itself
+    /// (exact for the distance returned, jumping at voxel faces).
+    #[pyo3(signature = (points, gradient="blended"))]
+    fn query<'py>(&self, py: Python<'py>, points: &Bound<'py, PyAny>, gradient: &str) -> PyResult<Samples<'py>> {
+        let kind = match gradient {
+            "blended" => sdf::Gradient::Blended,
+            "slope" => sdf::Gradient::Slope,
+            other => return Err(invalid(format!("unknown gradient '{other}': expected blended or slope"))),
+        };
+        let samples = arrays::with_points(points, "points", true, |pts| {
+            py.detach(|| self.read().sdf.field().sample_all_with(pts, kind))
+        })?;
         let d = Array1::from_iter(samples.iter().map(|s| s.distance));
         let g = Array2::from_shape_fn((samples.len(), 3), |(i, j)| samples[i].gradient[j]);
         Ok((d.into_pyarray(py), g.into_pyarray(py)))

@@ -91,6 +91,29 @@ def test_gradient_points_along_the_distance() -> None:
     assert np.abs(fd - g).max() < 0.2
 
 
+def test_the_slope_gradient_is_the_derivative_of_the_distance() -> None:
+    # A field from a few points; queries inside voxel cells (not on a face,
+    # where the slope jumps): central differences of the distance give it.
+    rng = np.random.default_rng(4)
+    sdf = jpp.Sdf.from_cloud(random_cloud(rng, 20), H, BOUNDS, truncation=0.05)
+    lo, hi = np.array(BOUNDS[0]) + H, np.array(BOUNDS[1]) - H
+    q = lo + rng.random((200, 3)) * (hi - lo)
+    frac = (q - np.array(BOUNDS[0])) / H - 0.5
+    frac -= np.floor(frac)
+    q = q[np.all((frac > 0.01) & (frac < 0.99), axis=1)]
+    d, g = sdf.query(q, gradient="slope")
+    assert np.abs(d - sdf.query(q)[0]).max() < 1e-6
+    e = 1e-7
+    fd = np.stack(
+        [(sdf.query(q + e * k, gradient="slope")[0] - sdf.query(q - e * k, gradient="slope")[0]) / (2 * e) for k in np.eye(3)],
+        axis=1,
+    )
+    assert len(q) > 100 and (np.abs(g).sum(axis=1) > 0).sum() > 20
+    assert np.abs(fd - g).max() < 1e-5
+    with pytest.raises(jpp.InvalidInputError, match="unknown gradient .exact."):
+        sdf.query(q, gradient="exact")  # type: ignore[arg-type]
+
+
 def test_add_and_remove_are_exact_inverses() -> None:
     rng = np.random.default_rng(3)
     a, b = random_cloud(rng, 30), random_cloud(rng, 10)

@@ -8,7 +8,7 @@ use std::collections::VecDeque;
 use std::hint::black_box;
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
-use jpp_sdf::{Fill, Grid, Sample, Sdf, synthetic};
+use jpp_sdf::{Fill, Gradient, Grid, Sample, Sdf, synthetic};
 use nalgebra::{Point3, Vector3};
 
 const VOXEL: f64 = 0.005;
@@ -204,6 +204,11 @@ fn queries(c: &mut Criterion) {
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
     g.bench_function("jpp_uniform_1thread", |b| {
         b.iter(|| one.install(|| field.sample_batch(black_box(&uniform), &mut out).unwrap()))
+    });
+    // The slope of the interpolated distance (double precision) instead of
+    // the blended stored gradients.
+    g.bench_function("jpp_uniform_slope", |b| {
+        b.iter(|| field.sample_batch_with(black_box(&uniform), &mut out, Gradient::Slope).unwrap())
     });
     // Baseline: gradient by central differences of interpolated distances
     // (7 interpolations per point), what one does without stored gradients.

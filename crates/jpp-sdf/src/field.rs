@@ -22,6 +22,43 @@ impl Sample {
     pub const NAN: Sample = Sample { distance: f64::NAN, gradient: Vector3::new(f64::NAN, f64::NAN, f64::NAN) };
 }
 
+/// Which gradient a query returns.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Gradient {
+    /// The voxels' finite-difference gradients, blended trilinearly as the
+    /// distance is: continuous across voxel faces, and within O(h) of the
+    /// slope of the interpolated distance (what [`DistanceField::sample`]
+    /// returns).
+    #[default]
+    Blended,
+    /// The derivative of the interpolated distance itself, exact for the
+    /// value returned (central differences of the distance reproduce it
+    /// inside a voxel cell). It jumps where a query crosses a cell face.
+    Slope,
+}
+
+/// The eight voxel centres around a query and its place among them.
+struct Cell {
+    /// Index of the corner with the lowest indices.
+    first: usize,
+    /// Index strides per axis (0 along an axis one voxel thick).
+    stride: [usize; 3],
+    /// Position in the cell per axis, 0 to 1.
+    frac: [f64; 3],
+    /// How far the query lies beyond the box of voxel centres, per axis (metres).
+    excess: [f64; 3],
+}
+
+impl Cell {
+    /// The corner cells in (x, y, z) bit order: `[4x + 2y + z]`.
+    #[inline]
+    fn corners(&self, cells: &[[f32; 4]]) -> [[f32; 4]; 8] {
+        let ([sx, sy, sz], i) = (self.stride, self.first);
+        let (x, y, xy) = (i + sx, i + sy, i + sx + sy);
+        [cells[i], cells[i + sz], cells[y], cells[y + sz], cells[x], cells[x + sz], cells[xy], cells[xy + sz]]
+    }
+}
+
 /// Signed distances on a grid with their gradients, queried by trilinear
 /// interpolation.
 ///
@@ -31,7 +68,8 @@ impl Sample {
 /// between the eight nearest voxel centres; the returned gradient is thus
 /// the interpolated finite-difference gradient, which differs from the
 /// derivative of the interpolated distance by O(h) and, unlike it, is
-/// continuous across voxel faces.
+/// continuous across voxel faces. [`sample_with`](Self::sample_with) and
+/// [`Gradient::Slope`] give that derivative instead.
 ///
 /// **Outside the grid.** The field is defined on the box spanned by voxel
 /// centres. A point `p` beyond it is projected to the nearest point `c` of
@@ -155,17 +193,66 @@ impl DistanceField {
         });
     }
 
-    /// Distance and gradient at `p` (see the type's docs for the rules).
+    /// Distance and gradient at `p` (see the type's docs for the rules),
+    /// the gradient [`Gradient::Blended`].
     #[inline]
     pub fn sample(&self, p: &Point3<f64>) -> Sample {
-        if !p.iter().all(|v| v.is_finite()) {
+        let Some(at) = self.locate(p) else {
             return Sample::NAN;
+        };
+        let frac = at.frac.map(|f| f as f32);
+        let lerp = |a: [f32; 4], b: [f32; 4], t: f32| -> [f32; 4] { std::array::from_fn(|k| a[k] + (b[k] - a[k]) * t) };
+        let c = at.corners(&self.cells);
+        let c0 = lerp(lerp(c[0], c[1], frac[2]), lerp(c[2], c[3], frac[2]), frac[1]);
+        let c1 = lerp(lerp(c[4], c[5], frac[2]), lerp(c[6], c[7], frac[2]), frac[1]);
+        let v = lerp(c0, c1, frac[0]);
+        self.beyond(&at, v[0] as f64, Vector3::new(v[1] as f64, v[2] as f64, v[3] as f64))
+    }
+
+    /// Distance and gradient at `p` with the gradient of the given kind.
+    /// With [`Gradient::Slope`] the distance is interpolated in double
+    /// precision from the same voxel values (it differs from
+    /// [`sample`](Self::sample)'s single-precision blend by rounding only).
+    #[inline]
+    pub fn sample_with(&self, p: &Point3<f64>, gradient: Gradient) -> Sample {
+        match gradient {
+            Gradient::Blended => self.sample(p),
+            Gradient::Slope => self.sample_slope(p),
+        }
+    }
+
+    fn sample_slope(&self, p: &Point3<f64>) -> Sample {
+        let Some(at) = self.locate(p) else {
+            return Sample::NAN;
+        };
+        let [fx, fy, fz] = at.frac;
+        let lerp = |a: f64, b: f64, t: f64| a + (b - a) * t;
+        let d = at.corners(&self.cells).map(|c| c[0] as f64);
+        // Corners in (x, y, z) bit order: d[4x + 2y + z].
+        let z = |i: usize| lerp(d[i], d[i + 1], fz);
+        let (e00, e01, e10, e11) = (z(0), z(2), z(4), z(6));
+        let (x0, x1) = (lerp(e00, e01, fy), lerp(e10, e11, fy));
+        let distance = lerp(x0, x1, fx);
+        let dz = |i: usize| d[i + 1] - d[i];
+        let slope = Vector3::new(
+            x1 - x0,
+            lerp(e01 - e00, e11 - e10, fx),
+            lerp(lerp(dz(0), dz(2), fy), lerp(dz(4), dz(6), fy), fx),
+        ) / self.grid.voxel_size();
+        self.beyond(&at, distance, slope)
+    }
+
+    /// Where `p` falls among the voxel centres: `None` for a non-finite point.
+    #[inline]
+    fn locate(&self, p: &Point3<f64>) -> Option<Cell> {
+        if !p.iter().all(|v| v.is_finite()) {
+            return None;
         }
         let dims = self.grid.dims();
         let h = self.grid.voxel_size();
         let min = self.grid.min();
         let mut base = [0usize; 3];
-        let mut frac = [0f32; 3];
+        let mut frac = [0f64; 3];
         let mut excess = [0f64; 3];
         let mut stride = [dims[1] * dims[2], dims[2], 1];
         for a in 0..3 {
@@ -179,27 +266,21 @@ impl DistanceField {
             } else {
                 let i0 = (c.floor() as usize).min(n - 2);
                 base[a] = i0;
-                frac[a] = (c - i0 as f64) as f32;
+                frac[a] = c - i0 as f64;
             }
         }
-        let i000 = (base[0] * dims[1] + base[1]) * dims[2] + base[2];
-        let [sx, sy, sz] = stride;
-        let cell = |i: usize| self.cells[i];
-        let lerp = |a: [f32; 4], b: [f32; 4], t: f32| -> [f32; 4] { std::array::from_fn(|k| a[k] + (b[k] - a[k]) * t) };
-        let c00 = lerp(cell(i000), cell(i000 + sz), frac[2]);
-        let c01 = lerp(cell(i000 + sy), cell(i000 + sy + sz), frac[2]);
-        let c10 = lerp(cell(i000 + sx), cell(i000 + sx + sz), frac[2]);
-        let c11 = lerp(cell(i000 + sx + sy), cell(i000 + sx + sy + sz), frac[2]);
-        let c0 = lerp(c00, c01, frac[1]);
-        let c1 = lerp(c10, c11, frac[1]);
-        let v = lerp(c0, c1, frac[0]);
-        let mut distance = v[0] as f64;
-        let mut gradient = Vector3::new(v[1] as f64, v[2] as f64, v[3] as f64);
-        let e = Vector3::from(excess);
+        let first = (base[0] * dims[1] + base[1]) * dims[2] + base[2];
+        Some(Cell { first, stride, frac, excess })
+    }
+
+    /// The rule beyond the grid applied to the value at the projected point.
+    #[inline]
+    fn beyond(&self, at: &Cell, mut distance: f64, mut gradient: Vector3<f64>) -> Sample {
+        let e = Vector3::from(at.excess);
         if e != Vector3::zeros() {
             let len = e.norm();
             for a in 0..3 {
-                if excess[a] != 0.0 {
+                if at.excess[a] != 0.0 {
                     gradient[a] = 0.0;
                 }
             }
@@ -215,23 +296,40 @@ impl DistanceField {
 
     /// Samples every point of `points` into `out` (same length), in parallel.
     pub fn sample_batch<P: ToPoint3>(&self, points: &[P], out: &mut [Sample]) -> Result<()> {
+        self.sample_batch_with(points, out, Gradient::Blended)
+    }
+
+    /// [`sample_batch`](Self::sample_batch) with the gradient of the given kind.
+    pub fn sample_batch_with<P: ToPoint3>(&self, points: &[P], out: &mut [Sample], gradient: Gradient) -> Result<()> {
         if points.len() != out.len() {
             return Err(Error::LengthMismatch { what: "out", expected: points.len(), got: out.len() });
         }
-        const CHUNK: usize = 4096;
-        out.par_chunks_mut(CHUNK).zip(points.par_chunks(CHUNK)).for_each(|(o, p)| {
-            for (o, p) in o.iter_mut().zip(p) {
-                *o = self.sample(&p.to_point3());
-            }
-        });
+        // (The kind chosen once, outside the loop.)
+        fn each<P: ToPoint3>(points: &[P], out: &mut [Sample], query: impl Fn(&Point3<f64>) -> Sample + Sync) {
+            const CHUNK: usize = 4096;
+            out.par_chunks_mut(CHUNK).zip(points.par_chunks(CHUNK)).for_each(|(o, p)| {
+                for (o, p) in o.iter_mut().zip(p) {
+                    *o = query(&p.to_point3());
+                }
+            });
+        }
+        match gradient {
+            Gradient::Blended => each(points, out, |p| self.sample(p)),
+            Gradient::Slope => each(points, out, |p| self.sample_slope(p)),
+        }
         Ok(())
     }
 
     /// [`sample_batch`](Self::sample_batch) into a new vector.
     pub fn sample_all<P: ToPoint3>(&self, points: &[P]) -> Vec<Sample> {
+        self.sample_all_with(points, Gradient::Blended)
+    }
+
+    /// [`sample_batch_with`](Self::sample_batch_with) into a new vector.
+    pub fn sample_all_with<P: ToPoint3>(&self, points: &[P], gradient: Gradient) -> Vec<Sample> {
         let mut out = vec![Sample::NAN; points.len()];
         // Lengths match by construction.
-        let _ = self.sample_batch(points, &mut out);
+        let _ = self.sample_batch_with(points, &mut out, gradient);
         out
     }
 

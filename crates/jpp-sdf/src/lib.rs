@@ -43,7 +43,7 @@ mod sdf;
 pub mod synthetic;
 
 pub use error::{Error, Result};
-pub use field::{DistanceField, Sample};
+pub use field::{DistanceField, Gradient, Sample};
 pub use fill::Fill;
 pub use grid::{Grid, MAX_VOXELS, VoxelBox};
 pub use point::ToPoint3;

@@ -4,7 +4,8 @@
 mod common;
 
 use common::*;
-use jpp_sdf::{DistanceField, Fill, Grid, Sample, Sdf};
+use jpp_sdf::Grid;
+use jpp_sdf::{DistanceField, Fill, Gradient, Sample, Sdf};
 use nalgebra::{Point3, Vector3};
 use proptest::prelude::*;
 
@@ -93,6 +94,48 @@ proptest! {
     }
 }
 
+proptest! {
+    #[test]
+    fn the_slope_is_the_derivative_of_the_interpolated_distance(seed in 0u64..4, fr in fractions(60)) {
+        // A real field, inside the grid and beyond it (fractions −0.1 to 1.1).
+        let sdf = cloud_field(seed);
+        let (f, g) = (sdf.field(), sdf.grid());
+        let h = g.voxel_size();
+        let eps = 1e-7;
+        for p in place(g, &fr) {
+            // Central differences are the derivative only inside one cell
+            // (and on one side of the beyond-the-grid projection's corners).
+            let u = (p - g.min()) / h - Vector3::repeat(0.5);
+            let in_one_cell = (0..3).all(|a| {
+                let frac = u[a] - u[a].floor();
+                let n = g.dims()[a] as f64;
+                frac > 1e-4 && frac < 1.0 - 1e-4 && (u[a] < -1e-4 || u[a] > 1e-4) && (u[a] - (n - 1.0)).abs() > 1e-4
+            });
+            if !in_one_cell {
+                continue;
+            }
+            let s = f.sample_with(&p, Gradient::Slope);
+            // The same distance as the single-precision blend, to its rounding.
+            prop_assert!((s.distance - f.sample(&p).distance).abs() < 1e-6, "{} vs {}", s.distance, f.sample(&p).distance);
+            let fd = Vector3::from_fn(|a, _| {
+                let mut e = Vector3::zeros();
+                e[a] = eps;
+                (f.sample_with(&(p + e), Gradient::Slope).distance - f.sample_with(&(p - e), Gradient::Slope).distance) / (2.0 * eps)
+            });
+            prop_assert!((s.gradient - fd).norm() < 1e-6 * (1.0 + fd.norm()), "at {}: {} vs {}", p, s.gradient, fd);
+        }
+    }
+}
+
+#[test]
+fn the_slope_is_zero_where_the_field_is_flat_and_nan_at_a_nan_point() {
+    let flat = Grid::new(Point3::origin(), 0.01, [10, 10, 10]).unwrap();
+    let (free, _) = Sdf::from_points(flat, 0.05, &[[0.005, 0.005, 0.005]], &Fill::Surface).unwrap();
+    let s = free.field().sample_with(&Point3::new(0.08, 0.08, 0.08), Gradient::Slope);
+    assert_eq!((s.distance, s.gradient), (f64::from(0.05f32), Vector3::zeros()));
+    assert!(free.field().sample_with(&Point3::new(f64::NAN, 0.0, 0.0), Gradient::Slope).distance.is_nan());
+}
+
 fn central_difference(field: &DistanceField, p: &Point3<f64>, eps: f64) -> Vector3<f64> {
     Vector3::from_fn(|a, _| {
         let mut e = Vector3::zeros();
@@ -126,6 +169,9 @@ fn gradient_of_a_real_field_agrees_with_finite_differences_of_its_distance() {
         let tol = 2.0 * g.voxel_size() / r + 0.01;
         assert!((s.gradient - fd).norm() < tol, "at {p}, r = {r}: {} vs {}", s.gradient, fd);
         assert!((s.gradient - (p - apex) / r).norm() < tol, "not pointing away from the apex at {p}");
+        // The slope of the interpolated cone is as near the true gradient.
+        let slope = sdf.field().sample_with(&p, Gradient::Slope).gradient;
+        assert!((slope - (p - apex) / r).norm() < tol, "slope {slope} not pointing away from the apex at {p}");
         worst = worst.max((s.gradient - fd).norm() * r / g.voxel_size());
         checked += 1;
     }

@@ -18,6 +18,7 @@
 //! clutter objects on every unreachable-target trial's place table
 //! (`trial_scene_with`; clutter-pack refuses it).
 
+use jpp_core::sdf::Gradient;
 use jpp_sim::bench::{Bench, Contender, Suite, TrialRecord};
 use jpp_sim::report::summarise;
 use rayon::prelude::*;
@@ -33,6 +34,7 @@ fn set(bench: &mut Bench, key: &str, v: f64) -> anyhow::Result<()> {
         "round_object" => o.scene.round_object = v > 0.0,
         "round_tolerance" => o.scene.round_tolerance = v,
         "round_max_span" => o.scene.round_max_span = v.to_radians(),
+        "sdf_slope" => o.scene.sdf_gradient = if v > 0.0 { Gradient::Slope } else { Gradient::Blended },
         "fill_place_shadow" => o.scene.fill_place_shadow = v > 0.0,
         "place_shadow_max_gap" => o.scene.place_shadow_max_gap = v,
         "prior_weight" => o.prior_weight = v,

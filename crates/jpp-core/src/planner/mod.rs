@@ -1122,7 +1122,6 @@ impl Planner {
         floor: Option<f64>,
     ) -> bool {
         let margin = sh.opts.motion_clearance;
-        let free = sh.scene.options.truncation;
         let mut sp = SpherePoses::default();
         if self.robot.spheres(q, s, &mut sp).is_err() {
             return false;
@@ -1130,8 +1129,8 @@ impl Planner {
         let bound = sh.scene.object.bound;
         // Clear of both scene SDFs by `margin`, and of the table by `table`.
         let sdf_ok = |p: &Point3<f64>, r: f64, table: f64| {
-            scene::scene_distance(sh.scene.place_sdf.as_ref(), p, free).0 - r >= margin
-                && scene::scene_distance(sh.scene.grasp_sdf.as_ref(), p, free).0 - r >= margin
+            scene::scene_distance(sh.scene.place_sdf.as_ref(), p, &sh.scene.options).0 - r >= margin
+                && scene::scene_distance(sh.scene.grasp_sdf.as_ref(), p, &sh.scene.options).0 - r >= margin
                 && sh.scene.table.distance(p).0 - r >= table
         };
         for (i, c) in sp.centers.iter().enumerate() {
@@ -1527,7 +1526,7 @@ impl Planner {
 /// How far a sphere at `c` of radius `r` is from the object model (its
 /// SDF: the seen surface, the hidden side filled; m, negative inside).
 fn object_model_clearance(sh: &Shared, c: &Point3<f64>, r: f64) -> f64 {
-    scene::scene_distance(sh.scene.object_sdf.as_ref(), c, sh.scene.options.truncation).0 - r
+    scene::scene_distance(sh.scene.object_sdf.as_ref(), c, &sh.scene.options).0 - r
 }
 
 /// What of the robot a motion check keeps off the object still to be

@@ -392,7 +392,7 @@ impl Constraint for PlacedPoints {
                     k.point_row(p, &Vector3::z(), 1.0, &mut jac[i * nv..(i + 1) * nv]);
                 }
                 PointKind::Clearance => {
-                    let (d, g) = scene_distance(sh.scene.place_sdf.as_ref(), p, sh.scene.options.truncation);
+                    let (d, g) = scene_distance(sh.scene.place_sdf.as_ref(), p, &sh.scene.options);
                     values[i] = d;
                     k.point_row(p, &g, 1.0, &mut jac[i * nv..(i + 1) * nv]);
                 }
@@ -520,8 +520,7 @@ impl Constraint for Spheres {
             return;
         };
         let w = l.n + 1;
-        let free = sh.scene.options.truncation;
-        let sdf = |s: &Option<Sdf>, p: &Point3<f64>| scene_distance(s.as_ref(), p, free);
+        let sdf = |s: &Option<Sdf>, p: &Point3<f64>| scene_distance(s.as_ref(), p, &sh.scene.options);
         for (r, &i) in self.which.iter().enumerate() {
             let p = &sp.centers[i];
             let (d, g) = match self.against {
@@ -815,6 +814,7 @@ pub(crate) mod tests {
     use super::*;
     use crate::planner::Task;
     use crate::planner::scene::{Scene, SceneOptions, Table};
+    use crate::sdf::Gradient;
     use rand::{RngExt, SeedableRng};
 
     /// A box's visible faces (x < cx side and top), as a camera would see it.
@@ -846,7 +846,7 @@ pub(crate) mod tests {
                 Table { min: [0.25, 0.1], max: [0.75, 0.6], z: 0.0 },
             )
         };
-        let scene = SceneModel::build(&scene, &SceneOptions::default()).unwrap();
+        let scene = SceneModel::build(&scene, &opts.scene).unwrap();
         let model = Arc::new(GraspModel::bundled().unwrap());
         let encoding = model.encode(&scene.object.voxels).unwrap();
         let mixture = model.prior(&encoding).unwrap();
@@ -864,12 +864,17 @@ pub(crate) mod tests {
         })
     }
 
-    /// Central differences of every cost and constraint row; rows read
-    /// from an SDF (whose gradient is the interpolated finite-difference
-    /// gradient, not the derivative of the interpolation) get a looser check.
-    fn check_gradients(task: &Task) {
+    /// Central differences of every cost and constraint row, with the SDFs
+    /// read with the given gradient. With [`Gradient::Slope`] (the
+    /// derivative of the interpolated distance) every row is held to 1e-5,
+    /// bar the clearance entries whose difference quotient straddles a voxel
+    /// face. With [`Gradient::Blended`], the planner's default, the
+    /// clearance rows are held statistically: that gradient is not the
+    /// derivative of the interpolation.
+    fn check_gradients(task: &Task, gradient: Gradient) {
         // Without the f32 network term (checked on its own above).
-        let sh = shared_with(task, super::super::PlannerOptions { grasp_weight: 0.0, ..Default::default() });
+        let scene = SceneOptions { sdf_gradient: gradient, ..Default::default() };
+        let sh = shared_with(task, super::super::PlannerOptions { grasp_weight: 0.0, scene, ..Default::default() });
         let p = build(&sh, Parts::Joint, &[]).unwrap();
         let n = p.num_vars();
         let mut rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(3);
@@ -894,7 +899,7 @@ pub(crate) mod tests {
         let near: Vec<Vec<f64>> = (0..2000).map(|_| draw(&mut rng)).filter(|z| sloped(z)).take(3).collect();
         assert_eq!(near.len(), 3, "{task:?}: too few configurations with a clearance in its band");
         configs.extend(near);
-        let mut rels: Vec<f64> = Vec::new();
+        let (mut rels, mut held, mut straddled) = (Vec::new(), 0, 0);
         for (trial, z) in configs.into_iter().enumerate() {
             let mut g = vec![0.0; n];
             p.eval_cost(&z, &mut g).unwrap();
@@ -920,37 +925,46 @@ pub(crate) mod tests {
                     let fd = (va[r] - vb[r]) / (2.0 * h);
                     let an = jac[(r, i)];
                     let (name, k) = p.row_name(r).unwrap();
-                    // A clearance is a minimum over spheres and points of a
-                    // voxel field: where the nearest pair switches, or a
-                    // voxel face is crossed, inside ±h, the one-sided slopes
-                    // disagree and the difference quotient means nothing.
-                    // Elsewhere its Jacobian uses the field's interpolated
-                    // gradient, which differs from the derivative of the
-                    // interpolated distance by O(voxel / radius of curvature)
-                    // (jpp-sdf's tests): a few per cent, not a sign or a
-                    // missing term.
+                    let tol = 1e-5 * (1.0 + fd.abs());
+                    // A clearance reads a voxel field: where a voxel face is
+                    // crossed inside ±h the one-sided slopes disagree and the
+                    // difference quotient means nothing.
                     let sdf = name.contains("clearance");
                     if sdf {
                         let (right, left) = ((va[r] - v[r]) / h, (v[r] - vb[r]) / h);
-                        // (And where the distance is clamped flat at the
-                        // truncation, the blended gradient need not be 0.)
-                        if (right - left).abs() > 1e-3 * (1.0 + fd.abs()) || (right == 0.0 && left == 0.0) {
+                        if (right - left).abs() > 1e-3 * (1.0 + fd.abs()) {
+                            straddled += 1;
                             continue;
                         }
-                    }
-                    if sdf {
-                        // (Either side non-zero: a term the Jacobian lacks
-                        // shows as an entry it leaves at 0.)
-                        let scale = an.abs().max(fd.abs());
-                        if scale > 1e-3 {
-                            rels.push((fd - an).abs() / scale);
+                        if gradient == Gradient::Blended {
+                            // (Where the distance is clamped flat at the
+                            // truncation, the blended gradient need not be 0.)
+                            if right == 0.0 && left == 0.0 {
+                                continue;
+                            }
+                            // Its Jacobian uses the field's interpolated
+                            // gradient, which differs from the derivative of
+                            // the interpolated distance by O(voxel / radius of
+                            // curvature) (jpp-sdf's tests). (Either side
+                            // non-zero: a term the Jacobian lacks shows as an
+                            // entry it leaves at 0.)
+                            let scale = an.abs().max(fd.abs());
+                            if scale > 1e-3 {
+                                rels.push((fd - an).abs() / scale);
+                            }
+                            continue;
                         }
-                        continue;
+                        held += usize::from(fd.abs() > 1e-3);
                     }
-                    let tol = 1e-5 * (1.0 + fd.abs());
                     assert!((fd - an).abs() <= tol, "{task:?} trial {trial} {name}[{k}] d/dz{i}: fd {fd} vs {an}");
                 }
             }
+        }
+        if gradient == Gradient::Slope {
+            // Enough sloped clearance entries held one by one, and few skipped.
+            println!("{task:?}: {held} sloped clearance entries held to 1e-5, {straddled} straddling a face");
+            assert!(held >= 30 && straddled * 20 < held, "{task:?}: {held} held, {straddled} straddled");
+            return;
         }
         // A clearance row's Jacobian is the point's (as the footprint and
         // above-table rows', held to 1e-5 above) times the field's gradient
@@ -1107,9 +1121,25 @@ pub(crate) mod tests {
 
     #[test]
     fn gradients_of_every_term_match_central_differences() {
-        check_gradients(&Task::Target { position: Point3::new(0.5, 0.3, 0.09), yaw: 0.3, yaw_weight: 0.05 });
-        check_gradients(&Task::Pack);
-        check_gradients(&Task::Stack { xy: [0.45, 0.4] });
-        check_gradients(&Task::Inline { point: [0.4, 0.2], angle: 0.5 });
+        let tasks = [
+            Task::Target { position: Point3::new(0.5, 0.3, 0.09), yaw: 0.3, yaw_weight: 0.05 },
+            Task::Pack,
+            Task::Stack { xy: [0.45, 0.4] },
+            Task::Inline { point: [0.4, 0.2], angle: 0.5 },
+        ];
+        for task in &tasks {
+            check_gradients(task, Gradient::Blended);
+        }
+    }
+
+    #[test]
+    fn with_the_sdfs_slope_every_jacobian_entry_matches_central_differences() {
+        // The clearance rows' chain rule (sphere Jacobian × field gradient)
+        // held entry by entry, where the field's gradient is exact.
+        // (The rows do not depend on the task.)
+        check_gradients(
+            &Task::Target { position: Point3::new(0.5, 0.3, 0.09), yaw: 0.3, yaw_weight: 0.05 },
+            Gradient::Slope,
+        );
     }
 }

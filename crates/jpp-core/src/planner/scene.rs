@@ -8,7 +8,7 @@ use nalgebra::{Point3, Vector2, Vector3};
 
 use super::round::{RoundFit, mirrored};
 use crate::grasp::{ObjectFrame, VoxelGrid, voxelize};
-use crate::sdf::{Fill, Grid, Sdf};
+use crate::sdf::{Fill, Gradient, Grid, Sdf};
 use crate::{Error, Result};
 
 /// The placement surface: a horizontal rectangle at height `z`.
@@ -204,6 +204,15 @@ pub struct SceneOptions {
     /// shadow between two objects (∞ fills every run). Labelled objects'
     /// own runs were all shorter in jpp-sim (8 cm and ∞ planned alike).
     pub place_shadow_max_gap: f64,
+    /// The gradient the solve's clearance rows read from the SDFs:
+    /// [`Gradient::Blended`] (the voxels' gradients interpolated, the
+    /// default; continuous across voxel faces) or [`Gradient::Slope`] (the
+    /// derivative of the interpolated distance, exact for the row's value,
+    /// jumping at voxel faces). In jpp-sim's unreachable-target trials (six
+    /// scene seeds × planner seeds 0–2) the joint planner placed 484 of 540
+    /// with the blend and 473 with the slope (`docs/results_analysis.md`,
+    /// "Measured and not kept").
+    pub sdf_gradient: Gradient,
 }
 
 impl Default for SceneOptions {
@@ -224,6 +233,7 @@ impl Default for SceneOptions {
             fill_shadow: false,
             fill_place_shadow: true,
             place_shadow_max_gap: 0.08,
+            sdf_gradient: Gradient::Blended,
         }
     }
 }
@@ -800,14 +810,15 @@ impl SceneModel {
     }
 }
 
-/// Distance of `p` to a scene SDF (its truncation when there is none) and its gradient.
-pub(crate) fn scene_distance(sdf: Option<&Sdf>, p: &Point3<f64>, free: f64) -> (f64, Vector3<f64>) {
+/// Distance of `p` to a scene SDF (the truncation when there is none) and
+/// its gradient, of the kind the options ask for.
+pub(crate) fn scene_distance(sdf: Option<&Sdf>, p: &Point3<f64>, options: &SceneOptions) -> (f64, Vector3<f64>) {
     match sdf {
         Some(s) => {
-            let x = s.field().sample(p);
+            let x = s.field().sample_with(p, options.sdf_gradient);
             (x.distance, x.gradient)
         }
-        None => (free, Vector3::zeros()),
+        None => (options.truncation, Vector3::zeros()),
     }
 }
 
