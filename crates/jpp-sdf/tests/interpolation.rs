@@ -71,6 +71,10 @@ proptest! {
             for k in 0..3 { if e[k] != 0.0 { grad[k] = 0.0; } }
             if e.norm() > 0.0 { grad += e / e.norm(); }
             prop_assert!((s.gradient - grad).norm() < 1e-4, "{} vs {}", s.gradient, grad);
+            // The slope too: a linear field's interpolation is the field.
+            let t = field.sample_with(&p, Gradient::Slope);
+            prop_assert!((t.distance - want).abs() < 1e-5, "{} vs {}", t.distance, want);
+            prop_assert!((t.gradient - grad).norm() < 1e-4, "{} vs {}", t.gradient, grad);
         }
     }
 
