@@ -208,10 +208,11 @@ pub struct SceneOptions {
     /// [`Gradient::Blended`] (the voxels' gradients interpolated, the
     /// default; continuous across voxel faces) or [`Gradient::Slope`] (the
     /// derivative of the interpolated distance, exact for the row's value,
-    /// jumping at voxel faces). In jpp-sim's unreachable-target trials (six
-    /// scene seeds × planner seeds 0–2) the joint planner placed 484 of 540
-    /// with the blend and 473 with the slope (`docs/results_analysis.md`,
-    /// "Measured and not kept").
+    /// jumping at voxel faces; its distance is the blend's to rounding, and
+    /// the motion checks read that too). In jpp-sim's unreachable-target
+    /// trials (six scene seeds × planner seeds 0–2) the joint planner placed
+    /// 484 of 540 with the blend and 473 with the slope
+    /// (`docs/results_analysis.md`, "Measured and not kept").
     pub sdf_gradient: Gradient,
 }
 
