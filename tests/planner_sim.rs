@@ -113,6 +113,12 @@ fn recheck(plan: &Plan, clouds: &Clouds) {
     // points (brute force; the planner checks its SDF model of the object).
     let hand = hand_clearance_to_the_pregrasp(plan, clouds);
     assert!(hand >= -slack, "on the way to the pre-grasp a hand sphere is {:.4} m into the object's points", -hand);
+    // The way down below the place, as far as the plan says it is clear:
+    // the arm's and the hand's spheres off the clutter's points (brute
+    // force; the planner checks its SDFs).
+    assert!((0.0..=opts.descent_allowance).contains(&plan.descent_allowance), "{}", plan.descent_allowance);
+    let below = clearance_below_the_place(plan, clouds);
+    assert!(below >= -slack, "below the place a robot sphere is {:.4} m into the clutter's points", -below);
     let mut last: Option<(f64, &Vec<f64>)> = None;
     for s in &plan.trajectory {
         for (t, q) in s.times.iter().zip(&s.positions) {
@@ -139,6 +145,29 @@ fn hand_clearance_to_the_pregrasp(plan: &Plan, clouds: &Clouds) -> f64 {
             for (i, c) in sp.centers.iter().enumerate().filter(|(i, _)| robot.on_hand[*i]) {
                 least = least.min(nearest(c, &clouds.object) - robot.radii()[i]);
             }
+        }
+    }
+    least
+}
+
+/// The least clearance of the robot's spheres from the place clutter's
+/// points (the place cloud above its table; metres) with the palm
+/// lowered straight down from the place by up to the plan's descent
+/// allowance, in millimetre steps, IK followed down from the place
+/// configuration; by brute force.
+fn clearance_below_the_place(plan: &Plan, clouds: &Clouds) -> f64 {
+    let robot = HandArm::bundled(Isometry3::identity()).unwrap();
+    let clutter_points = clutter(&clouds.place, &clouds.table);
+    let mut sp = SpherePoses::default();
+    let mut q = plan.q_place.clone();
+    let mut least = f64::INFINITY;
+    let steps = (plan.descent_allowance / 1e-3).round() as usize;
+    for k in 0..=steps {
+        let x = nalgebra::Translation3::new(0.0, 0.0, -(k as f64) * 1e-3) * plan.place_palm;
+        q = robot.ik(&x, &q, 3, 1).unwrap();
+        robot.spheres(&q, plan.preshape, &mut sp).unwrap();
+        for (c, r) in sp.centers.iter().zip(robot.radii()) {
+            least = least.min(nearest(c, &clutter_points) - r);
         }
     }
     least

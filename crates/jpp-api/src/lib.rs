@@ -329,6 +329,7 @@ pub fn plan_message(p: &Plan) -> pb::Plan {
         starts: p.starts as u32,
         feasible_starts: p.feasible_starts as u32,
         object_clearance: p.object_clearance,
+        descent_allowance: p.descent_allowance,
     }
 }
 
@@ -408,6 +409,7 @@ pub fn plan_from(m: &pb::Plan) -> Result<Plan, ApiError> {
         place_transform: pose_from(m.place_transform.as_ref(), "place transform")?,
         object_pose: pose_from(m.object_pose.as_ref(), "object pose")?,
         object_clearance: m.object_clearance,
+        descent_allowance: m.descent_allowance,
         grasp_probability: m.grasp_probability,
         place_cost: m.place_cost,
         place_likelihood: m.place_likelihood,
@@ -511,6 +513,7 @@ mod tests {
             place_transform: x * x,
             object_pose: Isometry3::identity(),
             object_clearance: 0.01,
+            descent_allowance: 0.035,
             grasp_probability: 0.8,
             place_cost: 0.01,
             place_likelihood: 0.99,

@@ -182,6 +182,15 @@ impl Plan {
         self.inner.object_clearance
     }
 
+    /// How far below the place pose the palm can go on straight down with
+    /// the arm and the hand clear of the scene (metres; the tables left
+    /// out): how far a guarded descent that has not set the object down by
+    /// the place pose may go on. 0 where the motion was not planned.
+    #[getter]
+    fn descent_allowance(&self) -> f64 {
+        self.inner.descent_allowance
+    }
+
     /// Predicted grasp success probability F.
     #[getter]
     fn grasp_probability(&self) -> f64 {

@@ -33,6 +33,8 @@ def test_plan_on_the_bundled_scene(plan: jpp.Plan, scene: BundledScene) -> None:
     assert 0 < plan.grasp_probability <= 1 and plan.place_likelihood > 0.9
     # The bundled scene has room for the object's full clearance (3 cm).
     assert plan.object_clearance == 0.03
+    # The way down below the place was checked, at most 5 cm (the default).
+    assert 0 <= plan.descent_allowance <= 0.05
     assert all(m.margin >= -1e-3 for m in plan.margins), plan.margins
     names = [s.name for s in plan.trajectory]
     assert names == ["to_pregrasp", "approach", "lift", "transfer", "descend", "retreat"]

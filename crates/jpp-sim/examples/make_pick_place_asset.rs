@@ -46,6 +46,7 @@ fn main() {
         transfer: vec![],
         object_pose: None,
         to_pregrasp: vec![],
+        descent_allowance: None,
     };
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/scenes/pick_place");
     std::fs::create_dir_all(&dir).unwrap();

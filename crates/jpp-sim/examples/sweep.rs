@@ -53,6 +53,7 @@ fn set(bench: &mut Bench, key: &str, v: f64) -> anyhow::Result<()> {
         "staged_start" => o.staged_start = v > 0.0,
         "grasp_samples" => o.grasp_samples = v as usize,
         "grasp_backoff" => o.grasp_backoff = v,
+        "descent_allowance" => o.descent_allowance = v,
         "transfer_clearance" => o.transfer_clearance = v,
         "carry_clearance" => o.carry_clearance = v,
         "carry_tilt" => o.carry_tilt = v.to_radians(),
@@ -164,10 +165,11 @@ fn main() -> anyhow::Result<()> {
             r.trial,
             if planner_seeds.len() > 1 { format!(" (planner seed {})", r.planner_seed) } else { String::new() },
             s.map(|s| format!(
-                "{:>16} F={:.2} clearance {} grasp offset {} release error {} | {}",
+                "{:>16} F={:.2} clearance {} below {} grasp offset {} release error {} | {}",
                 s.object,
                 s.grasp_probability,
                 s.object_clearance.map_or(" -  ".into(), |c| format!("{c:.2}")),
+                s.descent_allowance.map_or("  -  ".into(), |c| format!("{c:.3}")),
                 s.grasp_offset.map_or("  -  ".into(), |v| format!("{v:.3}")),
                 s.release_error.map_or("  -  ".into(), |v| format!("{v:.3}")),
                 if s.failure.is_empty() { "ok" } else { &s.failure }

@@ -215,6 +215,11 @@ pub struct StepRecord {
     /// without a plan.
     #[serde(default)]
     pub object_clearance: Option<f64>,
+    /// How far below the place pose the plan checked the arm's way down
+    /// (metres; `Plan::descent_allowance`, which the executor's guarded
+    /// descent goes no farther than). None without a plan.
+    #[serde(default)]
+    pub descent_allowance: Option<f64>,
     /// Plan time per stage (seconds): sdf, priors, solve, motion, total.
     pub plan_seconds: [f64; 5],
 }
@@ -237,6 +242,7 @@ impl StepRecord {
             release_error: None,
             com_in_palm: None,
             object_clearance: None,
+            descent_allowance: None,
             plan_seconds: [0.0, 0.0, 0.0, 0.0, start.elapsed().as_secs_f64()],
         }
     }
@@ -706,6 +712,7 @@ impl Bench {
                 release_error: None,
                 com_in_palm: None,
                 object_clearance: plan.succeeded().then_some(plan.object_clearance),
+                descent_allowance: plan.succeeded().then_some(plan.descent_allowance),
                 plan_seconds: seconds(&plan),
             };
             if plan.status != PlanStatus::Success {

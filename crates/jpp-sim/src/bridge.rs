@@ -100,6 +100,7 @@ pub fn exec_plan(plan: &Plan, object: &str) -> Result<ExecPlan> {
             .find(|s| s.name == "to_pregrasp")
             .map(|s| s.positions.clone())
             .unwrap_or_default(),
+        descent_allowance: Some(plan.descent_allowance),
     })
 }
 
@@ -160,6 +161,11 @@ pub fn exec_plan_json(plan: &serde_json::Value, object: &str) -> Result<ExecPlan
         transfer,
         object_pose: None,
         to_pregrasp,
+        // (A plan written before the allowance was: the overshoot alone.)
+        descent_allowance: match &plan["descent_allowance"] {
+            serde_json::Value::Null => None,
+            v => Some(v.as_f64().ok_or_else(|| Error::Invalid("plan: 'descent_allowance' must be a number".into()))?),
+        },
     })
 }
 
@@ -194,6 +200,15 @@ mod tests {
             // the last one kept: 0.06, 0.12 and 0.18 rad.
             let expected: Vec<Vec<f64>> = [3, 6, 9].iter().map(|&k| vec![0.02 * k as f64; 7]).collect();
             assert_eq!(via, expected, "cartesian: {cartesian}");
+            // A plan from before the descent allowance leaves it to the
+            // executor's overshoot.
+            assert_eq!(plan.descent_allowance, None);
         }
+        let mut j = plan_json(false);
+        j["descent_allowance"] = json!(0.02);
+        assert_eq!(exec_plan_json(&j, "o").unwrap().descent_allowance, Some(0.02));
+        j["descent_allowance"] = json!("deep");
+        let e = exec_plan_json(&j, "o").unwrap_err();
+        assert!(e.to_string().contains("'descent_allowance' must be a number"), "{e}");
     }
 }

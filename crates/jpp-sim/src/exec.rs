@@ -14,7 +14,8 @@
 //! Place: transfer to the pre-place pose (`lift_height` above the place
 //! pose), descend (guarded: it stops when the object sets down on the table
 //! or another object, a contact within 45° of vertical; a neighbour it
-//! brushes does not stop it), open, retreat along the palm's −x (as far as
+//! brushes does not stop it; not down by the place pose, it goes on, at
+//! most `descent_overshoot` and the plan's `descent_allowance`), open, retreat along the palm's −x (as far as
 //! the arm reaches, at most `retreat_distance`), settle for
 //! `settle_seconds`. Success: the object rests on a table or on other
 //! objects (touching one, slower than 5 cm/s, not touching the hand; a
@@ -74,7 +75,9 @@ pub struct Thresholds {
     /// sits in the hand where the guarded approach and the closing fingers
     /// left it, not where the plan put it (with the approach overshoot,
     /// higher in the hand on a top grasp), so a descent that stops at the
-    /// place pose can let go of it in the air.
+    /// place pose can let go of it in the air. A plan that says how far
+    /// below the place it checked the way down
+    /// ([`ExecPlan::descent_allowance`]) caps this.
     pub descent_overshoot: f64,
     /// The guarded approach of an executed plan stops where the contact
     /// force on the hand (low-passed over [`FORCE_FILTER_SECONDS`]) passes
@@ -736,6 +739,12 @@ pub struct ExecPlan {
     /// phase `to_pregrasp` of the arm report. Empty: not checked.
     #[serde(default)]
     pub to_pregrasp: Vec<Vec<f64>>,
+    /// How far below the place pose the plan checked the arm's way down
+    /// (m; a plan's `descent_allowance`): a guarded descent that has not
+    /// set the object down by the place pose goes on no farther than this,
+    /// nor than [`Thresholds::descent_overshoot`]. None: the overshoot alone.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub descent_allowance: Option<f64>,
 }
 
 /// The largest joint change between two checks of a joint path the arm
@@ -1066,6 +1075,13 @@ pub fn execute(
     let place = palm_of(&plan.place, "place")?;
     let via: Vec<Isometry3<f64>> =
         plan.transfer.iter().map(|w| palm_of(w, "transfer waypoint")).collect::<Result<_>>()?;
+    if let Some(d) = plan.descent_allowance
+        && !(d.is_finite() && d >= 0.0)
+    {
+        return Err(Error::Invalid(format!("descent_allowance must be finite and ≥ 0, got {d}")));
+    }
+    // How far the descent may go on past the place pose.
+    let descent_overshoot = plan.descent_allowance.map_or(th.descent_overshoot, |d| d.min(th.descent_overshoot));
     let start_obj = scene.objects[obj].pose.iso();
     let planned = match &plan.object_pose {
         Some(p) => {
@@ -1179,12 +1195,13 @@ pub fn execute(
         // something (the table, or the objects it is stacked on), or the
         // hand touches a table. A neighbour the object brushes on the way
         // down does not stop it. Not down by the place pose, it goes on at
-        // half the speed, up to `descent_overshoot` below it.
+        // half the speed, up to `descent_overshoot` below it (no farther
+        // than the plan checked the way down).
         let landed = |s: &SimWorld| s.object_lands(obj) || s.hand_touches_a_table();
         let mut place = drive_until(&mut sim, &place, th.lift_height / th.approach_speed, every, &mut watch, &landed);
-        if th.descent_overshoot > 0.0 && !landed(&sim) {
-            let seconds = 2.0 * th.descent_overshoot / th.approach_speed;
-            place = drive_until(&mut sim, &raised(&place, -th.descent_overshoot), seconds, every, &mut watch, &landed);
+        if descent_overshoot > 0.0 && !landed(&sim) {
+            let seconds = 2.0 * descent_overshoot / th.approach_speed;
+            place = drive_until(&mut sim, &raised(&place, -descent_overshoot), seconds, every, &mut watch, &landed);
         }
         record(&sim, "descend", &mut phases);
         watch.phase = "open";

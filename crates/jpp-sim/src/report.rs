@@ -864,6 +864,7 @@ mod tests {
             release_error: None,
             com_in_palm: None,
             object_clearance: None,
+            descent_allowance: None,
             plan_seconds: [0.0; 5],
         };
         TrialRecord {

@@ -135,6 +135,7 @@ fn plan(via: Vec<Waypoint>) -> ExecPlan {
         transfer: via,
         object_pose: None,
         to_pregrasp: vec![],
+        descent_allowance: None,
     }
 }
 
@@ -237,6 +238,11 @@ fn unknown_objects_bad_joint_vectors_and_bad_thresholds_are_errors() {
     p.object = "nothing".into();
     let e = execute(&s, &p, &hand, &arm, &SimParams::default(), &Thresholds::default()).unwrap_err();
     assert!(e.to_string().contains("not in the scene"), "{e}");
+    for bad in [-0.01, f64::NAN] {
+        let p = ExecPlan { descent_allowance: Some(bad), ..plan(vec![]) };
+        let e = execute(&s, &p, &hand, &arm, &SimParams::default(), &Thresholds::default()).unwrap_err();
+        assert!(e.to_string().contains("descent_allowance"), "{e}");
+    }
     let mut p = plan(vec![]);
     p.grasp = Waypoint::Joints { q: vec![0.0; 6] };
     let e = execute(&s, &p, &hand, &arm, &SimParams::default(), &Thresholds::default()).unwrap_err();
@@ -378,13 +384,15 @@ fn a_descent_not_down_by_the_place_pose_goes_on_until_the_object_sets_down() {
     // The box is planned to be let go `above` metres over the place table
     // (the hand holds it higher than the plan thinks, say). The guarded
     // descent goes on past the place pose, at most `descent_overshoot`,
-    // and stops where the box sets down.
+    // and stops where the box sets down; no farther than the plan's
+    // descent allowance, where it gives one.
     let s = pick_and_place_scene();
     let (hand, arm) = (HandModel::bundled().unwrap(), ArmModel::bundled().unwrap());
     let reach = HandReach::of(&hand);
-    let base_at_descent = |above: f64, overshoot: f64| {
+    let base_at = |above: f64, overshoot: f64, allowance: Option<f64>| {
         let mut p = plan(vec![]);
         p.place = Waypoint::Palm { palm: top_grasp(&reach, [0.45, 0.30], 0.175 + above, 0.0, 0.08, 0.0).palm };
+        p.descent_allowance = allowance;
         let th = Thresholds { approach_overshoot: 0.0, descent_overshoot: overshoot, ..Thresholds::default() };
         let out = execute(&s, &p, &hand, &arm, &SimParams::default(), &th).unwrap();
         assert!(out.grasp.success, "{:?}", out.grasp);
@@ -398,6 +406,7 @@ fn a_descent_not_down_by_the_place_pose_goes_on_until_the_object_sets_down() {
         }
         at("descend").object.position[2]
     };
+    let base_at_descent = |above: f64, overshoot: f64| base_at(above, overshoot, None);
     // Stopping at the place pose, the box is let go 3 cm up.
     let z = base_at_descent(0.03, 0.0);
     assert!((z - 0.03).abs() < 0.006, "the box's base was at {z:.3} m");
@@ -407,6 +416,12 @@ fn a_descent_not_down_by_the_place_pose_goes_on_until_the_object_sets_down() {
     // No further than the overshoot: 8 cm up, it stops 3 cm up.
     let z = base_at_descent(0.08, 0.05);
     assert!((z - 0.03).abs() < 0.006, "the box's base was at {z:.3} m");
+    // The plan checked 1 cm of the way down: 2 cm up. With 5 cm checked,
+    // as far as the overshoot goes, it is let go on the table.
+    let z = base_at(0.03, 0.05, Some(0.01));
+    assert!((z - 0.02).abs() < 0.006, "the box's base was at {z:.3} m");
+    let z = base_at(0.03, 0.05, Some(0.08));
+    assert!(z.abs() < 0.006, "the box's base was at {z:.3} m");
 }
 
 #[test]

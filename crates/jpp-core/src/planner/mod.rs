@@ -39,7 +39,7 @@ use rand::rngs::Xoshiro256PlusPlus;
 use rayon::prelude::*;
 
 pub use costs::{InlineCost, PackCost, PlaceCost, PoseGradient, StackCost, TargetCost, Task};
-pub use plan::{Margin, Plan, PlanStatus, PlannerKind, Segment, Timings, pose_json};
+pub use plan::{DESCENT_STEP, Margin, Plan, PlanStatus, PlannerKind, Segment, Timings, pose_json};
 pub use prior::YAWS;
 pub use robot::{HandArm, RobotLinks, SpherePoses};
 pub use round::{Band, RoundFit};
@@ -182,6 +182,12 @@ pub struct PlannerOptions {
     pub pregrasp_distance: f64,
     /// Retreat distance after the release, along the palm's −x (metres).
     pub retreat_distance: f64,
+    /// How far below the place pose the motion checks the palm's way
+    /// straight down (metres; the plan's [`Plan::descent_allowance`]). An
+    /// executor's guarded descent that has not set the object down by the
+    /// place pose (the object held higher in the hand than planned) goes on
+    /// down, and the arm must stay clear of the clutter there too.
+    pub descent_allowance: f64,
     /// Lift and pre-place height (metres).
     pub lift_height: f64,
     /// The transfer rises this much above the higher of the lift and the
@@ -277,6 +283,7 @@ impl Default for PlannerOptions {
             pre_near_weight: 0.1,
             pregrasp_distance: 0.10,
             retreat_distance: 0.10,
+            descent_allowance: 0.05,
             lift_height: 0.1,
             transfer_clearance: 0.1,
             carry_clearance: 0.03,
@@ -350,6 +357,7 @@ impl PlannerOptions {
             ("pre_near_weight", self.pre_near_weight),
             ("pregrasp_distance", self.pregrasp_distance),
             ("retreat_distance", self.retreat_distance),
+            ("descent_allowance", self.descent_allowance),
             ("lift_height", self.lift_height),
             ("transfer_clearance", self.transfer_clearance),
             ("carry_clearance", self.carry_clearance),
@@ -774,7 +782,7 @@ impl Planner {
                 }
                 tried.push(&sol.z);
                 match self.motion(&sh, &home, &sol.z, opts)? {
-                    Ok(segments) => {
+                    Ok((segments, allowance)) => {
                         // The place configuration is where the descent ends:
                         // the transfer may re-solve it on its IK branch, and
                         // then it must meet the solve's constraints too.
@@ -802,6 +810,7 @@ impl Planner {
                         plan.q_place = sh.layout().qp(&moved).to_vec();
                         plan.margins = m;
                         plan.trajectory = segments;
+                        plan.descent_allowance = allowance;
                         first_failure = None;
                         break;
                     }
@@ -842,6 +851,7 @@ impl Planner {
             place_transform: Isometry3::identity(),
             object_pose: sh.scene.object.frame.pose,
             object_clearance: sh.object_clearance(),
+            descent_allowance: 0.0,
             grasp_probability: f64::NAN,
             place_cost: f64::NAN,
             place_likelihood: 0.0,
@@ -1129,9 +1139,7 @@ impl Planner {
         let bound = sh.scene.object.bound;
         // Clear of both scene SDFs by `margin`, and of the table by `table`.
         let sdf_ok = |p: &Point3<f64>, r: f64, table: f64| {
-            scene::scene_distance(sh.scene.place_sdf.as_ref(), p, &sh.scene.options).0 - r >= margin
-                && scene::scene_distance(sh.scene.grasp_sdf.as_ref(), p, &sh.scene.options).0 - r >= margin
-                && sh.scene.table.distance(p).0 - r >= table
+            scenes_distance(sh, p) - r >= margin && sh.scene.table.distance(p).0 - r >= table
         };
         for (i, c) in sp.centers.iter().enumerate() {
             let r = self.robot.radii()[i];
@@ -1168,6 +1176,38 @@ impl Planner {
             });
         }
         true
+    }
+
+    /// Whether every sphere of the robot at `q` (preshape `s`) keeps
+    /// `motion_clearance` off both scene SDFs. The tables are not checked:
+    /// this is the way down below the place pose, where a guarded descent
+    /// stops as the hand touches one.
+    fn clear_of_scenes(&self, sh: &Shared, q: &[f64], s: f64) -> bool {
+        let mut sp = SpherePoses::default();
+        if self.robot.spheres(q, s, &mut sp).is_err() {
+            return false;
+        }
+        let margin = sh.opts.motion_clearance;
+        sp.centers.iter().zip(self.robot.radii()).all(|(c, r)| scenes_distance(sh, c) - r >= margin)
+    }
+
+    /// How far the palm goes on straight down from `xp`, reached at `q`,
+    /// with `valid` holding all the way: in steps of [`DESCENT_STEP`] (the
+    /// last one shorter if `max` is not a multiple), each a straight palm
+    /// line checked at `res`, up to `max` (metres).
+    fn clear_below(&self, q: &[f64], xp: &Isometry3<f64>, max: f64, valid: &dyn Fn(&[f64]) -> bool, res: f64) -> f64 {
+        let mut q = q.to_vec();
+        let mut depth = 0.0;
+        while max - depth > 1e-9 {
+            let next = (depth + DESCENT_STEP).min(max);
+            let to = Translation3::new(0.0, 0.0, -next) * xp;
+            let Some(end) = self.cartesian(&q, &to, None, valid, res).and_then(|p| p.last().cloned()) else {
+                break;
+            };
+            q = end;
+            depth = next;
+        }
+        depth
     }
 
     /// The open hand's least clearance from the object model at `q`
@@ -1309,7 +1349,9 @@ impl Planner {
         Some(path)
     }
 
-    /// The motion from `home`: to pre-grasp, approach, lift, transfer, descend, retreat.
+    /// The motion from `home`: to pre-grasp, approach, lift, transfer,
+    /// descend, retreat; and the descent allowance below the place
+    /// ([`Plan::descent_allowance`]).
     #[allow(clippy::type_complexity)]
     fn motion(
         &self,
@@ -1317,7 +1359,7 @@ impl Planner {
         home: &[f64],
         z: &[f64],
         opts: &PlannerOptions,
-    ) -> Result<std::result::Result<Vec<Segment>, String>> {
+    ) -> Result<std::result::Result<(Vec<Segment>, f64), String>> {
         let l = sh.layout();
         let (qg, s, qp) = (l.qg(z), l.s(z), l.qp(z));
         // Every edge, straight or searched, is checked at this resolution.
@@ -1497,6 +1539,11 @@ impl Planner {
             return Ok(Err("retreat: no straight, reachable, collision-free retreat".into()));
         };
         paths.push(("retreat", false, true, retreat));
+        // Below the place: how far a guarded descent may go on, the arm and
+        // the hand clear of the clutter (the object, held higher than
+        // planned, sets down later; the tables stop the hand themselves).
+        let below = |q: &[f64]| self.clear_of_scenes(sh, q, s);
+        let allowance = self.clear_below(&q_place, &xp, opts.descent_allowance, &below, res);
 
         let n = self.robot.dof();
         let (v, a) = (vec![opts.max_velocity; n], vec![opts.max_acceleration; n]);
@@ -1519,8 +1566,16 @@ impl Planner {
                 positions: timed.positions,
             });
         }
-        Ok(Ok(out))
+        Ok(Ok((out, allowance)))
     }
+}
+
+/// How far `p` is from the nearer of the place and pick scenes (their SDFs; m).
+fn scenes_distance(sh: &Shared, p: &Point3<f64>) -> f64 {
+    let o = &sh.scene.options;
+    scene::scene_distance(sh.scene.place_sdf.as_ref(), p, o)
+        .0
+        .min(scene::scene_distance(sh.scene.grasp_sdf.as_ref(), p, o).0)
 }
 
 /// How far a sphere at `c` of radius `r` is from the object model (its
@@ -1624,6 +1679,50 @@ mod tests {
         for check in [ObjectCheck::Off, ObjectCheck::Robot(Some(-1e-3))] {
             assert!(clear(&above, check), "{check:?}");
         }
+    }
+
+    /// The way down below a place pose: over the Pack test scene's 12 cm
+    /// place box, the palm pointing down, the hand comes down onto the
+    /// box's top. A scan in 1 mm steps (IK followed down, every
+    /// configuration checked) finds where it first meets the box;
+    /// `clear_below` stops within a step of there, never past it, and
+    /// where the box is farther below than the allowance, goes the whole
+    /// allowance.
+    #[test]
+    fn the_way_down_below_the_place_stops_where_a_brute_force_scan_meets_the_clutter() {
+        let sh = problem::tests::shared(&Task::Pack);
+        let planner = Planner::new(sh.robot.clone(), sh.model.clone());
+        let yaw = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::FRAC_PI_2);
+        let down = yaw * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f64::consts::FRAC_PI_2);
+        let palm = |z: f64| Isometry3::from_parts(Translation3::new(0.45, 0.4, z), down);
+        let valid = |q: &[f64]| planner.clear_of_scenes(&sh, q, 0.5);
+        let res = PlannerOptions::default().motion.edge_resolution;
+        let top = 0.45;
+        let q0 = sh.robot.ik(&palm(top), &sh.robot.home, 8, 1).unwrap();
+        assert!(valid(&q0), "the hand is clear 45 cm up");
+        // The scan: the first depth (mm) at which the hand is not clear.
+        let mut q = q0.clone();
+        let met = (1..=400)
+            .find(|&mm| {
+                q = sh.robot.ik(&palm(top - mm as f64 * 1e-3), &q, 3, 1).unwrap();
+                !valid(&q)
+            })
+            .map(|mm| mm as f64 * 1e-3)
+            .expect("the hand meets the box");
+        // The fingers reach 18 cm below the palm, the box's top is 12 cm up.
+        assert!(met > 0.1 && met < 0.3, "met the box {met:.3} m down");
+        let d = planner.clear_below(&q0, &palm(top), 0.4, &valid, res);
+        assert!(
+            d < met && d > met - DESCENT_STEP - 2e-3,
+            "cleared {d:.4} m where the scan met the box {met:.4} m down"
+        );
+        assert!((d / DESCENT_STEP).fract().min(1.0 - (d / DESCENT_STEP).fract()) < 1e-6, "{d} is not in whole steps");
+        // Short of the box the whole allowance (not a multiple of the step).
+        let short = met - 0.03;
+        let q1 = sh.robot.ik(&palm(top - short), &q0, 8, 1).unwrap();
+        assert_eq!(planner.clear_below(&q1, &palm(top - short), 0.0123, &valid, res), 0.0123);
+        // Nothing asked, nothing checked.
+        assert_eq!(planner.clear_below(&q0, &palm(top), 0.0, &|_: &[f64]| false, res), 0.0);
     }
 
     /// The hand's clearance from the object model, which sets how near the

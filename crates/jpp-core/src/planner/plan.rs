@@ -142,6 +142,14 @@ pub struct Plan {
     /// (metres): the options' `object_clearance` (`stack_clearance` for a
     /// stacking task), or their `fallback_clearance` where no plan kept it.
     pub object_clearance: f64,
+    /// How far the palm can go on straight down below the place pose with
+    /// the arm and the hand clear of the place and pick scenes (metres; the
+    /// tables are left out: a guarded descent stops where the hand touches
+    /// one). Checked in steps of [`DESCENT_STEP`], at most the options'
+    /// `descent_allowance`; 0 where the motion was not planned. An
+    /// executor's guarded descent that has not set the object down by the
+    /// place pose may go on this far.
+    pub descent_allowance: f64,
     /// Predicted grasp success probability F.
     pub grasp_probability: f64,
     /// Placement cost H and likelihood G = exp(−α H).
@@ -167,6 +175,10 @@ pub struct Plan {
     /// the refined pairs).
     pub feasible_starts: usize,
 }
+
+/// The step in which the way down below the place pose is checked
+/// ([`Plan::descent_allowance`]; metres).
+pub const DESCENT_STEP: f64 = 0.005;
 
 /// `{"position":[x,y,z],"quaternion":[x,y,z,w]}` (as `jpp fk` prints).
 pub fn pose_json(x: &Isometry3<f64>) -> Value {
@@ -198,6 +210,7 @@ impl Plan {
             "place_transform": pose_json(&self.place_transform),
             "object_pose": pose_json(&self.object_pose),
             "object_clearance": self.object_clearance,
+            "descent_allowance": self.descent_allowance,
             "grasp_probability": finite(self.grasp_probability),
             "place_cost": finite(self.place_cost),
             "place_likelihood": finite(self.place_likelihood),
