@@ -15,14 +15,15 @@
 //! pose), descend (guarded: it stops when the object sets down on the table
 //! or another object, a contact within 45° of vertical; a neighbour it
 //! brushes does not stop it; not down by the place pose, it goes on, at
-//! most `descent_overshoot` and the plan's `descent_allowance`), open, retreat along the palm's −x (as far as
-//! the arm reaches, at most `retreat_distance`), settle for
-//! `settle_seconds`. Success: the object rests on a table or on other
-//! objects (touching one, slower than 5 cm/s, not touching the hand; a
-//! stack's block rests on the blocks below it), within `place_tolerance` of
-//! its planned position and `max_tilt_deg` of its planned orientation's z
-//! axis; every other object stayed within `max_tilt_deg` of its start
-//! orientation and `max_clutter_shift` of its start position.
+//! most `descent_overshoot` and the plan's `descent_allowance`), open,
+//! retreat along the palm's −x (as far as the arm reaches, at most
+//! `retreat_distance`), settle for `settle_seconds`. Success: the object
+//! rests on a table or on other objects (touching one, slower than 5 cm/s,
+//! not touching the hand; a stack's block rests on the blocks below it),
+//! within `place_tolerance` of its planned position and `max_tilt_deg` of
+//! its planned orientation's z axis; every other object stayed within
+//! `max_tilt_deg` of its start orientation and `max_clutter_shift` of its
+//! start position.
 //!
 //! Along the whole motion the arm's links are posed by IK of the palm path
 //! and checked against the scene (tables and objects other than the held
