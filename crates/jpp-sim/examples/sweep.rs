@@ -17,6 +17,13 @@
 //! DIR instead of the shipped ones. `extra_place_clutter=N` puts N more
 //! clutter objects on every unreachable-target trial's place table
 //! (`trial_scene_with`; clutter-pack refuses it).
+//!
+//! The single-step suites (unreachable-target, clutter-pack) end every
+//! run as `jpp bench` does. The sequences (inline, stack) do not: their
+//! first steps agree to the bit, later ones differ in some runs, each way
+//! deterministic (the trials run here on rayon's workers, there on the
+//! main thread; docs/results_analysis.md, "Found, not traced"). Compare a
+//! sequence's sweep with another sweep, not with docs/results.md.
 
 use jpp_core::sdf::Gradient;
 use jpp_sim::bench::{Bench, Contender, Suite, TrialRecord};
